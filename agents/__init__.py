@@ -1,0 +1,1 @@
+"""RL agents, environments and training procedures of dem-cosim."""

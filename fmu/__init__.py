@@ -1,0 +1,1 @@
+"""FMI co-simulation units of dem-cosim (pythonfmu slaves) and the actuator kinematics."""
