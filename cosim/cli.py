@@ -30,10 +30,12 @@ def _root() -> None:
 def _register_all() -> None:
     from agents import cli as agents_cli
     from cosim import commands
+    from cosim.transport import cli as transport_cli
     from fmu import cli as fmu_cli
     from plc_emulator import cli as plc_cli
 
     commands.register(app)
+    transport_cli.register(app)
     fmu_cli.register(app)
     plc_cli.register(app)
     agents_cli.register(app)
