@@ -1,9 +1,84 @@
-"""Commands this package adds to ``cosim``."""
+"""``cosim serve``: serve one participant over zenoh until SIGTERM or Ctrl-C."""
 
 from __future__ import annotations
 
+import signal
+import sys
+from pathlib import Path
+from typing import Annotated
+
 import typer
+
+READY_PREFIX = "cosim serve: ready"
+"""The one line printed when the server answers queries (tests and scripts wait for it)."""
 
 
 def register(app: typer.Typer) -> None:
-    """Add this package's commands to the ``cosim`` app (none yet)."""
+    """Add ``cosim serve`` to the ``cosim`` app."""
+
+    @app.command()
+    def serve(
+        participant_yaml: Annotated[Path, typer.Argument(
+            help="The participant's YAML (one participant spec).")],
+        endpoint: Annotated[str | None, typer.Option(
+            help="zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (default: the file's "
+            "transport.endpoint, else tcp/127.0.0.1:7447). Another host needs an explicit address, "
+            "e.g. tcp/0.0.0.0:7447.")] = None,
+        run: Annotated[str | None, typer.Option(
+            help="Answer only the master of this run id (default: any run).")] = None,
+        once: Annotated[bool, typer.Option(
+            help="Exit after the first run terminates the participant.")] = False,
+    ) -> None:
+        """Serve one participant to a master in another process or on another host."""
+        serve_file(participant_yaml, endpoint=endpoint, run=run, once=once)
+
+
+def serve_file(path: Path, *, endpoint: str | None = None, run: str | None = None,
+               once: bool = False) -> None:
+    """Load a participant YAML and serve it until SIGTERM/SIGINT (or its first terminate if ``once``)."""
+    from cosim.build import BuildProblem, build_participant
+    from cosim.errors import ScenarioError
+    from cosim.scenario import load_participant_spec
+    from cosim.transport.session import DEFAULT_ENDPOINT, check_endpoint, is_loopback
+    from cosim.transport.zenoh_server import ParticipantServer
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError([_problem(path, "file not found: give the participant's YAML file")])
+    spec = load_participant_spec(path)
+    endpoint = check_endpoint(endpoint or spec.transport.endpoint or DEFAULT_ENDPOINT)
+    base_dir = path.resolve().parent
+
+    def build(run_id: str):
+        try:
+            return build_participant(spec, base_dir, run_id)
+        except BuildProblem as exc:
+            raise ScenarioError([_problem(path, str(exc), exc.field)]) from None
+
+    # Built once up front, so that a bad file fails here and not at the master's first call.
+    prebuilt = [build(run or "default")]
+
+    def factory(run_id: str):
+        return prebuilt.pop() if prebuilt else build(run_id)
+
+    defaults = {**spec.parameters, **spec.start_values}
+    server = ParticipantServer(factory, spec.name, endpoint=endpoint, run=run, once=once, defaults=defaults)
+    if not is_loopback(endpoint):
+        typer.secho(f"warning: listening beyond loopback on {endpoint}: anyone who reaches it can drive "
+                    f"participant '{spec.name}'", err=True, fg=typer.colors.YELLOW)
+    previous = {sig: signal.signal(sig, lambda *_: server.stop()) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        with server:
+            typer.echo(f"{READY_PREFIX} participant={spec.name} endpoint={endpoint} keys={server.key_expr}")
+            sys.stdout.flush()
+            server.serve_forever()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    typer.echo(f"cosim serve: stopped participant={spec.name}")
+
+
+def _problem(path: Path, message: str, field: str = "(file)"):
+    from cosim.errors import Problem
+
+    return Problem(str(path), field, message)

@@ -1,0 +1,79 @@
+"""What travels over zenoh between the master's RemoteParticipant and ``cosim serve``.
+
+Payloads are msgpack (a dependency of fmpy, so always installed): a step request and
+its reply are a few dozen bytes and pack in about a microsecond, where JSON would
+turn every float into text and back. Values keep their type (float, int, bool, str).
+
+Requests (query payloads), by op, the last chunk of ``cosim/<run>/<participant>/<op>``:
+
+========== ======================================== =====================================
+op         request                                   reply
+========== ======================================== =====================================
+describe   (nothing)                                 {"name", "variables", "can_save_state"}
+setup      [start_time_s, parameters, run]           outputs
+set        inputs                                    outputs (after the inputs are set)
+step       [t_s, dt_s, inputs]                       outputs at t + dt
+save_state (nothing)                                 state bytes
+load_state state bytes                               outputs
+terminate  (nothing)                                 None
+========== ======================================== =====================================
+
+A failed call replies with ``reply_err`` carrying :func:`error_payload`; outputs are
+also published on ``cosim/<run>/<participant>/outputs`` as ``[t_s, outputs]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import msgpack
+
+from cosim.errors import ParticipantError
+from cosim.participant import Variable
+
+OPS = ("describe", "setup", "set", "step", "save_state", "load_state", "terminate")
+OUTPUTS_OP = "outputs"
+
+_packer = msgpack.Packer(use_bin_type=True)
+
+
+def pack(obj: Any) -> bytes:
+    """Serialise a request or reply."""
+    return _packer.pack(obj)
+
+
+def unpack(data: bytes) -> Any:
+    """Deserialise a request or reply (str keys, bytes stay bytes)."""
+    return msgpack.unpackb(data, raw=False, use_list=True, strict_map_key=False)
+
+
+def variable_to_wire(var: Variable) -> dict[str, Any]:
+    """A Variable as a plain mapping."""
+    return asdict(var)
+
+
+def variable_from_wire(data: dict[str, Any]) -> Variable:
+    """The inverse of :func:`variable_to_wire`; unknown fields from a newer server are ignored."""
+    fields = {k: data[k] for k in Variable.__dataclass_fields__ if k in data}
+    return Variable(**fields)
+
+
+def error_payload(exc: BaseException, call: str, time: float | None) -> bytes:
+    """The reply to a failed call: the error's kind, the call, the detail and the time."""
+    detail = exc.detail if isinstance(exc, ParticipantError) else f"{type(exc).__name__}: {exc}"
+    remote_call = exc.call if isinstance(exc, ParticipantError) else call
+    if isinstance(exc, ParticipantError) and exc.time is not None:
+        time = exc.time
+    return pack({"type": type(exc).__name__, "call": remote_call, "detail": detail, "time": time})
+
+
+def error_from_payload(data: bytes) -> dict[str, Any]:
+    """Decode :func:`error_payload`; a payload not ours (zenoh's own, e.g. 'Timeout') is kept as text."""
+    try:
+        decoded = unpack(data)
+    except (ValueError, msgpack.UnpackException):
+        decoded = None
+    if isinstance(decoded, dict) and "detail" in decoded:
+        return decoded
+    return {"type": "zenoh", "call": None, "detail": data.decode("utf-8", "replace"), "time": None}

@@ -1,0 +1,118 @@
+"""Zenoh sessions with the project's defaults, key expressions, and the one zenoh checker.
+
+Defaults (DESIGN.md, issue 2): mode peer, multicast and gossip scouting off, and
+loopback only: a server listens on the endpoint it is given, a client listens on
+nothing and connects to the server's endpoint. Binding beyond 127.0.0.1 happens only
+when the user passes such an endpoint explicitly.
+
+Every zenoh call of the transport goes through :func:`zenoh_call` (STYLE.md rule 4),
+which turns a ``zenoh.ZError`` into our own error naming what failed.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import TypeVar
+
+import zenoh
+
+from cosim.errors import CosimError, ParticipantError
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+_LOOPBACK_HOSTS = {"127.0.0.1", "localhost", "[::1]"}
+_ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|unixsock-stream)/(.+)$")
+# A client retries connecting quickly, so a server started a moment after the master is found.
+_CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 1000, "period_increase_factor": 2}
+
+T = TypeVar("T")
+
+
+class TransportError(CosimError):
+    """A zenoh session could not be opened or used (outside any one participant's call)."""
+
+
+def check_endpoint(endpoint: str, *, allow_remote: bool = True) -> str:
+    """Return ``endpoint`` if it looks like a zenoh locator (``tcp/HOST:PORT``), else raise."""
+    match = _ENDPOINT_RE.match(endpoint or "")
+    if match is None or (match.group(1) != "unixsock-stream" and ":" not in match.group(2)):
+        raise TransportError(
+            f"endpoint '{endpoint}' is not a zenoh locator: write it as tcp/HOST:PORT, "
+            f"e.g. {DEFAULT_ENDPOINT}"
+        )
+    if not allow_remote and not is_loopback(endpoint):
+        raise TransportError(f"endpoint '{endpoint}' is not on loopback (127.0.0.1)")
+    return endpoint
+
+
+def is_loopback(endpoint: str) -> bool:
+    """Whether a ``tcp/HOST:PORT`` endpoint binds or connects on the loopback interface only."""
+    match = _ENDPOINT_RE.match(endpoint)
+    if match is None:
+        return False
+    if match.group(1) == "unixsock-stream":
+        return True
+    host = match.group(2).rsplit(":", 1)[0]
+    return host in _LOOPBACK_HOSTS
+
+
+def session_config(*, listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
+    """A peer-mode config with scouting off, listening and connecting exactly where told.
+
+    Zenoh's own default for a peer is to listen on every interface (``tcp/[::]:0``);
+    an empty ``listen`` here really means "listen nowhere".
+    """
+    config = {
+        "mode": "peer",
+        "listen": {"endpoints": list(listen or [])},
+        "connect": {"endpoints": list(connect or []), "retry": _CONNECT_RETRY},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+    }
+    return zenoh_call(lambda: zenoh.Config.from_json5(json.dumps(config)), what="building the zenoh config")
+
+
+def open_session(*, listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Session:
+    """Open a zenoh session with :func:`session_config`; a failure names the endpoints."""
+    for endpoint in [*(listen or []), *(connect or [])]:
+        check_endpoint(endpoint)
+    config = session_config(listen=listen, connect=connect)
+    where = ", ".join([*(f"listen {e}" for e in listen or []), *(f"connect {e}" for e in connect or [])])
+    hint = " (is the port already in use? choose another with --endpoint)" if listen else ""
+    return zenoh_call(lambda: zenoh.open(config), what=f"opening a zenoh session ({where}){hint}")
+
+
+def key(run: str, participant: str, op: str) -> str:
+    """The key expression ``cosim/<run>/<participant>/<op>``."""
+    return f"cosim/{run}/{participant}/{op}"
+
+
+def check_key_chunk(value: str, what: str) -> str:
+    """A run id or participant name must be one non-empty key chunk (no '/', '*', '$', '?', '#')."""
+    if not value or any(c in value for c in "/*$?#") or value != value.strip():
+        raise TransportError(
+            f"{what} '{value}' cannot be part of a zenoh key expression: use letters, digits, '-', '_' or '.'"
+        )
+    return value
+
+
+def zenoh_call(fn: Callable[[], T], *, what: str, participant: str | None = None,
+               call: str | None = None, time: float | None = None) -> T:
+    """Run one zenoh call; a ``zenoh.ZError`` becomes a ParticipantError (for a participant's
+    call) or a TransportError naming ``what`` failed."""
+    try:
+        return fn()
+    except zenoh.ZError as exc:
+        if participant is not None:
+            raise ParticipantError(participant, call or what, f"zenoh: {exc}", time) from exc
+        raise TransportError(f"{what} failed: zenoh: {exc}") from exc
+
+
+@contextmanager
+def zenoh_errors(*, what: str) -> Iterator[None]:
+    """The checker as a context manager, for a block of zenoh calls outside any participant."""
+    try:
+        yield
+    except zenoh.ZError as exc:
+        raise TransportError(f"{what} failed: zenoh: {exc}") from exc

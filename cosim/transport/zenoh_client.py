@@ -1,0 +1,234 @@
+"""A participant served by ``cosim serve`` in another process or on another host.
+
+:class:`RemoteParticipant` implements the participant contract with zenoh queries on
+``cosim/<run>/<participant>/<op>`` (ops and payloads: :mod:`cosim.transport.protocol`).
+``set_inputs`` only buffers; ``start_step`` sends ONE query carrying the buffered inputs
+and the step and returns at once; ``finish_step`` waits for the reply, which carries the
+outputs, cached for ``get_outputs``. The master starts the steps of every participant
+of a Jacobi group before it finishes any, so remote round trips overlap.
+
+A server that has died makes zenoh close the reply channel without a reply; a silent one
+(hung, stopped, or slower than ``transport.timeout_s``) makes the query time out. Both
+become a ParticipantError naming the participant, the call and the endpoint.
+"""
+
+from __future__ import annotations
+
+import logging
+import time as _time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import zenoh
+
+from cosim.errors import ParticipantError
+from cosim.participant import Participant, Value, Variable
+from cosim.transport import protocol
+from cosim.transport.session import DEFAULT_ENDPOINT, check_key_chunk, key, open_session, zenoh_call
+
+log = logging.getLogger(__name__)
+
+DEFAULT_TIMEOUT_S = 10.0
+_MATCH_POLL_S = 0.005
+
+
+class _TransportLike(Protocol):
+    endpoint: str | None
+    timeout_s: float
+
+
+class _SpecLike(Protocol):
+    """What RemoteParticipant reads of ``cosim.scenario.ParticipantSpec``."""
+
+    name: str
+    transport: _TransportLike
+
+
+@dataclass
+class _Transport:
+    endpoint: str | None = DEFAULT_ENDPOINT
+    timeout_s: float = DEFAULT_TIMEOUT_S
+
+
+@dataclass
+class _Spec:
+    name: str
+    transport: _Transport = field(default_factory=_Transport)
+
+
+class RemoteParticipant(Participant):
+    """The master's proxy of a participant served over zenoh (see the module docstring)."""
+
+    def __init__(self, spec: _SpecLike, run_id: str):
+        self.name = check_key_chunk(spec.name, "participant name")
+        self.run_id = check_key_chunk(run_id, "run id")
+        self.endpoint = spec.transport.endpoint or DEFAULT_ENDPOINT
+        self.timeout_s = float(spec.transport.timeout_s)
+        if not self.timeout_s > 0:
+            raise ParticipantError(self.name, "connect",
+                                   f"transport.timeout_s must be > 0 s, not {self.timeout_s}")
+        self._session: zenoh.Session | None = None
+        self._queriers: dict[str, zenoh.Querier] = {}
+        self._connected = False
+        self._description: dict[str, Any] | None = None
+        self._inputs: dict[str, Value] = {}
+        self._outputs: dict[str, Value] = {}
+        self._pending: Any = None
+        self._time: float | None = None
+        self._set_up = False
+
+    @classmethod
+    def at(cls, name: str, endpoint: str = DEFAULT_ENDPOINT, run_id: str = "default",
+           timeout_s: float = DEFAULT_TIMEOUT_S) -> RemoteParticipant:
+        """A remote participant without a scenario spec (scripts, benchmarks, tests)."""
+        return cls(_Spec(name, _Transport(endpoint, timeout_s)), run_id)
+
+    # -- the participant contract ---------------------------------------------------------
+
+    def variables(self) -> list[Variable]:
+        return [protocol.variable_from_wire(v) for v in self._describe()["variables"]]
+
+    @property
+    def can_save_state(self) -> bool:
+        return bool(self._describe()["can_save_state"])
+
+    def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:
+        self._time = start_time
+        self._outputs = self._query("setup", protocol.pack([start_time, dict(parameters), self.run_id]))
+        self._set_up = True
+
+    def set_inputs(self, values: Mapping[str, Value]) -> None:
+        self._inputs.update(values)
+
+    def start_step(self, t: float, dt: float) -> None:
+        if self._pending is not None:
+            raise ParticipantError(self.name, "start_step",
+                                   "a step is already under way: call finish_step first", t)
+        self._time = t
+        payload = protocol.pack([t, dt, self._inputs])
+        self._inputs = {}  # the server's participant holds them from now on
+        self._pending = (self._send("step", payload), t + dt)
+
+    def finish_step(self) -> None:
+        if self._pending is None:
+            raise ParticipantError(self.name, "finish_step",
+                                   "no step under way: call start_step first", self._time)
+        replies, t_end = self._pending
+        self._pending = None
+        self._outputs = self._collect("step", replies)
+        self._time = t_end
+
+    def step(self, t: float, dt: float) -> None:
+        self.start_step(t, dt)
+        self.finish_step()
+
+    def get_outputs(self) -> dict[str, Value]:
+        if self._inputs and self._set_up:
+            # Inputs set but not yet stepped: an output may depend on them directly.
+            self._outputs = self._query("set", protocol.pack(self._inputs))
+            self._inputs = {}
+        return dict(self._outputs)
+
+    def save_state(self) -> bytes:
+        return self._query("save_state")
+
+    def load_state(self, state: bytes) -> None:
+        self._outputs = self._query("load_state", protocol.pack(state))
+
+    def terminate(self) -> None:
+        """Terminate the served participant (the server keeps running) and close the session."""
+        try:
+            if self._set_up and self._session is not None:
+                self._set_up = False
+                if self._pending is not None:  # a step still in flight: let it land first
+                    self._pending = None
+                self._query("terminate")
+        except ParticipantError as exc:
+            if "no reply" not in exc.detail:
+                raise
+            log.warning("%s", exc)  # the server is gone: nothing left to release there
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Close the zenoh session (idempotent)."""
+        session, self._session = self._session, None
+        self._queriers.clear()
+        self._connected = False
+        if session is not None:
+            zenoh_call(session.close, what="closing the zenoh session",
+                       participant=self.name, call="terminate")
+
+    # -- zenoh ------------------------------------------------------------------------------
+
+    def _describe(self) -> dict[str, Any]:
+        if self._description is None:
+            self._description = self._query("describe")
+        return self._description
+
+    def _connect(self) -> None:
+        """Open the session and wait (up to timeout_s) until the server's queryable is seen."""
+        if self._connected:
+            return
+        if self._session is None:
+            self._session = zenoh_call(
+                lambda: open_session(connect=[self.endpoint]),
+                what="opening a zenoh session", participant=self.name, call="connect",
+            )
+        session = self._session
+        for op in protocol.OPS:
+            self._queriers[op] = zenoh_call(
+                lambda op=op: session.declare_querier(
+                    key(self.run_id, self.name, op),
+                    consolidation=zenoh.ConsolidationMode.NONE,
+                    timeout=self.timeout_s,
+                ),
+                what="declaring a querier", participant=self.name, call="connect",
+            )
+        probe = self._queriers["describe"]
+        deadline = _time.monotonic() + self.timeout_s
+        while not zenoh_call(lambda: probe.matching_status.matching, what="matching", participant=self.name):
+            if _time.monotonic() > deadline:
+                raise ParticipantError(
+                    self.name, "connect",
+                    f"nothing serves {key(self.run_id, self.name, '*')} at {self.endpoint} after "
+                    f"{self.timeout_s:g} s: start it there with `cosim serve PARTICIPANT.yaml "
+                    f"--endpoint {self.endpoint}` (and check the participant's name)",
+                )
+            _time.sleep(_MATCH_POLL_S)
+        self._connected = True
+
+    def _send(self, op: str, payload: bytes | None) -> Any:
+        self._connect()
+        querier = self._queriers[op]
+        return zenoh_call(lambda: querier.get(payload=payload), what=f"query {op}",
+                          participant=self.name, call=op, time=self._time)
+
+    def _collect(self, op: str, replies: Any) -> Any:
+        try:
+            reply = replies.recv()
+        except zenoh.ZError:  # closed without any reply: no queryable answered
+            raise ParticipantError(
+                self.name, op,
+                f"no reply from the server at {self.endpoint}: it stopped or died "
+                f"(is `cosim serve` still running there?)", self._time,
+            ) from None
+        sample = reply.ok
+        if sample is not None:
+            return protocol.unpack(sample.payload.to_bytes())
+        err = protocol.error_from_payload(reply.err.payload.to_bytes())
+        if err["type"] == "zenoh" and err["detail"].lower() == "timeout":
+            raise ParticipantError(
+                self.name, op,
+                f"no reply from the server at {self.endpoint} within timeout_s={self.timeout_s:g} s: "
+                f"it is hung or stopped, or the call needs longer (raise transport.timeout_s)", self._time,
+            )
+        remote_time = err.get("time")
+        raise ParticipantError(
+            self.name, err.get("call") or op, f"{err['detail']} (served at {self.endpoint})",
+            self._time if remote_time is None else remote_time,
+        )
+
+    def _query(self, op: str, payload: bytes | None = None) -> Any:
+        return self._collect(op, self._send(op, payload))

@@ -1,0 +1,243 @@
+"""Serve one participant over zenoh: the far side of :class:`RemoteParticipant`.
+
+One queryable on ``cosim/<run>/<participant>/*`` (``<run>`` is ``*`` unless a run id
+is given, so one server can be reached by any run of a master) answers the ops of
+:mod:`cosim.transport.protocol`. Calls reach the participant one at a time, under a
+lock, in zenoh's callback thread. After each step the outputs are also published on
+``cosim/<run>/<participant>/outputs`` (after the reply, so subscribers cost the master
+nothing).
+
+The participant itself comes from a factory ``run_id -> Participant``: a ``terminate``
+drops it and the next ``setup`` builds a fresh one, so a server outlives many runs.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import zenoh
+
+from cosim.errors import ParticipantError
+from cosim.participant import Participant, Value
+from cosim.transport import protocol
+from cosim.transport.session import (
+    DEFAULT_ENDPOINT,
+    check_key_chunk,
+    key,
+    open_session,
+    zenoh_call,
+)
+
+log = logging.getLogger(__name__)
+
+ParticipantFactory = Callable[[str], Participant]
+"""Builds a fresh participant for a run id."""
+
+_PUBLISHING_OPS = {"setup", "step", "load_state"}
+
+
+class ParticipantServer:
+    """Serves the participant made by ``factory`` on ``endpoint`` until :meth:`stop`.
+
+    ``once``: stop by itself after the first ``terminate`` (for scripts and tests).
+    ``defaults``: parameters and start values of the served participant's own file; the
+    master's values at ``setup`` override them.
+    """
+
+    def __init__(
+        self,
+        factory: ParticipantFactory,
+        name: str,
+        *,
+        endpoint: str = DEFAULT_ENDPOINT,
+        run: str | None = None,
+        once: bool = False,
+        defaults: Mapping[str, Value] | None = None,
+    ):
+        self.name = check_key_chunk(name, "participant name")
+        self.run = "*" if run is None else check_key_chunk(run, "run id")
+        self.endpoint = endpoint
+        self.once = once
+        self._factory = factory
+        self._defaults = dict(defaults or {})
+        self._participant: Participant | None = None
+        self._set_up = False
+        self._time: float | None = None
+        self._lock = threading.Lock()
+        self._stopped = threading.Event()
+        self._session: zenoh.Session | None = None
+        self._queryable: Any = None
+        self._publisher: zenoh.Publisher | None = None
+        self._handlers: dict[str, Callable[[str, bytes], Any]] = {
+            "describe": self._describe,
+            "setup": self._setup,
+            "set": self._set,
+            "step": self._step,
+            "save_state": self._save_state,
+            "load_state": self._load_state,
+            "terminate": self._terminate,
+        }
+
+    @property
+    def key_expr(self) -> str:
+        """The key expression the queryable answers on."""
+        return key(self.run, self.name, "*")
+
+    def start(self) -> ParticipantServer:
+        """Open the session (listening on the endpoint) and declare the queryable."""
+        self._session = open_session(listen=[self.endpoint])
+        session = self._session
+        self._queryable = zenoh_call(
+            lambda: session.declare_queryable(self.key_expr, self._on_query),
+            what=f"declaring the queryable {self.key_expr}",
+        )
+        return self
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Block until stopped (or ``timeout_s`` passed); True if stopped."""
+        return self._stopped.wait(timeout_s)
+
+    def serve_forever(self, poll_s: float = 0.2) -> None:
+        """Wait until :meth:`stop`; polling keeps the main thread responsive to signals."""
+        while not self._stopped.wait(poll_s):
+            pass
+
+    def stop(self) -> None:
+        """Ask :meth:`serve_forever` to return (safe from a signal handler)."""
+        self._stopped.set()
+
+    def close(self) -> None:
+        """Undeclare everything, terminate a participant still set up, close the session."""
+        self._stopped.set()
+        if self._session is not None:
+            session, self._session = self._session, None
+            zenoh_call(session.close, what="closing the zenoh session")
+        with self._lock:
+            self._drop_participant()
+
+    def __enter__(self) -> ParticipantServer:
+        return self.start()
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    # -- the queryable -----------------------------------------------------------------
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        key_expr = str(query.key_expr)
+        chunks = key_expr.split("/")
+        run, op = chunks[1], chunks[-1]
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        published: tuple[float | None, dict[str, Any]] | None = None
+        with self._lock:
+            try:
+                handler = self._handlers.get(op)
+                if handler is None:
+                    raise ParticipantError(self.name, op, f"unknown op (known: {', '.join(protocol.OPS)})")
+                result = handler(run, payload)
+                reply = protocol.pack(result)
+                if op in _PUBLISHING_OPS:
+                    published = (self._time, result)
+            except Exception as exc:  # noqa: BLE001 - a server outlives its participant's failures
+                log.warning("participant '%s': %s failed: %s", self.name, op, exc)
+                self._reply(query, protocol.error_payload(exc, op, self._time), error=True)
+                return
+        self._reply(query, reply, error=False)
+        if published is not None and self._publisher is not None:
+            publisher = self._publisher
+            zenoh_call(lambda: publisher.put(protocol.pack(list(published))), what="publishing outputs")
+
+    def _reply(self, query: zenoh.Query, payload: bytes, *, error: bool) -> None:
+        try:
+            if error:
+                query.reply_err(payload)
+            else:
+                query.reply(query.key_expr, payload)
+        except zenoh.ZError as exc:  # the querier is gone (timed out or died): nothing to tell
+            log.warning("participant '%s': could not reply to %s: %s", self.name, query.key_expr, exc)
+        finally:
+            query.drop()
+        if not error and self.once and str(query.key_expr).endswith("/terminate"):
+            self._stopped.set()
+
+    # -- the ops ------------------------------------------------------------------------
+
+    def _ensure_participant(self, run: str) -> Participant:
+        if self._participant is None:
+            self._participant = self._factory(run)
+        return self._participant
+
+    def _require_setup(self, op: str) -> Participant:
+        if self._participant is None or not self._set_up:
+            raise ParticipantError(self.name, op, "the served participant is not set up: call setup first")
+        return self._participant
+
+    def _drop_participant(self) -> None:
+        participant, self._participant, self._set_up = self._participant, None, False
+        if participant is not None:
+            try:
+                participant.terminate()
+            except Exception as exc:  # noqa: BLE001 - cleanup must not hide the error that led here
+                log.warning("participant '%s': terminate failed: %s", self.name, exc)
+
+    def _describe(self, run: str, _payload: bytes) -> dict[str, Any]:
+        participant = self._ensure_participant(run)
+        return {
+            "name": self.name,
+            "variables": [protocol.variable_to_wire(v) for v in participant.variables()],
+            "can_save_state": bool(participant.can_save_state),
+        }
+
+    def _setup(self, run: str, payload: bytes) -> dict[str, Any]:
+        start_time, parameters, setup_run = protocol.unpack(payload)
+        if self._set_up:  # a previous master left without terminate: start afresh
+            self._drop_participant()
+        participant = self._ensure_participant(run)
+        self._time = start_time
+        participant.setup(start_time, {**self._defaults, **(parameters or {})})
+        self._set_up = True
+        self._declare_publisher(setup_run or run)
+        return participant.get_outputs()
+
+    def _declare_publisher(self, run: str) -> None:
+        if self._publisher is not None:
+            zenoh_call(self._publisher.undeclare, what="undeclaring the outputs publisher")
+            self._publisher = None
+        session = self._session
+        if session is not None:
+            out_key = key(run, self.name, protocol.OUTPUTS_OP)
+            self._publisher = zenoh_call(
+                lambda: session.declare_publisher(out_key), what=f"declaring the publisher {out_key}"
+            )
+
+    def _set(self, _run: str, payload: bytes) -> dict[str, Any]:
+        participant = self._require_setup("set")
+        participant.set_inputs(protocol.unpack(payload))
+        return participant.get_outputs()
+
+    def _step(self, _run: str, payload: bytes) -> dict[str, Any]:
+        participant = self._require_setup("step")
+        t, dt, inputs = protocol.unpack(payload)
+        self._time = t
+        if inputs:
+            participant.set_inputs(inputs)
+        participant.step(t, dt)
+        self._time = t + dt
+        return participant.get_outputs()
+
+    def _save_state(self, _run: str, _payload: bytes) -> bytes:
+        return self._require_setup("save_state").save_state()
+
+    def _load_state(self, _run: str, payload: bytes) -> dict[str, Any]:
+        participant = self._require_setup("load_state")
+        participant.load_state(protocol.unpack(payload))
+        return participant.get_outputs()
+
+    def _terminate(self, _run: str, _payload: bytes) -> None:
+        participant, self._participant, self._set_up = self._participant, None, False
+        if participant is not None:
+            participant.terminate()  # its failure goes back to the master
+        return None
