@@ -3,7 +3,8 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
-DEMO   ?= scenarios/psm_single_actuation.yaml
+# The two-FMU mass-spring-damper until the PSM scenario lands.
+DEMO   ?= scenarios/msd_jacobi.yaml
 
 .PHONY: venv demo test test-all bench lint fmus clean
 

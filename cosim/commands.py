@@ -1,8 +1,128 @@
-"""Core ``cosim`` commands: run, validate, inspect, serve, plot."""
+"""Core ``cosim`` commands: run, validate, inspect, plot (serve lives in cosim.transport.cli)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
+
+from cosim.errors import CosimError, ScenarioError
+
+
+def _fail(message: str) -> None:
+    typer.secho(f"error: {message}", err=True, fg=typer.colors.RED)
+    raise typer.Exit(1)
+
+
+def _with_overrides(scenario, stop_time: float | None):
+    """The scenario with command-line overrides, validated again like the file."""
+    if stop_time is None:
+        return scenario
+    from pydantic import ValidationError
+
+    from cosim.errors import Problem
+    from cosim.scenario import Scenario
+
+    data = scenario.model_dump(by_alias=True)
+    data["stop_time"] = stop_time
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError([Problem("--stop-time", "stop_time", e["msg"]) for e in exc.errors()]) from None
+
+
+def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_time_factor: float | None,
+                 stop_time: float | None) -> int:
+    """Run a scenario into results/<name>/<timestamp>/; return the exit code (0 ok, 1 failed)."""
+    from cosim.master import Cosimulation
+    from cosim.recorders import CsvRecorder, Hdf5Recorder
+    from cosim.results import new_run_dir, plot, write_run_json
+    from cosim.scenario import load_scenario, scenario_to_yaml
+
+    scenario, source = load_scenario(path)
+    scenario = _with_overrides(scenario, stop_time)
+    run_dir = new_run_dir(results, scenario.name)
+    (run_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario), encoding="utf-8")
+    series = run_dir / ("timeseries.h5" if scenario.recording.format == "hdf5" else "timeseries.csv")
+    recorder = Hdf5Recorder(series) if scenario.recording.format == "hdf5" else CsvRecorder(series)
+    try:
+        sim = Cosimulation.from_scenario(scenario, path.parent, source, [recorder])
+    except ScenarioError as exc:
+        write_run_json(run_dir, path, None, "invalid", str(exc))
+        raise
+    for warning in sim.warnings:
+        typer.secho(f"warning: {warning}", err=True, fg=typer.colors.YELLOW)
+    rtf = real_time_factor or (1.0 if real_time else None)
+    status, error = "ok", None
+    try:
+        sim.run(progress=not quiet, real_time_factor=rtf)
+    except CosimError as exc:
+        status, error = "failed", str(exc)
+    except KeyboardInterrupt:
+        status, error = "interrupted", "interrupted by the user"
+    summary = getattr(sim, "summary", None)
+    write_run_json(run_dir, path, summary, status, error, series.name)
+    if series.is_file() and summary is not None and summary.steps > 0:
+        plot(series, run_dir / "plot.png")
+    if status != "ok":
+        typer.secho(f"error: {error}", err=True, fg=typer.colors.RED)
+        typer.echo(f"results up to t={summary.sim_time_s + scenario.start_time:.9g} s in {run_dir}", err=True)
+        return 1
+    if not quiet:
+        typer.echo(f"{summary.steps} steps in {summary.wall_time_s:.3g} s "
+                   f"({summary.steps_per_s:.4g} steps/s, real-time factor {summary.real_time_factor:.3g})")
+    typer.echo(str(run_dir))
+    return 0
+
+
+def validate_scenario(path: Path) -> int:
+    """Everything `cosim run` does up to t=0; print every problem; return the exit code."""
+    from cosim.master import Cosimulation
+
+    try:
+        sim = Cosimulation.from_file(path)
+    except ScenarioError as exc:
+        for problem in exc.problems:
+            colour = typer.colors.RED if problem.severity == "error" else typer.colors.YELLOW
+            typer.secho(str(problem), fg=colour)
+        errors = sum(p.severity == "error" for p in exc.problems)
+        typer.secho(f"{errors} error(s), {len(exc.problems) - errors} warning(s)", fg=typer.colors.RED)
+        return 1
+    for warning in sim.warnings:
+        typer.secho(str(warning), fg=typer.colors.YELLOW)
+    sim.close()
+    s = sim.scenario
+    typer.echo(f"{path}: ok ({len(s.participants)} participants, {len(s.connections)} connections, "
+               f"{len(s.events)} events, {s.n_steps} steps of {s.step_size:g} s, {s.algorithm}; "
+               f"{len(sim.warnings)} warning(s))")
+    return 0
+
+
+def inspect_fmu(path: Path) -> None:
+    """Print an FMU's variables."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from cosim.participants.fmu import fmu_variables, read_model
+
+    if not path.is_file():
+        _fail(f"{path}: no such file; give the path to a .fmu")
+    try:
+        md = read_model(path)
+    except Exception as exc:  # fmpy raises plain exceptions for broken archives
+        _fail(f"{path}: cannot read the FMU: {exc}")
+    cs = md.coSimulation
+    table = Table(title=f"{md.modelName} (FMI {md.fmiVersion}, {cs.modelIdentifier})")
+    for col in ("name", "causality", "type", "unit", "start", "description"):
+        table.add_column(col)
+    for v in fmu_variables(md):
+        table.add_row(v.name, v.causality, v.type, v.unit or "", "" if v.start is None else repr(v.start),
+                      v.description)
+    console = Console(width=max(100, Console().width))
+    console.print(table)
+    console.print(f"can get/set state: {bool(cs.canGetAndSetFMUstate)}, "
+                  f"can serialize state: {bool(cs.canSerializeFMUstate)}")
 
 
 def register(app: typer.Typer) -> None:
@@ -14,3 +134,43 @@ def register(app: typer.Typer) -> None:
         from cosim import __version__
 
         typer.echo(__version__)
+
+    @app.command()
+    def run(
+        scenario: Annotated[Path, typer.Argument(help="Scenario YAML, e.g. scenarios/msd_jacobi.yaml.")],
+        results: Annotated[Path, typer.Option(help="Root folder of results.")] = Path("results"),
+        quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar, no summary.")] = False,
+        real_time: Annotated[bool, typer.Option("--real-time", help="Pace to wall-clock time.")] = False,
+        real_time_factor: Annotated[float | None, typer.Option(help="Pace to n x wall time.")] = None,
+        stop_time: Annotated[float | None, typer.Option(help="Override stop_time (s).")] = None,
+    ) -> None:
+        """Run a scenario; write results/<scenario>/<timestamp>/ (series, scenario, run.json, plot.png)."""
+        code = run_scenario(scenario, results, quiet, real_time, real_time_factor, stop_time)
+        if code:
+            raise typer.Exit(code)
+
+    @app.command()
+    def validate(scenario: Annotated[Path, typer.Argument(help="Scenario YAML to check.")]) -> None:
+        """Check a scenario up to t=0 (participants built, variables read) and list every problem."""
+        code = validate_scenario(scenario)
+        if code:
+            raise typer.Exit(code)
+
+    @app.command()
+    def inspect(fmu: Annotated[Path, typer.Argument(help="An FMU file.")]) -> None:
+        """Print an FMU's inputs, outputs and parameters."""
+        inspect_fmu(fmu)
+
+    @app.command("plot")
+    def plot_cmd(
+        run_dir: Annotated[Path, typer.Argument(help="A run folder or its series file.")],
+        out: Annotated[Path | None, typer.Option(help="PNG to write (default: plot.png).")] = None,
+    ) -> None:
+        """Plot the recorded variables of a run again."""
+        from cosim.results import plot
+
+        try:
+            typer.echo(str(plot(run_dir, out)))
+        except FileNotFoundError as exc:
+            _fail(str(exc))
+

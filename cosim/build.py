@@ -1,0 +1,197 @@
+"""One factory per participant kind: a ParticipantSpec in, a Participant out.
+
+``build_participant`` builds a LOCAL participant (it is also what `cosim serve` calls on
+the remote side); ``build_all`` builds a whole scenario, wrapping specs with a zenoh
+transport in ``cosim.transport.zenoh_client.RemoteParticipant``, and reports every
+participant that cannot be built at once. FMU sources ending in ``.py`` are pythonfmu
+scripts, built once into a cache keyed by their content.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+from cosim.errors import CosimError, Problem, ScenarioError
+from cosim.participant import Participant
+from cosim.scenario import ParticipantSpec, Scenario, SourceMap
+
+
+class BuildProblem(ValueError):
+    """A participant cannot be built; ``field`` is the spec field to blame (e.g. 'source')."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(message)
+        self.field = field
+
+
+def cache_dir() -> Path:
+    """Where pythonfmu scripts are built: $COSIM_CACHE_DIR or ~/.cache/dem-cosim."""
+    root = os.environ.get("COSIM_CACHE_DIR") or Path.home() / ".cache" / "dem-cosim"
+    return Path(root) / "fmus"
+
+
+def build_fmu_from_script(script: Path, project_files: list[Path] | None = None) -> Path:
+    """Build a pythonfmu (FMI 2) or pythonfmu3 (FMI 3) script into the cache; reuse a current build.
+
+    Built in a subprocess: the builder imports the script, and a module imported into the
+    master's interpreter would shadow the copy inside the FMU (pythonfmu shares the host).
+    """
+    script = Path(script).resolve()
+    project_files = [Path(p).resolve() for p in project_files or []]
+    text = script.read_bytes()
+    tool = "pythonfmu3" if b"pythonfmu3" in text else "pythonfmu"
+    digest = hashlib.sha256(text + tool.encode())
+    for extra in project_files:
+        digest.update(extra.read_bytes() if extra.is_file() else str(extra).encode())
+    target = cache_dir() / f"{script.stem}-{digest.hexdigest()[:16]}.fmu"
+    if target.is_file():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="cosim_build_") as tmp:
+        cmd = [sys.executable, "-m", tool, "build", "-f", str(script), "-d", tmp,
+               "--handle-state", "--serialize-state", *map(str, project_files)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp, timeout=300)
+        built = list(Path(tmp).glob("*.fmu"))
+        if proc.returncode != 0 or len(built) != 1:
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+            raise BuildProblem("source", f"{tool} could not build {script}: {' | '.join(tail)}")
+        part = target.with_suffix(f".{os.getpid()}.part")
+        shutil.copyfile(built[0], part)
+        os.replace(part, target)  # atomic: a parallel build of the same script is harmless
+    return target
+
+
+def pythonfmu_module(path: Path) -> str | None:
+    """The Python module name a pythonfmu FMU imports into the host, or None for other FMUs."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return zf.read("resources/slavemodule.txt").decode().strip()
+    except (KeyError, zipfile.BadZipFile, OSError):
+        return None
+
+
+def resolve_fmu(spec: ParticipantSpec, base_dir: Path) -> Path:
+    """The .fmu file of an fmu spec: the file itself, or the cached build of a .py script."""
+    path = (base_dir / spec.source).resolve()
+    if not path.is_file():
+        raise BuildProblem("source", f"file not found: {path}; give a .fmu or a pythonfmu .py script, "
+                           f"relative to {base_dir}")
+    if path.suffix == ".py":
+        extra = [base_dir / p for p in spec.options.get("project_files", [])]
+        return build_fmu_from_script(path, extra)
+    if path.suffix != ".fmu":
+        raise BuildProblem("source", f"{path.name}: an fmu source ends in .fmu "
+                           "(or .py for a pythonfmu script)")
+    return path
+
+
+def _build_fmu(spec: ParticipantSpec, base_dir: Path) -> Participant:
+    from cosim.participants.fmu import FmuParticipant
+
+    path = resolve_fmu(spec, base_dir)
+    try:
+        return FmuParticipant(spec.name, path)
+    except (ValueError, OSError, zipfile.BadZipFile) as exc:
+        raise BuildProblem("source", f"cannot read {path.name}: {exc}") from exc
+
+
+def _build_python(spec: ParticipantSpec, base_dir: Path) -> Participant:
+    from cosim.participants.python import build_python
+
+    try:
+        return build_python(spec.name, spec.source, spec.options, base_dir)
+    except (ValueError, TypeError, ImportError, SyntaxError) as exc:
+        raise BuildProblem("source", str(exc)) from exc
+
+
+def _build_from_module(module: str, cls: str, spec: ParticipantSpec, base_dir: Path) -> Participant:
+    """plc and agent participants are written elsewhere; import them only when a scenario uses them."""
+    try:
+        factory = getattr(importlib.import_module(module), cls)
+    except (ImportError, AttributeError):
+        raise BuildProblem("kind", f"kind '{spec.kind}' needs {module}.{cls}, which is not available in "
+                           "this installation yet; use another kind or update dem-cosim") from None
+    make = getattr(factory, "from_spec", factory)
+    try:
+        return make(spec=spec, base_dir=base_dir)
+    except CosimError:
+        raise
+    except (ValueError, TypeError, KeyError, OSError) as exc:
+        raise BuildProblem("options", f"{type(exc).__name__}: {exc}") from exc
+
+
+def build_participant(spec: ParticipantSpec, base_dir: Path, run_id: str) -> Participant:
+    """Build a local participant from its spec (`cosim serve` calls this on the remote side).
+
+    Raises ``BuildProblem`` (a ValueError naming the spec field) if it cannot be built.
+    """
+    del run_id  # local participants need no run id; the signature matches the remote side's
+    base_dir = Path(base_dir)
+    if spec.kind == "fmu":
+        return _build_fmu(spec, base_dir)
+    if spec.kind == "python":
+        return _build_python(spec, base_dir)
+    if spec.kind == "plc":
+        return _build_from_module("cosim.participants.plc", "PlcParticipant", spec, base_dir)
+    return _build_from_module("cosim.participants.agent", "AgentParticipant", spec, base_dir)
+
+
+def _build_remote(spec: ParticipantSpec, run_id: str) -> Participant:
+    try:
+        from cosim.transport.zenoh_client import RemoteParticipant
+    except ImportError as exc:
+        raise BuildProblem("transport", f"the zenoh transport is not available ({exc}); "
+                           "use kind: local") from None
+    return RemoteParticipant(spec=spec, run_id=run_id)
+
+
+def build_all(scenario: Scenario, base_dir: Path, run_id: str,
+              source: SourceMap | None = None) -> dict[str, Participant]:
+    """Build every participant; raise one ScenarioError listing each that failed (and free the rest)."""
+    source = source or SourceMap("scenario", {})
+    built: dict[str, Participant] = {}
+    problems: list[Problem] = []
+    for i, spec in enumerate(scenario.participants):
+        try:
+            if spec.transport.kind == "zenoh":
+                built[spec.name] = _build_remote(spec, run_id)
+            else:
+                built[spec.name] = build_participant(spec, base_dir, run_id)
+        except BuildProblem as exc:
+            problems.append(source.problem(("participants", i, exc.field), str(exc)))
+        except CosimError as exc:
+            problems.append(source.problem(("participants", i), str(exc)))
+    problems += _shared_module_names(scenario, built, source)
+    if problems:
+        for participant in built.values():
+            participant.terminate()
+        raise ScenarioError(problems)
+    return built
+
+
+def _shared_module_names(scenario: Scenario, built: dict[str, Participant],
+                         source: SourceMap) -> list[Problem]:
+    """Two different pythonfmu FMUs with one module name would silently share code in this process."""
+    owner: dict[str, tuple[str, bytes]] = {}
+    problems = []
+    for i, spec in enumerate(scenario.participants):
+        path = getattr(built.get(spec.name), "path", None)
+        module = pythonfmu_module(path) if path is not None else None
+        if module is None:
+            continue
+        digest = hashlib.sha256(Path(path).read_bytes()).digest()
+        first = owner.setdefault(module, (spec.name, digest))
+        if first[1] != digest:
+            problems.append(source.problem(
+                ("participants", i, "source"),
+                f"pythonfmu module '{module}' is also the module of participant '{first[0]}' but the FMUs "
+                "differ; pythonfmu FMUs share this interpreter, so rename one script"))
+    return problems

@@ -1,0 +1,95 @@
+"""The results folder of a run: results/<scenario>/<timestamp>/ with series, scenario, run.json, plot.png."""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+
+from cosim.master import RunSummary
+from cosim.recorders import read_series
+
+_VERSIONED = ("dem-cosim", "numpy", "fmpy", "pythonfmu", "pythonfmu3", "eclipse-zenoh", "python-snap7",
+              "asyncua", "h5py", "pydantic")
+
+
+def new_run_dir(root: Path, scenario_name: str) -> Path:
+    """A fresh results/<scenario>/<UTC timestamp>/ folder (suffixed if two runs start in one second)."""
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    base = Path(root) / scenario_name / stamp
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{stamp}-{n}")
+    path.mkdir(parents=True)
+    return path
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and the packages a run depends on."""
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for name in _VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def write_run_json(run_dir: Path, scenario_file: Path, summary: RunSummary | None,
+                   status: str, error: str | None = None, series: str | None = None) -> Path:
+    """run.json: what ran, with which versions, how long, how fast, and how it ended."""
+    info = {
+        "scenario_file": str(scenario_file),
+        "status": status,
+        "error": error,
+        "finished_at": datetime.now(UTC).isoformat(timespec="seconds"),
+        "versions": versions(),
+        "series": series,
+    }
+    if summary is not None:
+        info.update(steps=summary.steps, sim_time_s=summary.sim_time_s, wall_time_s=summary.wall_time_s,
+                    steps_per_s=summary.steps_per_s, real_time_factor=summary.real_time_factor)
+    path = Path(run_dir) / "run.json"
+    path.write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+    return path
+
+
+def find_series(path: Path) -> Path:
+    """The time series file of a run folder (or the file itself)."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    for name in ("timeseries.csv", "timeseries.h5"):
+        if (path / name).is_file():
+            return path / name
+    raise FileNotFoundError(f"{path}: no timeseries.csv or timeseries.h5 here; give a run folder "
+                            "results/<scenario>/<timestamp>/ or the series file")
+
+
+def plot(series_path: Path, out: Path | None = None, max_panels: int = 8) -> Path:
+    """Plot every recorded variable against time into a PNG (one panel per variable)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series_path = find_series(series_path)
+    columns, data = read_series(series_path)
+    names = columns[1:][:max_panels]
+    out = Path(out) if out is not None else series_path.parent / "plot.png"
+    fig, axes = plt.subplots(max(1, len(names)), 1, sharex=True, squeeze=False,
+                             figsize=(8, 1.8 + 1.6 * max(1, len(names))))
+    for ax, (j, name) in zip(axes[:, 0], enumerate(names, start=1), strict=False):
+        ax.plot(data[:, 0], data[:, j], lw=1.2)
+        ax.set_ylabel(name, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(series_path.parent.parent.name + " / " + series_path.parent.name, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
