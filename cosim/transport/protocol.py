@@ -9,7 +9,8 @@ Requests (query payloads), by op, the last chunk of ``cosim/<run>/<participant>/
 ========== ======================================== =====================================
 op         request                                   reply
 ========== ======================================== =====================================
-describe   (nothing)                                 {"name", "variables", "can_save_state"}
+describe   (nothing)                                 {"name", "variables", "can_save_state",
+                                                      "direct_feedthrough"}
 setup      [start_time_s, parameters, run]           outputs
 set        inputs                                    outputs (after the inputs are set)
 step       [t_s, dt_s, inputs]                       outputs at t + dt

@@ -93,6 +93,11 @@ class RemoteParticipant(Participant):
     def can_save_state(self) -> bool:
         return bool(self._describe()["can_save_state"])
 
+    @property
+    def direct_feedthrough(self) -> bool:
+        """Whether an output of the served participant depends directly on an input."""
+        return bool(self._describe().get("direct_feedthrough", False))
+
     def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:
         self._time = start_time
         self._outputs = self._query("setup", protocol.pack([start_time, dict(parameters), self.run_id]))

@@ -146,6 +146,8 @@ class ParticipantServer:
                 self._reply(query, protocol.error_payload(exc, op, self._time), error=True)
                 return
         self._reply(query, reply, error=False)
+        if self.once and op == "terminate":
+            self._stopped.set()
         if published is not None and self._publisher is not None:
             publisher = self._publisher
             zenoh_call(lambda: publisher.put(protocol.pack(list(published))), what="publishing outputs")
@@ -159,9 +161,7 @@ class ParticipantServer:
         except zenoh.ZError as exc:  # the querier is gone (timed out or died): nothing to tell
             log.warning("participant '%s': could not reply to %s: %s", self.name, query.key_expr, exc)
         finally:
-            query.drop()
-        if not error and self.once and str(query.key_expr).endswith("/terminate"):
-            self._stopped.set()
+            query.drop()  # sends the final: the querier's channel closes now, not at its timeout
 
     # -- the ops ------------------------------------------------------------------------
 
@@ -189,6 +189,7 @@ class ParticipantServer:
             "name": self.name,
             "variables": [protocol.variable_to_wire(v) for v in participant.variables()],
             "can_save_state": bool(participant.can_save_state),
+            "direct_feedthrough": bool(getattr(participant, "direct_feedthrough", False)),
         }
 
     def _setup(self, run: str, payload: bytes) -> dict[str, Any]:

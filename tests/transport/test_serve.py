@@ -1,0 +1,146 @@
+"""`cosim serve` in another process, reached by RemoteParticipant over zenoh on loopback.
+
+    test process                         `cosim serve lag.yaml` (subprocess)
+    RemoteParticipant --tcp/127.0.0.1--> ParticipantServer -- FmuParticipant(lag.fmu)
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from transport.served import lag_fmu_yaml, lag_python_yaml, serve_command, write_yaml
+
+from cosim.errors import ParticipantError
+from cosim.participants.fmu import FmuParticipant
+from cosim.transport.zenoh_client import RemoteParticipant
+
+
+@pytest.fixture
+def endpoint(free_tcp_port: int) -> str:
+    return f"tcp/127.0.0.1:{free_tcp_port}"
+
+
+def _step_response(p, n: int, dt: float, u: float) -> np.ndarray:
+    p.setup(0.0, {"K": 2.0, "T": 0.25})
+    ys = [p.get_outputs()["y"]]
+    for k in range(n):
+        p.set_inputs({"u": u})
+        p.start_step(k * dt, dt)
+        p.finish_step()
+        ys.append(p.get_outputs()["y"])
+    return np.array(ys)
+
+
+def test_served_fmu_equals_in_process_fmu_and_the_analytic_response(tmp_path, lag_fmu, serve, endpoint):
+    served = serve(lag_fmu_yaml(tmp_path, lag_fmu, T=1.0), endpoint)  # the master's T overrides this
+    assert "participant=lag" in served.lines[-1] and endpoint in served.lines[-1]
+    remote = RemoteParticipant.at("lag", endpoint, run_id="same", timeout_s=10.0)
+    try:
+        got = _step_response(remote, 100, 0.01, 1.0)
+        assert remote.get_outputs()["n_steps"] == 100
+    finally:
+        remote.terminate()
+    local = FmuParticipant("lag", lag_fmu)
+    try:
+        want = _step_response(local, 100, 0.01, 1.0)
+    finally:
+        local.terminate()
+    assert np.array_equal(got, want)  # bit for bit
+    t = np.arange(101) * 0.01
+    assert np.max(np.abs(got - 2.0 * (1.0 - np.exp(-t / 0.25)))) < 1e-12
+    assert served.stop() == 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_serve_stops_cleanly_on_a_signal(tmp_path, serve, endpoint, sig):
+    served = serve(lag_python_yaml(tmp_path), endpoint)
+    remote = RemoteParticipant.at("lag", endpoint, timeout_s=10.0)
+    remote.setup(0.0, {})  # left set up: the server must terminate it on the way out
+    remote.step(0.0, 0.1)
+    assert served.stop(sig) == 0
+    assert served.lines[-1] == "cosim serve: stopped participant=lag"
+    remote.close()
+
+
+def test_serve_once_exits_after_the_run_terminates(tmp_path, serve, endpoint):
+    served = serve(lag_python_yaml(tmp_path), endpoint, "--once")
+    remote = RemoteParticipant.at("lag", endpoint, timeout_s=10.0)
+    remote.setup(0.0, {})
+    remote.step(0.0, 0.1)
+    remote.terminate()
+    assert served.proc.wait(timeout=20) == 0
+
+
+def test_server_killed_mid_run_is_named_at_once(tmp_path, serve, endpoint):
+    """The server dies (SIGKILL) in its 4th step: zenoh closes the query without a reply,
+    long before the 30 s timeout, and the error names participant, call and time."""
+    served = serve(lag_python_yaml(tmp_path, die_at_s=0.3), endpoint)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="kill", timeout_s=30.0)
+    remote.setup(0.0, {})
+    for k in range(3):
+        remote.step(k * 0.1, 0.1)
+    with pytest.raises(ParticipantError) as info:
+        remote.step(0.3, 0.1)
+    err = info.value
+    assert (err.participant, err.call) == ("lag", "step")
+    assert err.time == pytest.approx(0.3)
+    assert "stopped or died" in err.detail and endpoint in err.detail
+    assert served.proc.wait(timeout=10) == -signal.SIGKILL
+    remote.terminate()  # the server is gone: terminate must not raise
+
+
+def test_a_silent_server_times_out_with_the_participant_named(tmp_path, serve, endpoint):
+    served = serve(lag_python_yaml(tmp_path), endpoint)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="stop", timeout_s=0.5)
+    remote.setup(0.0, {})
+    served.proc.send_signal(signal.SIGSTOP)
+    try:
+        with pytest.raises(ParticipantError) as info:
+            remote.step(0.0, 0.1)
+    finally:
+        served.proc.send_signal(signal.SIGCONT)
+    assert info.value.participant == "lag"
+    assert "within timeout_s=0.5 s" in info.value.detail
+    remote.terminate()
+
+
+def _serve_fails(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True, text=True,
+                          timeout=60)
+
+
+def test_serve_a_missing_file_names_it(tmp_path, endpoint):
+    missing = tmp_path / "nope.yaml"
+    proc = _serve_fails(*serve_command(missing, endpoint)[3:])
+    assert proc.returncode == 1
+    assert str(missing) in proc.stderr and "file not found" in proc.stderr
+
+
+def test_serve_a_bad_participant_file_names_the_field(tmp_path, endpoint):
+    bad = write_yaml(tmp_path / "bad.yaml", {"name": "lag", "kind": "fmu", "source": "missing.fmu"})
+    proc = _serve_fails(*serve_command(bad, endpoint)[3:])
+    assert proc.returncode == 1
+    assert "bad.yaml" in proc.stderr and "source" in proc.stderr and "missing.fmu" in proc.stderr
+
+
+def test_serve_a_bad_endpoint_says_how_to_write_one(tmp_path):
+    proc = _serve_fails(*serve_command(lag_python_yaml(tmp_path), "127.0.0.1:7447")[3:])
+    assert proc.returncode == 1
+    assert "'127.0.0.1:7447' is not a zenoh locator" in proc.stderr and "tcp/HOST:PORT" in proc.stderr
+
+
+def test_serve_on_a_port_in_use_says_so(tmp_path, serve, endpoint):
+    serve(lag_python_yaml(tmp_path), endpoint)
+    proc = _serve_fails(*serve_command(lag_python_yaml(tmp_path, "other"), endpoint)[3:])
+    assert proc.returncode == 1
+    assert endpoint in proc.stderr and "in use" in proc.stderr
+
+
+def test_analytic_reference_is_what_the_step_response_says():
+    """Guards the reference used above: K (1 - exp(-t / T)) at t = T is K (1 - 1/e)."""
+    assert 2.0 * (1.0 - math.exp(-1.0)) == pytest.approx(1.2642411176571153, abs=1e-15)
