@@ -46,11 +46,13 @@ class FmuSource:
 
 def _sources() -> dict[str, FmuSource]:
     here = FMU_DIR
+    vars_ = here / "fmu_vars.py"
+    actuator = (here / "actuator.py", vars_)
     return {
-        "actuator": FmuSource("actuator", here / "actuator_fmu.py", "2.0", (here / "actuator.py",)),
-        "dem": FmuSource("dem", here / "dem_fmu.py", "2.0", (here / "dem_fmu_core.py",)),
+        "actuator": FmuSource("actuator", here / "actuator_fmu.py", "2.0", actuator),
+        "dem": FmuSource("dem", here / "dem_fmu.py", "2.0", (here / "dem_scenes.py", vars_)),
         "actuator3": FmuSource("actuator3", here / "actuator_fmu3.py", "3.0",
-                               (here / "actuator.py", here / "actuator_fmu.py")),
+                               (*actuator, here / "actuator_fmu.py")),
     }
 
 
