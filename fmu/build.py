@@ -53,6 +53,8 @@ def _sources() -> dict[str, FmuSource]:
         "dem": FmuSource("dem", here / "dem_fmu.py", "2.0", (here / "dem_scenes.py", vars_)),
         "actuator3": FmuSource("actuator3", here / "actuator_fmu3.py", "3.0",
                                (*actuator, here / "actuator_fmu.py")),
+        "dem3": FmuSource("dem3", here / "dem_fmu3.py", "3.0",
+                          (here / "dem_scenes.py", vars_, here / "dem_fmu.py")),
     }
 
 
