@@ -3,3 +3,7 @@
 
 class DemError(Exception):
     """Root of every error the DEM engine raises on purpose."""
+
+
+class DemWarning(UserWarning):
+    """A setting that runs but is likely wrong (e.g. a time step close to the Rayleigh time)."""

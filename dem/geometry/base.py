@@ -11,6 +11,8 @@ from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from dem.simulation import Simulation
 
 
@@ -26,6 +28,15 @@ class Geometry(ABC):
     @abstractmethod
     def add_forces(self, sim: Simulation) -> None:
         """Add this wall's contact forces and torques to ``sim.state`` (also updates its history)."""
+
+    def wall_row(self) -> np.ndarray | None:
+        """Built-in analytic walls (plane, cylinder) return their row of the compiled wall table.
+
+        The simulation then computes their forces inside its compiled step (faster, no Python per
+        step) and moves them itself; it calls ``update`` and ``add_forces`` only of geometries that
+        return None here (the default: triangle meshes and any other Python-side geometry).
+        """
+        return None
 
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue bitwise after a restore (pose, velocity, history)."""

@@ -1,0 +1,67 @@
+"""The step loop in compiled code, for simulations without Python-side geometries or interactions.
+
+Control array ``ctl`` (int64): [parity of the double buffers, rebuild count, longest row of the
+last build, rebuild requested]. Status returned with the number of steps done: 0 done,
+1 a neighbour row overflowed (the caller grows K, rebuilds and finishes that step).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from dem.kernels.forces import finish_forces, finish_forces_serial, pair_forces, pair_forces_serial
+from dem.kernels.integrate import kick_drift, kick_drift_serial, move_walls
+from dem.kernels.neighbours import bin_particles, build_rows, build_rows_serial
+from dem.kernels.variants import serial_copy
+
+C_PARITY, C_NBUILD, C_LONGEST, C_REQUEST = 0, 1, 2, 3
+
+
+@njit(cache=True, nogil=True)
+def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin):  # pragma: no cover
+    """Bin, fill the other buffer's rows carrying history over, swap; returns the longest row."""
+    n = x.shape[0]
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, radius[i])
+    _, _, dims, start, order, cell_of = bin_particles(x, 2.0 * rmax + skin, 8 * n + 1000)
+    old = ctl[C_PARITY]
+    new = 1 - old
+    longest = build_rows(x, radius, flags, body_id, skin, dims, start, order, cell_of,
+                         nbr2[old, :n], cnt2[old, :n], ht2[old, :n], hr2[old, :n],
+                         nbr2[new, :n], cnt2[new, :n], ht2[new, :n], hr2[new, :n])
+    ctl[C_LONGEST] = longest
+    if longest > nbr2.shape[2]:
+        return longest  # the new rows are truncated: keep the old buffer current
+    ctl[C_PARITY] = new
+    ctl[C_NBUILD] += 1
+    ctl[C_REQUEST] = 0
+    x0[:n] = x
+    return longest
+
+
+@njit(cache=True, nogil=True)
+def advance(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
+            nbr2, cnt2, ht2, hr2, x0, ctl, walls, hwt, hwr, pp, gravity, dt, skin, rolling, cohesion,
+            fbuf, tbuf):  # pragma: no cover - compiled
+    """Run up to nsteps velocity-Verlet steps; returns (steps completed, status)."""
+    n = x.shape[0]
+    half2 = 0.25 * skin * skin
+    for s in range(nsteps):
+        d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
+        move_walls(walls, dt)  # walls at t + dt too, before the forces
+        if (d2 > half2 or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0,
+                                                      ctl, skin) > nbr2.shape[2]:
+            return s, 1
+        p = ctl[C_PARITY]
+        pair_forces(x, v, omega, radius, mass, mtype, nbr2[p, :n], cnt2[p, :n], ht2[p, :n], hr2[p, :n],
+                    pp, dt, rolling, cohesion, fbuf, tbuf)
+        finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
+                      walls, hwt[:n], hwr[:n], pp, gravity, dt, rolling, cohesion, True)
+    return nsteps, 0
+
+
+rebuild_serial = serial_copy(rebuild, {"build_rows": build_rows_serial})
+advance_serial = serial_copy(advance, {"kick_drift": kick_drift_serial, "rebuild": rebuild_serial,
+                                       "pair_forces": pair_forces_serial,
+                                       "finish_forces": finish_forces_serial})

@@ -1,0 +1,235 @@
+"""Pair forces (half list, per-chunk buffers) and the pass that sums them with walls and gravity.
+
+Race-free without atomics: chunk c of the particles writes only buffer c (rows >= its first
+particle, since partners have j > i); a second parallel pass over particles sums the buffers,
+adds the built-in walls (planes, cylinders) and gravity, and may apply the closing half kick.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange
+
+from dem.kernels.contact_law import contact_law
+from dem.kernels.variants import serial_copy
+
+P_ESTAR, P_GSTAR, P_BETA, P_MU, P_MUR, P_CED = 0, 1, 2, 3, 4, 5
+
+# wall table columns (one row per built-in wall)
+W_KIND, W_MTYPE, W_P, W_N, W_V, W_R, W_OMEGA, W_LO, W_HI, W_ACTIVE = 0, 1, 2, 5, 8, 11, 12, 13, 14, 15
+W_WIDTH = 16
+KIND_PLANE, KIND_CYL_IN, KIND_CYL_OUT = 0, 1, 2
+FROZEN, BODY_MEMBER = 1, 2
+
+
+@njit(parallel=True, cache=True, nogil=True)
+def pair_forces(x, v, omega, radius, mass, mtype, nbr, cnt, ht, hr, pp, dt, rolling, cohesion,
+                fbuf, tbuf):  # pragma: no cover - compiled
+    """Contact forces of every listed pair into fbuf/tbuf (nchunks, N, 3); updates the history."""
+    n = x.shape[0]
+    nch = fbuf.shape[0]
+    for c in prange(nch):
+        lo = c * n // nch
+        hi = (c + 1) * n // nch
+        fb = fbuf[c]
+        tb = tbuf[c]
+        for i in range(lo, n):
+            for d in range(3):
+                fb[i, d] = 0.0
+                tb[i, d] = 0.0
+        for i in range(lo, hi):
+            xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+            vix, viy, viz = v[i, 0], v[i, 1], v[i, 2]
+            wix, wiy, wiz = omega[i, 0], omega[i, 1], omega[i, 2]
+            ri = radius[i]
+            mi = mass[i]
+            ti = mtype[i]
+            fx = fy = fz = 0.0
+            tx = ty = tz = 0.0
+            for k in range(cnt[i]):
+                j = nbr[i, k]
+                dx = xi - x[j, 0]
+                dy = yi - x[j, 1]
+                dz = zi - x[j, 2]
+                rj = radius[j]
+                rsum = ri + rj
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 >= rsum * rsum:
+                    for e in range(3):
+                        ht[i, k, e] = 0.0
+                        hr[i, k, e] = 0.0
+                    continue
+                dist = math.sqrt(d2)
+                inv = 1.0 / dist
+                nx, ny, nz = dx * inv, dy * inv, dz * inv
+                # velocity of i relative to j at the contact point: v_i - v_j - (r_i w_i + r_j w_j) x n
+                cx = ri * wix + rj * omega[j, 0]
+                cy = ri * wiy + rj * omega[j, 1]
+                cz = ri * wiz + rj * omega[j, 2]
+                vrx = vix - v[j, 0] - (cy * nz - cz * ny)
+                vry = viy - v[j, 1] - (cz * nx - cx * nz)
+                vrz = viz - v[j, 2] - (cx * ny - cy * nx)
+                mj = mass[j]
+                tj = mtype[j]
+                area = 0.0
+                if cohesion:
+                    # overlap-circle radius^2 = (4 d^2 r_i^2 - (d^2 - r_j^2 + r_i^2)^2) / (4 d^2)
+                    t0 = d2 - rj * rj + ri * ri
+                    area = math.pi * max(ri * ri - t0 * t0 / (4.0 * d2), 0.0)
+                fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law(
+                    nx, ny, nz, rsum - dist, vrx, vry, vrz,
+                    wix - omega[j, 0], wiy - omega[j, 1], wiz - omega[j, 2],
+                    ri * rj / rsum, mi * mj / (mi + mj),
+                    pp[ti, tj, P_ESTAR], pp[ti, tj, P_GSTAR], pp[ti, tj, P_BETA], pp[ti, tj, P_MU],
+                    pp[ti, tj, P_MUR], pp[ti, tj, P_CED], area, ht[i, k, 0], ht[i, k, 1], ht[i, k, 2],
+                    hr[i, k, 0], hr[i, k, 1], hr[i, k, 2],
+                    dt, rolling)
+                ht[i, k, 0], ht[i, k, 1], ht[i, k, 2] = s0, s1, s2
+                hr[i, k, 0], hr[i, k, 1], hr[i, k, 2] = q0, q1, q2
+                gx = fn * nx + ftx
+                gy = fn * ny + fty
+                gz = fn * nz + ftz
+                fx += gx
+                fy += gy
+                fz += gz
+                fb[j, 0] -= gx
+                fb[j, 1] -= gy
+                fb[j, 2] -= gz
+                # lever arm torque -r n x F_t on both (the contact point is -r_i n from i, +r_j n from j)
+                ax = ny * ftz - nz * fty
+                ay = nz * ftx - nx * ftz
+                az = nx * fty - ny * ftx
+                tx += -ri * ax + mrx
+                ty += -ri * ay + mry
+                tz += -ri * az + mrz
+                tb[j, 0] += -rj * ax - mrx
+                tb[j, 1] += -rj * ay - mry
+                tb[j, 2] += -rj * az - mrz
+            fb[i, 0] += fx
+            fb[i, 1] += fy
+            fb[i, 2] += fz
+            tb[i, 0] += tx
+            tb[i, 1] += ty
+            tb[i, 2] += tz
+
+
+@njit(cache=True)
+def wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp, ht, hr, dt, rolling, cohesion,
+                 ):  # pragma: no cover - compiled
+    """Force (3) and torque (3) of built-in wall w on particle i; updates history slot (i, w)."""
+    ri = radius[i]
+    kind = int(walls[w, W_KIND])
+    px, py, pz = x[i, 0] - walls[w, W_P], x[i, 1] - walls[w, W_P + 1], x[i, 2] - walls[w, W_P + 2]
+    ax, ay, az = walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2]
+    along = px * ax + py * ay + pz * az
+    touching = walls[w, W_ACTIVE] != 0.0
+    nx = ny = nz = 0.0
+    delta = 0.0
+    if kind == KIND_PLANE:
+        nx, ny, nz = ax, ay, az
+        delta = ri - along
+        touching = touching and delta > 0.0 and along > -ri
+    else:
+        qx, qy, qz = px - along * ax, py - along * ay, pz - along * az
+        rho = math.sqrt(qx * qx + qy * qy + qz * qz)
+        if rho > 0.0:
+            sgn = -1.0 if kind == KIND_CYL_IN else 1.0  # inside: the normal points to the axis
+            nx, ny, nz = sgn * qx / rho, sgn * qy / rho, sgn * qz / rho
+            gap = walls[w, W_R] - rho if kind == KIND_CYL_IN else rho - walls[w, W_R]
+            delta = ri - gap
+        touching = (touching and rho > 0.0 and delta > 0.0 and delta < 2.0 * ri
+                    and walls[w, W_LO] <= along <= walls[w, W_HI])
+    if not touching:
+        for e in range(3):
+            ht[i, w, e] = 0.0
+            hr[i, w, e] = 0.0
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    # wall velocity at the contact point c = x - r n: V + Omega a x (c - p)
+    om = walls[w, W_OMEGA]
+    cpx, cpy, cpz = px - ri * nx, py - ri * ny, pz - ri * nz
+    vwx = walls[w, W_V] + om * (ay * cpz - az * cpy)
+    vwy = walls[w, W_V + 1] + om * (az * cpx - ax * cpz)
+    vwz = walls[w, W_V + 2] + om * (ax * cpy - ay * cpx)
+    wix, wiy, wiz = omega[i, 0], omega[i, 1], omega[i, 2]
+    vrx = v[i, 0] - ri * (wiy * nz - wiz * ny) - vwx
+    vry = v[i, 1] - ri * (wiz * nx - wix * nz) - vwy
+    vrz = v[i, 2] - ri * (wix * ny - wiy * nx) - vwz
+    ti = mtype[i]
+    tw = int(walls[w, W_MTYPE])
+    area = math.pi * (2.0 * ri * delta - delta * delta) if cohesion else 0.0
+    fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law(
+        nx, ny, nz, delta, vrx, vry, vrz, wix - om * ax, wiy - om * ay, wiz - om * az,
+        ri, mass[i], pp[ti, tw, P_ESTAR], pp[ti, tw, P_GSTAR], pp[ti, tw, P_BETA], pp[ti, tw, P_MU],
+        pp[ti, tw, P_MUR], pp[ti, tw, P_CED], area,
+        ht[i, w, 0], ht[i, w, 1], ht[i, w, 2], hr[i, w, 0], hr[i, w, 1], hr[i, w, 2], dt, rolling)
+    ht[i, w, 0], ht[i, w, 1], ht[i, w, 2] = s0, s1, s2
+    hr[i, w, 0], hr[i, w, 1], hr[i, w, 2] = q0, q1, q2
+    tx = -ri * (ny * ftz - nz * fty) + mrx
+    ty = -ri * (nz * ftx - nx * ftz) + mry
+    tz = -ri * (nx * fty - ny * ftx) + mrz
+    return fn * nx + ftx, fn * ny + fty, fn * nz + ftz, tx, ty, tz
+
+
+@njit(parallel=True, cache=True, nogil=True)
+def finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
+                  walls, hwt, hwr, pp, gravity, dt, rolling, cohesion, kick):  # pragma: no cover
+    """force/torque = sum of pair buffers + built-in walls + m g; then, if kick, v += F dt / 2m."""
+    n = x.shape[0]
+    nch = fbuf.shape[0]
+    nw = walls.shape[0]
+    for i in prange(n):
+        fx = fy = fz = tx = ty = tz = 0.0
+        for c in range(nch):
+            if i >= c * n // nch:
+                fx += fbuf[c, i, 0]
+                fy += fbuf[c, i, 1]
+                fz += fbuf[c, i, 2]
+                tx += tbuf[c, i, 0]
+                ty += tbuf[c, i, 1]
+                tz += tbuf[c, i, 2]
+        if not (flags[i] & FROZEN):
+            for w in range(nw):
+                gx, gy, gz, ux, uy, uz = wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp,
+                                                      hwt, hwr, dt, rolling, cohesion)
+                fx += gx
+                fy += gy
+                fz += gz
+                tx += ux
+                ty += uy
+                tz += uz
+        m = mass[i]
+        force[i, 0] = fx + m * gravity[0]
+        force[i, 1] = fy + m * gravity[1]
+        force[i, 2] = fz + m * gravity[2]
+        torque[i, 0] = tx
+        torque[i, 1] = ty
+        torque[i, 2] = tz
+        if kick and not (flags[i] & (FROZEN | BODY_MEMBER)):
+            h = 0.5 * dt / m
+            hw = 0.5 * dt / inertia[i]
+            for d in range(3):
+                v[i, d] += h * force[i, d]
+                omega[i, d] += hw * torque[i, d]
+
+
+@njit(parallel=True, cache=True, nogil=True)
+def add_wall_forces(x, v, omega, force, torque, radius, mass, mtype, flags, walls, hwt, hwr, pp, dt,
+                    rolling, cohesion):  # pragma: no cover - compiled
+    """Add the forces of the walls in ``walls`` (e.g. one Geometry called on its own)."""
+    for i in prange(x.shape[0]):
+        if flags[i] & FROZEN:
+            continue
+        for w in range(walls.shape[0]):
+            gx, gy, gz, ux, uy, uz = wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp,
+                                                  hwt, hwr, dt, rolling, cohesion)
+            force[i, 0] += gx
+            force[i, 1] += gy
+            force[i, 2] += gz
+            torque[i, 0] += ux
+            torque[i, 1] += uy
+            torque[i, 2] += uz
+
+
+pair_forces_serial = serial_copy(pair_forces)
+finish_forces_serial = serial_copy(finish_forces)

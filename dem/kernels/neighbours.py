@@ -1,0 +1,153 @@
+"""Linked cells and a half Verlet list in fixed-width rows, with contact history carried over.
+
+Rows: ``nbr[i, :cnt[i]]`` holds the partners j > i within r_i + r_j + skin. The history of the
+pair (i, j) lives in the same slot of ``ht``/``hr``; at a rebuild it is found by searching the
+old row of i (K is small), so nothing is lost while the pair keeps touching.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from dem.kernels.variants import serial_copy
+
+FROZEN = 1
+
+
+@njit(cache=True, nogil=True)
+def bin_particles(x, cell_size, max_cells):  # pragma: no cover - compiled
+    """Counting sort of particles into cells of the bounding box; returns the grid and order."""
+    n = x.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for d in range(3):
+        lo[d] = x[0, d] if n else 0.0
+        hi[d] = lo[d]
+    for i in range(n):
+        for d in range(3):
+            lo[d] = min(lo[d], x[i, d])
+            hi[d] = max(hi[d], x[i, d])
+    dims = np.ones(3, dtype=np.int64)
+    while True:
+        total = 1
+        for d in range(3):
+            dims[d] = int((hi[d] - lo[d]) / cell_size) + 1
+            total *= dims[d]
+        if total <= max_cells:
+            break
+        cell_size *= 1.26  # a far-flung particle: coarser cells rather than a huge grid
+    cell_of = np.empty(n, dtype=np.int64)
+    start = np.zeros(total + 1, dtype=np.int64)
+    inv = 1.0 / cell_size
+    for i in range(n):
+        cx = min(int((x[i, 0] - lo[0]) * inv), dims[0] - 1)
+        cy = min(int((x[i, 1] - lo[1]) * inv), dims[1] - 1)
+        cz = min(int((x[i, 2] - lo[2]) * inv), dims[2] - 1)
+        c = cx + dims[0] * (cy + dims[1] * cz)
+        cell_of[i] = c
+        start[c + 1] += 1
+    for c in range(total):
+        start[c + 1] += start[c]
+    cursor = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = cell_of[i]
+        order[cursor[c]] = i
+        cursor[c] += 1
+    return lo, cell_size, dims, start, order, cell_of
+
+
+@njit(parallel=True, cache=True, nogil=True)
+def build_rows(x, radius, flags, body_id, skin, dims, start, order, cell_of,
+               nbr_old, cnt_old, ht_old, hr_old, nbr, cnt, ht, hr):  # pragma: no cover - compiled
+    """Fill the new rows (race-free: row i is written by i only); returns the largest row length.
+
+    A row longer than K = nbr.shape[1] is truncated; the caller grows K and rebuilds.
+    """
+    n = x.shape[0]
+    kmax = nbr.shape[1]
+    longest = 0
+    for i in prange(n):
+        c = cell_of[i]
+        cx = c % dims[0]
+        cy = (c // dims[0]) % dims[1]
+        cz = c // (dims[0] * dims[1])
+        xi, yi, zi, ri = x[i, 0], x[i, 1], x[i, 2], radius[i]
+        fi = flags[i] & FROZEN
+        bi = body_id[i]
+        m = 0
+        for oz in range(max(cz - 1, 0), min(cz + 2, dims[2])):
+            for oy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+                for ox in range(max(cx - 1, 0), min(cx + 2, dims[0])):
+                    cc = ox + dims[0] * (oy + dims[1] * oz)
+                    for p in range(start[cc], start[cc + 1]):
+                        j = order[p]
+                        if j <= i or (fi and (flags[j] & FROZEN)) or (bi >= 0 and body_id[j] == bi):
+                            continue
+                        dx = xi - x[j, 0]
+                        dy = yi - x[j, 1]
+                        dz = zi - x[j, 2]
+                        cut = ri + radius[j] + skin
+                        if dx * dx + dy * dy + dz * dz >= cut * cut:
+                            continue
+                        if m < kmax:
+                            nbr[i, m] = j
+                            found = -1
+                            for kk in range(cnt_old[i]):
+                                if nbr_old[i, kk] == j:
+                                    found = kk
+                                    break
+                            for d in range(3):
+                                ht[i, m, d] = ht_old[i, found, d] if found >= 0 else 0.0
+                                hr[i, m, d] = hr_old[i, found, d] if found >= 0 else 0.0
+                        m += 1
+        cnt[i] = min(m, kmax)
+        longest = max(longest, m)
+    return longest
+
+
+@njit(cache=True, nogil=True)
+def points_query(x, radius, points, query_radius, cell_size):  # pragma: no cover - compiled
+    """Particles whose sphere comes within ``query_radius`` of each point, as CSR (ptr, idx)."""
+    n = x.shape[0]
+    npts = points.shape[0]
+    ptr = np.zeros(npts + 1, dtype=np.int64)
+    if n == 0:
+        return ptr, np.empty(0, dtype=np.int64)
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, radius[i])
+    lo, cell, dims, start, order, _ = bin_particles(x, cell_size, 8 * n + 1000)
+    reach = int(math.ceil((query_radius + rmax) / cell))
+    out = np.empty(16 * npts + 16, dtype=np.int64)
+    m = 0
+    for q in range(npts):
+        px, py, pz = points[q, 0], points[q, 1], points[q, 2]
+        cx = int(math.floor((px - lo[0]) / cell))
+        cy = int(math.floor((py - lo[1]) / cell))
+        cz = int(math.floor((pz - lo[2]) / cell))
+        for oz in range(max(cz - reach, 0), min(cz + reach + 1, dims[2])):
+            for oy in range(max(cy - reach, 0), min(cy + reach + 1, dims[1])):
+                for ox in range(max(cx - reach, 0), min(cx + reach + 1, dims[0])):
+                    cc = ox + dims[0] * (oy + dims[1] * oz)
+                    for p in range(start[cc], start[cc + 1]):
+                        j = order[p]
+                        dx = px - x[j, 0]
+                        dy = py - x[j, 1]
+                        dz = pz - x[j, 2]
+                        cut = query_radius + radius[j]
+                        if dx * dx + dy * dy + dz * dz < cut * cut:
+                            if m == out.shape[0]:
+                                bigger = np.empty(2 * m, dtype=np.int64)
+                                bigger[:m] = out
+                                out = bigger
+                            out[m] = j
+                            m += 1
+        ptr[q + 1] = m
+    return ptr, out[:m].copy()
+
+
+build_rows_serial = serial_copy(build_rows)

@@ -1,0 +1,385 @@
+"""The Simulation: particles, materials, walls and interactions, stepped by compiled kernels.
+
+Each step (velocity Verlet, LIGGGHTS order): half kick + drift -> walls move -> neighbour list
+rebuilt if a particle moved more than skin/2 -> pair forces -> built-in walls + gravity ->
+Python geometries' add_forces -> interactions' add_forces -> closing half kick -> interactions'
+integrate. Without Python geometries or interactions the whole loop runs in one compiled call.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numba
+import numpy as np
+
+from dem.errors import DemError
+from dem.geometry.base import Geometry
+from dem.geometry.cylinder import Cylinder
+from dem.geometry.plane import Plane
+from dem.interaction import Interaction
+from dem.kernels import driver, forces, integrate, neighbours
+from dem.materials import Materials
+from dem.state import FROZEN, ParticleState
+from dem.timestep import check_timestep
+
+K_START = 16  # neighbour row width; grows on overflow (polydisperse beds)
+PARALLEL_MIN = 1000  # below this many particles the serial kernels are faster (thread wake-up)
+
+
+class _Kernels:
+    """One consistent set of compiled kernels: parallel or serial."""
+
+    def __init__(self, parallel: bool):
+        sfx = "" if parallel else "_serial"
+        self.parallel = parallel
+        self.advance = getattr(driver, "advance" + sfx)
+        self.rebuild = getattr(driver, "rebuild" + sfx)
+        self.pair_forces = getattr(forces, "pair_forces" + sfx)
+        self.finish_forces = getattr(forces, "finish_forces" + sfx)
+        self.kick_drift = getattr(integrate, "kick_drift" + sfx)
+        self.kick = getattr(integrate, "kick" + sfx)
+
+
+_KERNELS = {True: _Kernels(True), False: _Kernels(False)}
+
+
+class Simulation:
+    """A DEM simulation. Units SI: dt (s), gravity (m/s^2), domain ((lo, hi) corners, m), skin (m).
+
+    ``skin`` defaults to 0.2 of the largest diameter at the first step. ``domain`` is optional and
+    only checked when particles are added (and used by the insertion helpers). ``parallel``:
+    None picks the serial kernels below PARALLEL_MIN particles, True/False forces a choice.
+    """
+
+    def __init__(self, dt: float, materials: Materials, gravity: Sequence[float] = (0.0, 0.0, -9.81),
+                 domain: tuple[Sequence[float], Sequence[float]] | None = None, skin: float | None = None,
+                 threads: int | None = None, parallel: bool | None = None):
+        if not (dt > 0 and math.isfinite(dt)):
+            raise DemError(f"Simulation: dt={dt} must be a positive number of seconds")
+        self.dt = float(dt)
+        self.gravity = np.asarray(gravity, dtype=float).reshape(3)
+        self._materials = materials
+        self.domain = None if domain is None else (np.asarray(domain[0], float), np.asarray(domain[1], float))
+        self.skin = None if skin is None else float(skin)
+        if threads is not None:
+            numba.set_num_threads(int(threads))
+        self.nchunks = numba.get_num_threads()
+        self.parallel = parallel
+        self._kern = _KERNELS[True]
+        self.state = ParticleState()
+        self.walls: list[Geometry] = []  # built-in (compiled) walls, in wall-table order
+        self.geometries: list[Geometry] = []  # every geometry, in the order added
+        self.interactions: list[Interaction] = []
+        self._wall_table = np.zeros((0, forces.W_WIDTH))
+        self.steps_done = 0
+        self._t0 = 0.0  # time at steps_done == 0 (changes when dt changes)
+        self.ctl = np.zeros(4, dtype=np.int64)
+        self._cap = 0
+        self._k = K_START
+        self._alloc(16, K_START)
+        self._forces_ready = False
+        self._dt_checked: tuple | None = None
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def time(self) -> float:
+        """Simulated time, s."""
+        return self._t0 + self.steps_done * self.dt
+
+    @property
+    def materials(self) -> Materials:
+        return self._materials
+
+    @property
+    def pair_table(self) -> np.ndarray:
+        """(T, T, 7) contact parameters, columns dem.materials.P_*."""
+        return self._materials.pair_table()
+
+    def contact_parameters(self, type_i: int, type_j: int) -> np.ndarray:
+        """The contact-law parameter row of material types (i, j) (E*, G*, beta, mu, mu_r, k_c, e)."""
+        return self.pair_table[type_i, type_j]
+
+    @property
+    def rolling_on(self) -> bool:
+        return self._materials.rolling_on()
+
+    @property
+    def cohesion_on(self) -> bool:
+        return self._materials.cohesion_on()
+
+    @property
+    def n(self) -> int:
+        return self.state.n
+
+    def set_dt(self, dt: float) -> None:
+        """Change the time step (keeps the time continuous)."""
+        self._t0, self.steps_done, self.dt = self.time, 0, float(dt)
+
+    # ------------------------------------------------------------------ buffers
+    def _alloc(self, cap: int, k: int) -> None:
+        """(Re)allocate neighbour, history and force buffers for ``cap`` particles, rows of width k."""
+        old = getattr(self, "_nbr2", None)
+        nw = self._wall_table.shape[0]
+        nbr2 = np.zeros((2, cap, k), dtype=np.int32)
+        cnt2 = np.zeros((2, cap), dtype=np.int32)
+        ht2 = np.zeros((2, cap, k, 3))
+        hr2 = np.zeros((2, cap, k, 3))
+        x0 = np.full((cap, 3), np.inf)  # +inf: the first check always rebuilds
+        hwt = np.zeros((cap, nw, 3))
+        hwr = np.zeros((cap, nw, 3))
+        if old is not None:
+            c, kk, w = min(self._cap, cap), min(self._k, k), min(self._hwt.shape[1], nw)
+            nbr2[:, :c, :kk] = self._nbr2[:, :c, :kk]
+            cnt2[:, :c] = np.minimum(self._cnt2[:, :c], kk)
+            ht2[:, :c, :kk] = self._ht2[:, :c, :kk]
+            hr2[:, :c, :kk] = self._hr2[:, :c, :kk]
+            x0[:c] = self._x0[:c]
+            hwt[:c, :w] = self._hwt[:c, :w]
+            hwr[:c, :w] = self._hwr[:c, :w]
+        self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0 = nbr2, cnt2, ht2, hr2, x0
+        self._hwt, self._hwr = hwt, hwr
+        self._fbuf = np.zeros((self.nchunks, cap, 3))
+        self._tbuf = np.zeros((self.nchunks, cap, 3))
+        self._cap, self._k = cap, k
+
+    def _sync(self) -> None:
+        if self.state.capacity != self._cap or self._hwt.shape[1] != self._wall_table.shape[0]:
+            self._alloc(self.state.capacity, self._k)
+
+    def request_rebuild(self) -> None:
+        """Rebuild the neighbour list at the next step (after changing flags, body_id or radii)."""
+        self.ctl[driver.C_REQUEST] = 1
+
+    # ------------------------------------------------------------------ building the scene
+    def add_particles(self, x, radius, mtype: int | str | Sequence[int] = 0, v=None, omega=None,
+                      density=None, mass=None, flags=None, body_id=None) -> np.ndarray:
+        """Add spheres at x (N,3) m with radius (N or scalar) m; returns their indices.
+
+        Mass is density (kg/m^3, default: the material's) * 4/3 pi r^3 unless ``mass`` is given.
+        """
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        n = x.shape[0]
+        radius = np.broadcast_to(np.asarray(radius, dtype=float), (n,)).copy()
+        if isinstance(mtype, str):
+            mtype = self._materials.index(mtype)
+        mt = np.broadcast_to(np.asarray(mtype, dtype=np.int32), (n,)).copy()
+        problems = []
+        if x.shape != (n, 3):
+            problems.append(f"x has shape {x.shape}; expected (N, 3) positions in m")
+        if not np.all(np.isfinite(x)):
+            problems.append(f"x has {int(np.sum(~np.isfinite(x)))} non-finite values")
+        if not np.all(radius > 0):
+            problems.append(f"radius: {int(np.sum(~(radius > 0)))} values are not > 0 m")
+        ntypes = len(self._materials.types)
+        if np.any((mt < 0) | (mt >= ntypes)):
+            problems.append(f"mtype: values outside 0..{ntypes - 1} (types: "
+                            f"{[t.name for t in self._materials.types]})")
+        if self.domain is not None and n and (np.any(x < self.domain[0]) or np.any(x > self.domain[1])):
+            problems.append(f"{int(np.sum(np.any((x < self.domain[0]) | (x > self.domain[1]), 1)))} "
+                            f"positions are outside the domain {self.domain[0]}..{self.domain[1]} m")
+        if problems:
+            raise DemError("add_particles: " + "; ".join(problems))
+        if mass is None:
+            rho = self._materials.density[mt] if density is None else np.broadcast_to(density, (n,))
+            mass = rho * 4.0 / 3.0 * np.pi * radius**3
+        mass = np.broadcast_to(np.asarray(mass, dtype=float), (n,))
+        idx = self.state.add(x, radius, mass, mt, v=v, omega=omega, flags=flags, body_id=body_id)
+        self._sync()
+        self.request_rebuild()
+        return idx
+
+    def freeze(self, indices) -> None:
+        """Fix particles in place (they keep contact; their velocities are zeroed)."""
+        st = self.state
+        st.flags[indices] |= FROZEN
+        st.v[indices] = 0.0
+        st.omega[indices] = 0.0
+        self.request_rebuild()
+
+    def add_geometry(self, g: Geometry) -> Geometry:
+        """Attach any Geometry; analytic walls join the compiled wall table."""
+        if not isinstance(g, Geometry):
+            raise DemError(f"add_geometry: {type(g).__name__} is not a dem.geometry.base.Geometry")
+        if not 0 <= g.material_type < len(self._materials.types):
+            raise DemError(f"geometry '{g.name}': material_type={g.material_type} does not exist "
+                           f"(types: {[t.name for t in self._materials.types]})")
+        row = g.wall_row()
+        if row is not None:
+            self.walls.append(g)
+            table = np.vstack([self._wall_table, row.reshape(1, -1)])
+            self._wall_table = table
+            for k, w in enumerate(self.walls):  # the objects keep views of their rows
+                w.row = table[k]
+                w.index = k
+            self._sync()
+        self.geometries.append(g)
+        return g
+
+    def add_plane(self, point, normal, material: int | str, **kw: Any) -> Plane:
+        """An infinite plane; particles on the side of ``normal``. kw: velocity, omega_rad_s, name."""
+        return self.add_geometry(Plane(point, normal, self._materials.index(material), **kw))  # type: ignore
+
+    def add_box(self, lo, hi, material: int | str, top: bool = False) -> list[Plane]:
+        """Five (or six, with ``top``) inward-facing planes bounding the box lo..hi (m)."""
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        out = []
+        for d in range(3):
+            for corner, sign, tag in ((lo, 1.0, "lo"), (hi, -1.0, "hi")):
+                if d == 2 and tag == "hi" and not top:
+                    continue
+                nrm = np.zeros(3)
+                nrm[d] = sign
+                out.append(self.add_plane(corner, nrm, material, name=f"box_{'xyz'[d]}{tag}"))
+        return out
+
+    def add_cylinder(self, point, axis, radius_m: float, material: int | str, **kw: Any) -> Cylinder:
+        """A cylinder wall. kw: inside (True), omega_rad_s, axial_range_m, velocity, name."""
+        return self.add_geometry(Cylinder(point, axis, radius_m, self._materials.index(material), **kw))  # type: ignore
+
+    def add_interaction(self, interaction: Interaction) -> Interaction:
+        if not isinstance(interaction, Interaction):
+            raise DemError(f"add_interaction: {type(interaction).__name__} is not a "
+                           "dem.interaction.Interaction")
+        self.interactions.append(interaction)
+        return interaction
+
+    # ------------------------------------------------------------------ stepping
+    def _args(self) -> tuple:
+        st = self.state
+        return (st.x, st.v, st.omega, st.force, st.torque, st.radius, st.mass, st.inertia, st.mtype,
+                st.flags, st.body_id)
+
+    def _prepare(self) -> None:
+        st = self.state
+        if st.n == 0:
+            raise DemError("step: the simulation has no particles; call add_particles first")
+        self._sync()
+        self._kern = _KERNELS[bool(self.parallel if self.parallel is not None else st.n >= PARALLEL_MIN)]
+        if self.skin is None:
+            self.skin = 0.4 * float(np.max(st.radius))
+        key = (self.dt, st.n, len(self._materials.types))
+        if self._dt_checked != key:
+            check_timestep(self.dt, st.radius, st.mtype, self._materials)
+            self._dt_checked = key
+        if not self._forces_ready:
+            self._rebuild()
+            self._forces(0.0)  # setup forces with dt = 0: no history increment (as LIGGGHTS setup)
+            self._python_forces()
+            self._forces_ready = True
+
+    def _rebuild(self) -> None:
+        n = self.state.n
+        while True:
+            st = self.state
+            longest = self._kern.rebuild(st.x, st.radius, st.flags, st.body_id, self._nbr2, self._cnt2,
+                                     self._ht2, self._hr2, self._x0, self.ctl, self.skin)
+            if longest <= self._k:
+                return
+            self._alloc(self._cap, max(longest + 4, int(1.5 * self._k)))
+            assert n == self.state.n
+
+    def _forces(self, dt: float, kick: bool = False) -> None:
+        st, n, p = self.state, self.state.n, int(self.ctl[driver.C_PARITY])
+        pp, rolling, coh = self.pair_table, self.rolling_on, self.cohesion_on
+        self._kern.pair_forces(st.x, st.v, st.omega, st.radius, st.mass, st.mtype, self._nbr2[p, :n],
+                           self._cnt2[p, :n], self._ht2[p, :n], self._hr2[p, :n], pp, dt, rolling, coh,
+                           self._fbuf, self._tbuf)
+        self._kern.finish_forces(st.x, st.v, st.omega, st.force, st.torque, st.radius, st.mass, st.inertia,
+                             st.mtype, st.flags, self._fbuf, self._tbuf, self._wall_table, self._hwt[:n],
+                             self._hwr[:n], pp, self.gravity, dt, rolling, coh, kick)
+
+    def _python_forces(self) -> None:
+        for g in self.geometries:
+            if g.wall_row() is None:
+                g.add_forces(self)
+        for it in self.interactions:
+            it.add_forces(self)
+
+    @property
+    def _has_python_hooks(self) -> bool:
+        return bool(self.interactions) or any(g.wall_row() is None for g in self.geometries)
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` time steps."""
+        if n <= 0:
+            return
+        self._prepare()
+        if self._has_python_hooks:
+            for _ in range(n):
+                self._python_step()
+            return
+        done = 0
+        while done < n:
+            st = self.state
+            k, status = self._kern.advance(n - done, *self._args(), self._nbr2, self._cnt2, self._ht2,
+                                           self._hr2,
+                                       self._x0, self.ctl, self._wall_table, self._hwt, self._hwr,
+                                       self.pair_table, self.gravity, self.dt, self.skin, self.rolling_on,
+                                       self.cohesion_on, self._fbuf, self._tbuf)
+            self.steps_done += k
+            done += k
+            if status == 1:  # a row overflowed after the drift: grow, rebuild, finish this step
+                self._rebuild()
+                self._forces(self.dt, kick=True)
+                self.steps_done += 1
+                done += 1
+            del st
+
+    def _python_step(self) -> None:
+        st, n, dt = self.state, self.state.n, self.dt
+        d2 = self._kern.kick_drift(st.x, st.v, st.omega, st.force, st.torque, st.mass, st.inertia, st.flags,
+                                  self._x0[:n], dt)
+        integrate.move_walls(self._wall_table, dt)
+        for g in self.geometries:
+            if g.wall_row() is None:
+                g.update(self.time, dt)
+        if d2 > 0.25 * self.skin**2 or self.ctl[driver.C_REQUEST]:
+            self._rebuild()
+        self._forces(dt)
+        self._python_forces()
+        self._kern.kick(st.v, st.omega, st.force, st.torque, st.mass, st.inertia, st.flags, dt)
+        for it in self.interactions:
+            it.integrate(self, dt)
+        self.steps_done += 1
+
+    def run(self, duration_s: float) -> int:
+        """Advance by ``duration_s`` seconds (rounded to whole steps); returns the steps taken."""
+        n = int(round(duration_s / self.dt))
+        self.step(n)
+        return n
+
+    # ------------------------------------------------------------------ queries
+    def neighbour_list(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current half list: (nbr (N, K) int32, cnt (N,) int32); row i lists partners j > i."""
+        p, n = int(self.ctl[driver.C_PARITY]), self.state.n
+        return self._nbr2[p, :n], self._cnt2[p, :n]
+
+    def neighbours_of_points(self, points, radius_m: float) -> list[np.ndarray]:
+        """For each point, the indices of particles whose sphere comes within radius_m of it."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        st = self.state
+        cell = max(2.0 * float(np.max(st.radius, initial=0.0)), radius_m, 1e-9)
+        ptr, idx = neighbours.points_query(st.x, st.radius, pts, float(radius_m), cell)
+        return [idx[ptr[q]:ptr[q + 1]] for q in range(len(pts))]
+
+    def kinetic_energy(self) -> float:
+        """Translational plus rotational kinetic energy, J."""
+        return sum(self.state.kinetic_energy())
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, path) -> None:
+        """Write the whole state (particles, history, walls, lists, interactions) to one .npz."""
+        from dem.io import save_checkpoint
+
+        save_checkpoint(self, path)
+
+    @classmethod
+    def load(cls, path, geometries: Sequence[Geometry] = (), interactions: Sequence[Interaction] = (),
+             threads: int | None = None) -> Simulation:
+        """Restore a checkpoint; pass freshly built Python geometries/interactions in the same order."""
+        from dem.io import load_checkpoint
+
+        return load_checkpoint(cls, path, geometries, interactions, threads)
