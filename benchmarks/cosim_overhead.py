@@ -1,0 +1,311 @@
+"""What the co-simulation master and the zenoh transport cost per communication step (issue 2, item 7).
+
+On the compiled lag FMU of tests/resources/lag/ (its doStep is an exp() and a few flops)
+and on the same model as a pythonfmu FMU (tests/resources/pylag.py), microseconds per
+communication step for:
+
+  (i)   fmpy's own loop: setReal(u), doStep, get every output (getReal y, and getInteger
+        n_steps on the compiled FMU, since the master reads every output too) on an FMU2Slave;
+  (ii)  our master in-process, one FMU whose output feeds its input (one set, doStep, get);
+  (iii) our master with that FMU served by `cosim serve` in another process (zenoh1), and
+        with two such FMUs in two processes, coupled both ways under Jacobi (zenoh2);
+  (iv)  a bare zenoh get round trip to another process, with payloads of a step's size.
+
+Goals: (ii) at most 1.5x (i); (iii) at most 1.3x (iv), one or two remote. Figures are the
+best of ``--repeats`` runs (2 shared cores: medians are printed too). Ends with
+``BENCH fmpy_us=... inproc_us=... inproc_ratio=... zenoh1_us=... zenoh2_us=... zenoh_rt_us=...
+zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the round trip).
+
+    .venv/bin/python benchmarks/cosim_overhead.py [--steps 20000] [--remote-steps 2000] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import select
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))  # the test FMUs live in tests/resources/
+
+from resources.lag_fmu import build_lag_fmu  # noqa: E402
+
+from cosim.transport.cli import READY_PREFIX  # noqa: E402
+
+DT = 1e-3  # s, communication step
+CACHE = REPO / ".cache" / "bench-fmus"
+BARE_KEY = "bench/roundtrip"
+
+
+# -- measurement --------------------------------------------------------------------------
+
+
+def best_and_median(run: Callable[[int], float], steps: int, repeats: int) -> tuple[float, float]:
+    """Microseconds per step: best and median of ``repeats`` runs of ``steps`` steps."""
+    run(max(50, steps // 20))  # warm-up: first calls, caches, connections
+    samples = [run(steps) / steps * 1e6 for _ in range(repeats)]
+    return min(samples), statistics.median(samples)
+
+
+def fmpy_loop(fmu: Path) -> tuple[Callable[[int], float], Callable[[], None]]:
+    """(i) fmpy's own loop on an FMU2Slave: set u, doStep, get every output (as the master does)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.setReal([vr["K"]], [0.5])
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    state = {"t": 0.0, "y": 1.0}
+    u_ref, y_ref = [vr["u"]], [vr["y"]]
+    int_outputs = [v.valueReference for v in md.modelVariables
+                   if v.causality == "output" and v.type == "Integer"]  # the compiled FMU's n_steps
+
+    def run(n: int) -> float:
+        t, y = state["t"], state["y"]
+        start = time.perf_counter()
+        for _ in range(n):
+            slave.setReal(u_ref, [y])
+            slave.doStep(t, DT)
+            y = slave.getReal(y_ref)[0]
+            if int_outputs:
+                slave.getInteger(int_outputs)
+            t += DT
+        elapsed = time.perf_counter() - start
+        state["t"], state["y"] = t, y
+        return elapsed
+
+    def close() -> None:
+        slave.terminate()
+        slave.freeInstance()
+
+    return run, close
+
+
+def scenario_file(folder: Path, fmu: Path, remote: dict[str, str], n_participants: int, steps: int) -> Path:
+    """One FMU fed back by its own output, or two FMUs coupled both ways; some served over zenoh."""
+    names = ["a", "b"][:n_participants]
+    participants = []
+    for name in names:
+        spec = {"name": name, "kind": "fmu", "source": str(fmu), "parameters": {"K": 0.5}}
+        if name in remote:
+            spec["transport"] = {"kind": "zenoh", "endpoint": remote[name], "timeout_s": 30.0}
+        participants.append(spec)
+    connections = ([{"from": "a.y", "to": "a.u"}] if n_participants == 1
+                   else [{"from": "a.y", "to": "b.u"}, {"from": "b.y", "to": "a.u"}])
+    data = {"name": f"overhead_{n_participants}_{len(remote)}", "start_time": 0.0,
+            "stop_time": DT * (steps + 10), "step_size": DT, "algorithm": "jacobi",
+            "participants": participants, "connections": connections}
+    path = folder / f"{data['name']}.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def master_loop(path: Path) -> tuple[Callable[[int], float], Callable[[], None]]:
+    """(ii)/(iii) our master, stepping a scenario without recorders."""
+    from cosim.master import Cosimulation
+
+    sim = Cosimulation.from_file(path)
+    sim.reset()
+
+    def run(n: int) -> float:
+        step = sim.step
+        start = time.perf_counter()
+        for _ in range(n):
+            step()
+        return time.perf_counter() - start
+
+    return run, sim.close
+
+
+def serve(folder: Path, fmu: Path, name: str, endpoint: str) -> subprocess.Popen:
+    """`cosim serve` of one lag FMU in another process; returns once it is ready."""
+    spec = folder / f"serve_{name}.yaml"
+    spec.write_text(yaml.safe_dump({"name": name, "kind": "fmu", "source": str(fmu)}))
+    cmd = [sys.executable, "-m", "cosim.cli", "serve", str(spec), "--endpoint", endpoint]
+    return _wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True), READY_PREFIX)
+
+
+def _wait_ready(proc: subprocess.Popen, prefix: str, timeout_s: float = 120.0) -> subprocess.Popen:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        if select.select([proc.stdout], [], [], 0.1)[0] and proc.stdout.readline().startswith(prefix):
+            return proc
+    proc.kill()
+    raise RuntimeError(f"{proc.args} did not get ready")
+
+
+def stop(procs: list[subprocess.Popen]) -> None:
+    for proc in procs:
+        proc.send_signal(signal.SIGTERM)
+    for proc in procs:
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+# -- (iv) the bare round trip -------------------------------------------------------------
+
+
+def bare_server(endpoint: str) -> None:
+    """A queryable answering with a reply of a step reply's size: zenoh and nothing else."""
+    from cosim.transport import protocol
+    from cosim.transport.session import open_session
+
+    reply = protocol.pack({"y": 0.123456789, "n_steps": 12345})
+    session = open_session(listen=[endpoint])
+    session.declare_queryable(BARE_KEY, lambda q: q.reply(q.key_expr, reply))
+    stopped = []
+    signal.signal(signal.SIGTERM, lambda *_: stopped.append(1))
+    print("bare: ready", flush=True)
+    while not stopped:
+        time.sleep(0.1)
+    session.close()
+
+
+def bare_loop(endpoint: str) -> tuple[Callable[[int], float], Callable[[], None]]:
+    import zenoh
+
+    from cosim.transport import protocol
+    from cosim.transport.session import open_session
+
+    session = open_session(connect=[endpoint])
+    querier = session.declare_querier(BARE_KEY, consolidation=zenoh.ConsolidationMode.NONE, timeout=30.0)
+    while not querier.matching_status.matching:
+        time.sleep(0.01)
+    payload = protocol.pack([0.001, DT, {"u": 0.5}])
+
+    def run(n: int) -> float:
+        start = time.perf_counter()
+        for _ in range(n):
+            reply = querier.get(payload=payload).recv()
+            protocol.unpack(reply.ok.payload.to_bytes())
+        return time.perf_counter() - start
+
+    return run, session.close
+
+
+# -- the whole benchmark --------------------------------------------------------------------
+
+
+def free_endpoint() -> str:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+
+
+def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace) -> dict[str, tuple[float, float]]:
+    out = {}
+    run, close = fmpy_loop(fmu)
+    out["fmpy"] = best_and_median(run, args.steps, args.repeats)
+    close()
+    run, close = master_loop(scenario_file(folder, fmu, {}, 1, args.steps * (args.repeats + 2)))
+    out["inproc"] = best_and_median(run, args.steps, args.repeats)
+    close()
+    total = args.remote_steps * (args.repeats + 2)
+    for label, names in (("zenoh1", ["a"]), ("zenoh2", ["a", "b"])):
+        endpoints = {name: free_endpoint() for name in names}
+        procs = [serve(folder, fmu, name, ep) for name, ep in endpoints.items()]
+        try:
+            run, close = master_loop(scenario_file(folder, fmu, endpoints, len(names), total))
+            out[label] = best_and_median(run, args.remote_steps, args.repeats)
+            close()
+        finally:
+            stop(procs)
+    return out
+
+
+def profile_master(fmu: Path, folder: Path, steps: int) -> str:
+    """The top of a cProfile of the in-process master: where its per-step time goes."""
+    import cProfile
+    import io
+    import pstats
+
+    run, close = master_loop(scenario_file(folder, fmu, {}, 1, steps + 100))
+    profiler = cProfile.Profile()
+    profiler.enable()
+    run(steps)
+    profiler.disable()
+    close()
+    text = io.StringIO()
+    pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(12)
+    return "\n".join(line for line in text.getvalue().splitlines() if line.strip())[:4000]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=20000, help="steps per in-process run")
+    parser.add_argument("--remote-steps", type=int, default=2000, help="steps per run over zenoh")
+    parser.add_argument("--repeats", type=int, default=5, help="runs per figure (best and median)")
+    parser.add_argument("--profile", action="store_true", help="print a profile of the in-process master")
+    parser.add_argument("--bare-server", metavar="ENDPOINT", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.bare_server:
+        bare_server(args.bare_server)
+        return
+
+    from tqdm import tqdm
+
+    from cosim.build import build_fmu_from_script
+
+    fmus = {"compiled": build_lag_fmu(CACHE),
+            "pythonfmu": build_fmu_from_script(REPO / "tests" / "resources" / "pylag.py")}
+    results: dict[str, dict[str, tuple[float, float]]] = {}
+    with tempfile.TemporaryDirectory(prefix="cosim_overhead_") as tmp:
+        for kind, fmu in tqdm(fmus.items(), desc="FMUs", unit="fmu"):
+            results[kind] = measure_fmu(fmu, Path(tmp), args)
+        endpoint = free_endpoint()
+        proc = _wait_ready(subprocess.Popen([sys.executable, __file__, "--bare-server", endpoint],
+                                            stdout=subprocess.PIPE, text=True), "bare: ready")
+        try:
+            run, close = bare_loop(endpoint)
+            rt = best_and_median(run, args.remote_steps, args.repeats)
+            close()
+        finally:
+            stop([proc])
+        profile = profile_master(fmus["compiled"], Path(tmp), args.steps) if args.profile else ""
+
+    print(f"\nmicroseconds per communication step (best / median of {args.repeats}; dt = {DT} s)")
+    print(f"{'case':<34}{'compiled':>20}{'pythonfmu':>20}")
+    labels = {"fmpy": "(i) fmpy loop set/doStep/get", "inproc": "(ii) master, in-process",
+              "zenoh1": "(iii) master, 1 FMU over zenoh", "zenoh2": "(iii) master, 2 FMUs over zenoh"}
+    for case, label in labels.items():
+        cells = "".join(f"{results[k][case][0]:>11.2f} /{results[k][case][1]:>7.2f}" for k in fmus)
+        print(f"{label:<34}{cells}")
+    print(f"{'(iv) bare zenoh get round trip':<34}{rt[0]:>11.2f} /{rt[1]:>7.2f}")
+    c = {case: v[0] for case, v in results["compiled"].items()}
+    p = {case: v[0] for case, v in results["pythonfmu"].items()}
+    inproc_ratio = c["inproc"] / c["fmpy"]
+    zenoh_ratio = max(c["zenoh1"], c["zenoh2"]) / rt[0]
+    print(f"\nin-process / fmpy loop: compiled {inproc_ratio:.2f}x, pythonfmu {p['inproc'] / p['fmpy']:.2f}x "
+          f"(goal <= 1.5x)")
+    print(f"over zenoh / bare round trip: 1 remote {c['zenoh1'] / rt[0]:.2f}x, 2 remote "
+          f"{c['zenoh2'] / rt[0]:.2f}x (goal <= 1.3x); master overhead in-process "
+          f"{c['inproc'] - c['fmpy']:.2f} us/step")
+    if profile:
+        print("\nprofile of the in-process master (compiled FMU):\n" + profile)
+    print(f"BENCH fmpy_us={c['fmpy']:.2f} inproc_us={c['inproc']:.2f} inproc_ratio={inproc_ratio:.2f} "
+          f"zenoh1_us={c['zenoh1']:.1f} zenoh2_us={c['zenoh2']:.1f} zenoh_rt_us={rt[0]:.1f} "
+          f"zenoh_ratio={zenoh_ratio:.2f} py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} "
+          f"py_zenoh1_us={p['zenoh1']:.1f} py_zenoh2_us={p['zenoh2']:.1f}")
+
+
+if __name__ == "__main__":
+    main()
