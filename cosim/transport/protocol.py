@@ -1,23 +1,19 @@
 """What travels over zenoh between the master's RemoteParticipant and ``cosim serve``.
 
-Payloads are msgpack (a dependency of fmpy, so always installed): a step request and
-its reply are a few dozen bytes and pack in about a microsecond, where JSON would
-turn every float into text and back. Values keep their type (float, int, bool, str).
+Payloads are msgpack (a dependency of fmpy, so always installed): a step's request and
+reply are a few dozen bytes each; packing and unpacking both took 4 us here against 20 us
+with JSON, which also turns every float into text and back. Values keep their type
+(float bit for bit, int, bool, str, bytes).
 
-Requests (query payloads), by op, the last chunk of ``cosim/<run>/<participant>/<op>``:
+Requests (query payloads) and replies, by op, the last chunk of ``cosim/<run>/<participant>/<op>``:
 
-========== ======================================== =====================================
-op         request                                   reply
-========== ======================================== =====================================
-describe   (nothing)                                 {"name", "variables", "can_save_state",
-                                                      "direct_feedthrough"}
-setup      [start_time_s, parameters, run]           outputs
-set        inputs                                    outputs (after the inputs are set)
-step       [t_s, dt_s, inputs]                       outputs at t + dt
-save_state (nothing)                                 state bytes
-load_state state bytes                               outputs
-terminate  (nothing)                                 None
-========== ======================================== =====================================
+- ``describe``: nothing -> ``{"name", "variables", "can_save_state", "direct_feedthrough"}``
+- ``setup``: ``[start_time_s, parameters, run]`` -> outputs
+- ``set``: inputs -> outputs after the inputs are set
+- ``step``: ``[t_s, dt_s, inputs]`` -> outputs at t + dt
+- ``save_state``: nothing -> state bytes
+- ``load_state``: state bytes -> outputs
+- ``terminate``: nothing -> None
 
 A failed call replies with ``reply_err`` carrying :func:`error_payload`; outputs are
 also published on ``cosim/<run>/<participant>/outputs`` as ``[t_s, outputs]``.

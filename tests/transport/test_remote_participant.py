@@ -209,3 +209,17 @@ def test_zenoh_failure_becomes_our_error():
 
     with pytest.raises(TransportError, match="declaring"):
         zenoh_call(lambda: zenoh.KeyExpr("cosim//bad"), what="declaring a key")
+
+
+def test_a_master_that_vanished_without_terminate_does_not_block_the_next(served_lag, endpoint):
+    first = RemoteParticipant.at("lag", endpoint, run_id="crashed", timeout_s=5.0)
+    first.setup(0.0, {})
+    first.step(0.0, 0.1)
+    first.close()  # as if the master died: no terminate reached the server
+    second = RemoteParticipant.at("lag", endpoint, run_id="next", timeout_s=5.0)
+    second.setup(0.0, {})
+    second.step(0.0, 0.1)
+    assert second.get_outputs()["n_steps"] == 1
+    second.terminate()
+    built = served_lag[1]
+    assert len(built) == 2 and built[0].terminated and built[1].terminated
