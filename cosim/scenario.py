@@ -232,6 +232,8 @@ def _fix_hint(err: dict) -> str:
         return "required field is missing; add it"
     if kind == "extra_forbidden":
         return "unknown field; remove it or check its spelling (see scenarios/schema.json)"
+    if kind == "value_error":  # our own validators: the message is the fix
+        return err["msg"].removeprefix("Value error, ")
     if kind == "literal_error":
         return f"{err['msg'].replace('Input should be', 'must be')} (got {err.get('input')!r})"
     return f"{err['msg']} (got {err.get('input')!r})"

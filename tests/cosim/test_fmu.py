@@ -1,0 +1,124 @@
+"""The FMU participant: equals fmpy's own simulation, FMI 2 and 3, state save/load, failures."""
+
+from __future__ import annotations
+
+import math
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+
+from cosim.commands import run_scenario
+from cosim.errors import ParticipantError
+from cosim.master import Cosimulation
+from cosim.participants.fmu import FmuParticipant
+from cosim.recorders import MemoryRecorder, read_series
+from cosim.scenario import Scenario
+
+
+def one_fmu(source, outputs, step, stop, parameters=None, start_values=None, name="one") -> dict:
+    return {
+        "name": name, "stop_time": stop, "step_size": step,
+        "participants": [{"name": "p", "kind": "fmu", "source": str(source),
+                          "parameters": parameters or {}, "start_values": start_values or {}}],
+        "recording": {"variables": [f"p.{o}" for o in outputs]},
+    }
+
+
+def test_built_fmus_pass_fmpy_validation(msd_fmus, gain3_fmu):
+    for path in [*msd_fmus.values(), gain3_fmu]:
+        assert validate_fmu(str(path)) == []
+
+
+@pytest.mark.parametrize("which", ["lag", "mass1"])
+def test_cosim_run_equals_fmpy_simulate_fmu(which, lag_fmu_path, msd_fmus, write_scenario, tmp_path):
+    """Issue 2, test a: one FMU through `cosim run` equals fmpy.simulate_fmu to 1e-12."""
+    if which == "lag":
+        path, outputs, params, starts = lag_fmu_path, ["y"], {"K": 2.0, "T": 0.3, "y0": 0.5}, {"u": 1.0}
+    else:
+        path, outputs, params, starts = msd_fmus["mass1"], ["x1", "v1"], {"k1": 12.0}, {"x1": 0.7, "F_c": 0.5}
+    step, stop = 0.01, 1.5
+    scenario = write_scenario(one_fmu(path, outputs, step, stop, params, starts, name=f"a_{which}"))
+    assert run_scenario(scenario, tmp_path / "results", True, False, None, None) == 0
+    (series,) = (tmp_path / "results" / f"a_{which}").glob("*/timeseries.csv")
+    columns, ours = read_series(series)
+    ref = fmpy.simulate_fmu(str(path), stop_time=stop, output_interval=step, output=outputs,
+                            start_values={**params, **starts})
+    assert len(ours) == len(ref) == 151
+    np.testing.assert_allclose(ours[:, 0], ref["time"], rtol=0, atol=1e-12)
+    for j, name in enumerate(outputs, start=1):
+        assert columns[j] == f"p.{name}"
+        np.testing.assert_allclose(ours[:, j], ref[name], rtol=0, atol=1e-12)
+
+
+def test_single_mass_matches_the_damped_oscillator(msd_fmus, tmp_path):
+    """Physics: m x'' + c x' + k x = 0 from x(0)=1, v(0)=0, against the closed form."""
+    m, k, c = 1.0, 10.0, 0.1
+    rec = MemoryRecorder()
+    scenario = Scenario.model_validate(one_fmu(msd_fmus["mass1"], ["x1"], 0.01, 3.0,
+                                               {"m1": m, "k1": k, "c1": c}, {"x1": 1.0}))
+    Cosimulation.from_scenario(scenario, tmp_path, recorders=[rec]).run()
+    zeta, wn = c / (2 * math.sqrt(k * m)), math.sqrt(k / m)
+    wd = wn * math.sqrt(1 - zeta**2)
+    t = rec.time
+    x = np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
+    np.testing.assert_allclose(rec["p.x1"], x, rtol=0, atol=1e-9)  # RK4, 10 substeps of 1 ms
+
+
+def test_fmi3_fmu_runs_through_the_fmi3_adapter(gain3_fmu, tmp_path):
+    p = FmuParticipant("g", gain3_fmu)
+    assert p.md.fmiVersion == "3.0"
+    assert {v.name: v.causality for v in p.variables()} == {"gain": "parameter", "u": "input",
+                                                             "y": "output", "z": "output"}
+    p.setup(0.0, {"gain": 3.0})
+    for k in range(4):
+        p.set_inputs({"u": 0.5})
+        p.step(k * 0.25, 0.25)
+    assert p.get_outputs() == {"y": 1.5, "z": 0.5}
+    p.terminate()
+
+
+@pytest.mark.parametrize("which", ["mass1", "gain3"])
+def test_save_and_load_state_roll_back(which, msd_fmus, gain3_fmu):
+    path = gain3_fmu if which == "gain3" else msd_fmus["mass1"]
+    p = FmuParticipant("p", path)
+    assert p.can_save_state
+    p.setup(0.0, {})
+    drive = {"u": 1.0} if which == "gain3" else {"F_c": 1.0}
+    p.set_inputs(drive)
+    p.step(0.0, 0.1)
+    saved, before = p.save_state(), p.get_outputs()
+    for k in range(1, 4):
+        p.step(0.1 * k, 0.1)
+    assert p.get_outputs() != before
+    p.load_state(saved)
+    assert p.get_outputs() == before
+    p.step(0.1, 0.1)
+    again = p.get_outputs()
+    p.load_state(saved)
+    p.step(0.1, 0.1)
+    assert p.get_outputs() == again  # the rolled-back state steps the same way
+    p.terminate()
+
+
+def test_failed_do_step_names_participant_call_status_and_time(lag_fmu_path, tmp_path):
+    scenario = Scenario.model_validate(one_fmu(lag_fmu_path, ["y"], 0.1, 2.0, {"fail_at": 0.5}))
+    rec = MemoryRecorder()
+    sim = Cosimulation.from_scenario(scenario, tmp_path, recorders=[rec])
+    with pytest.raises(ParticipantError) as info:
+        sim.run()
+    err = info.value
+    assert (err.participant, err.call) == ("p", "fmi2DoStep")
+    assert err.time == pytest.approx(0.5)
+    assert "status error" in str(err) or "status fatal" in str(err)
+    assert sim.summary.status == "failed" and sim.summary.steps == 5
+    np.testing.assert_allclose(rec.time, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5])  # the steps before are kept
+
+
+def test_unknown_parameter_fails_before_t0_not_in_fmi(msd_fmus, tmp_path):
+    from cosim.errors import ScenarioError
+
+    scenario = Scenario.model_validate(one_fmu(msd_fmus["mass1"], ["x1"], 0.1, 1.0, {"k9": 1.0}))
+    with pytest.raises(ScenarioError, match=r"participants\[0\]\.parameters\.k9.*no parameter 'k9'.*k1"):
+        Cosimulation.from_scenario(scenario, tmp_path)

@@ -1,0 +1,134 @@
+"""The master: events at the right step (issue 2, test e), multi-rate, library API, recorders."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.errors import SimulationError
+from cosim.master import Cosimulation
+from cosim.recorders import Hdf5Recorder, MemoryRecorder, read_series
+from cosim.scenario import Scenario
+
+PYPARTS = Path(__file__).resolve().parent / "pyparts.py"
+
+
+def doubler(name: str, u0: float = 0.0, multiple: int = 1) -> dict:
+    return {"name": name, "kind": "python", "source": f"{PYPARTS}:double", "step_multiple": multiple,
+            "options": {"inputs": {"u": u0}, "outputs": {"y": 0.0}}}
+
+
+def run(data: dict, tmp_path: Path) -> MemoryRecorder:
+    rec = MemoryRecorder()
+    Cosimulation.from_scenario(Scenario.model_validate(data), tmp_path, recorders=[rec]).run()
+    return rec
+
+
+def events_scenario(algorithm: str) -> dict:
+    """    a (y = 2u, u unconnected, base 1) --a.y--> b (y = 2u)
+
+    events: set a.u=3 @0.5, bias a.u+1 @0.8, reset a.u @1.0; bias a.y+10 @0.2, reset a.y @0.4
+    """
+    return {
+        "name": "events", "stop_time": 1.2, "step_size": 0.1, "algorithm": algorithm,
+        "participants": [doubler("a", u0=1.0), doubler("b")],
+        "connections": [{"from": "a.y", "to": "b.u"}],
+        "events": [
+            {"time": 0.5, "variable": "a.u", "action": "set", "value": 3.0},
+            {"time": 0.8, "variable": "a.u", "action": "bias", "value": 1.0},
+            {"time": 1.0, "variable": "a.u", "action": "reset"},
+            {"time": 0.2, "variable": "a.y", "action": "bias", "value": 10.0},
+            {"time": 0.4, "variable": "a.y", "action": "reset"},
+        ],
+        "recording": {"variables": ["a.u", "a.y", "b.y"]},
+    }
+
+
+def test_events_act_at_their_step_with_osp_semantics(tmp_path):
+    rec = run(events_scenario("jacobi"), tmp_path)
+    np.testing.assert_allclose(rec.time, np.arange(13) * 0.1, atol=1e-12)
+    # row t holds the input used in the step that ended at t, and the output after it
+    np.testing.assert_array_equal(rec["a.u"], [1, 1, 1, 1, 1, 1, 3, 3, 3, 4, 4, 1, 1])
+    # an event at t acts in the step from t: rows from t + dt show it; bias stacks on an override
+    y_a = np.array([0, 2, 2, 12, 12, 2, 6, 6, 6, 8, 8, 2, 2])
+    np.testing.assert_array_equal(rec["a.y"], y_a)
+    # Jacobi: b sees a's output published at the start of its step (after that step's events)
+    published_a = np.array([0, 2, 12, 12, 2, 2, 6, 6, 6, 8, 8, 2, 2])
+    np.testing.assert_array_equal(rec["b.y"][1:], 2 * published_a[:-1])
+
+
+def test_gauss_seidel_consumer_sees_the_same_step(tmp_path):
+    rec = run(events_scenario("gauss-seidel"), tmp_path)
+    np.testing.assert_array_equal(rec["b.y"][1:], 2 * rec["a.y"][1:])
+
+
+def test_multi_rate_outputs_appear_when_the_macro_step_ends(tmp_path):
+    data = {
+        "name": "rates", "stop_time": 1.0, "step_size": 0.1,
+        "participants": [
+            {"name": "slow", "kind": "python", "source": f"{PYPARTS}:clock", "step_multiple": 3,
+             "options": {"inputs": {}, "outputs": {"t": 0.0, "calls": 0}}},
+            doubler("fast"),
+        ],
+        "connections": [{"from": "slow.t", "to": "fast.u"}],
+        "recording": {"variables": ["slow.t", "fast.y"]},
+    }
+    rec = run(data, tmp_path)
+    # the slow one steps 0->0.3, 0.3->0.6, 0.6->0.9, 0.9->1.2: no look-ahead, held in between
+    np.testing.assert_allclose(rec["slow.t"], [0, 0, 0, .3, .3, .3, .6, .6, .6, .9, .9], atol=1e-12)
+    np.testing.assert_allclose(rec["fast.y"][1:], 2 * rec["slow.t"][:-1], atol=1e-12)
+
+
+def test_library_api_reset_advance_outputs(msd_scenario, write_scenario):
+    path = write_scenario(msd_scenario("jacobi", step=0.01, stop=2.0))
+    sim = Cosimulation.from_file(path)
+    first = sim.reset()
+    assert first["mass1.x1"] == 1.0 and first["mass2.F_c"] == -20.0  # kc (x2 - x1) from the starts
+    at_half = sim.advance(0.5)
+    assert sim.time == pytest.approx(0.5) and sim.step_index == 50
+    assert at_half["mass1.x1"] != 1.0
+    sim.advance(1.0)
+    sim.reset()
+    assert sim.outputs() == first
+    assert sim.advance(0.5) == at_half  # deterministic after a reset
+    sim.set_value("mass1.F_c", 5.0)  # an action from outside, as an RL environment gives it
+    sim.advance(0.6)
+    assert sim.value("mass1.F_c") == 5.0
+    with pytest.raises(SimulationError, match="no participant 'ghost'"):
+        sim.set_value("ghost.u", 1.0)
+    sim.close()
+
+
+def test_step_before_reset_is_a_clear_error(msd_scenario, write_scenario):
+    sim = Cosimulation.from_file(write_scenario(msd_scenario()))
+    with pytest.raises(SimulationError, match=r"call reset\(\) before stepping"):
+        sim.step()
+    sim.close()
+
+
+def test_hdf5_recorder_every_n_steps(msd_scenario, tmp_path):
+    data = msd_scenario("jacobi", step=0.01, stop=2.0)
+    data["recording"].update(every=10, format="hdf5")
+    path = tmp_path / "series.h5"
+    mem = MemoryRecorder()
+    sim = Cosimulation.from_scenario(Scenario.model_validate(data), tmp_path,
+                                     recorders=[Hdf5Recorder(path, flush_every=7), mem])
+    sim.run()
+    columns, table = read_series(path)
+    assert columns[:3] == ["time", "mass1.x1", "mass1.v1"]
+    assert table.shape == (21, 6)
+    np.testing.assert_allclose(table[:, 0], np.arange(21) * 0.1, atol=1e-12)
+    np.testing.assert_array_equal(table[:, 1], mem["mass1.x1"])
+
+
+def test_real_time_pacing_is_not_faster_than_asked(msd_scenario, tmp_path):
+    """A lower bound only (the pacing sleeps): 0.3 s of simulation at factor 2 takes >= 0.15 s."""
+    data = msd_scenario("jacobi", step=0.01, stop=0.3)
+    sim = Cosimulation.from_scenario(Scenario.model_validate(data), tmp_path)
+    start = time.perf_counter()
+    summary = sim.run(real_time_factor=2.0)
+    assert time.perf_counter() - start >= 0.15
+    assert summary.real_time_factor <= 2.0 + 1e-6 and summary.steps == 30
