@@ -1,9 +1,76 @@
-"""Commands this package adds to ``cosim``."""
+"""Commands this package adds to ``cosim``: ``cosim plc serve``."""
 
 from __future__ import annotations
 
+import signal
+import threading
+from pathlib import Path
+from typing import Annotated
+
 import typer
+
+plc_app = typer.Typer(
+    help="The soft-PLC emulator (S7 and OPC UA servers over a scan-cycle runtime).", no_args_is_help=True
+)
+
+
+@plc_app.command("serve")
+def serve(
+    config: Annotated[Path, typer.Argument(help="PLC YAML, e.g. plc_emulator/programs/psm.yaml")],
+    s7: Annotated[
+        str, typer.Option("--s7", help="HOST:PORT of the S7 server ('' for none)")
+    ] = "127.0.0.1:1102",
+    opcua: Annotated[str, typer.Option("--opcua", help="opc.tcp://HOST:PORT of the OPC UA server")] = "",
+    clock: Annotated[
+        str, typer.Option("--clock", help="override the YAML's clock: virtual or realtime")
+    ] = "",
+    stop: Annotated[bool, typer.Option("--stop", help="start in STOP (a client starts the CPU)")] = False,
+    security: Annotated[str, typer.Option("--security", help="OPC UA: auto, none or sign_encrypt")] = "auto",
+    duration_s: Annotated[
+        float, typer.Option("--duration", help="serve this long (s); 0: until Ctrl-C")
+    ] = 0.0,
+) -> None:
+    """Serve a soft-PLC: S7 on 127.0.0.1:1102 by default, OPC UA when --opcua is given."""
+    from plc_emulator.errors import PlcError
+    from plc_emulator.host import ServeOptions, SoftPlc
+
+    if clock not in ("", "virtual", "realtime") or security not in ("auto", "none", "sign_encrypt"):
+        raise typer.BadParameter("--clock is virtual or realtime; --security is auto, none or sign_encrypt")
+    options = ServeOptions(
+        s7=s7 or None,
+        opcua=opcua or None,
+        clock=(clock or None),  # type: ignore[arg-type]
+        run=not stop,
+        security=security,
+    )  # type: ignore[arg-type]
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    try:
+        plc = SoftPlc(config, options).start()
+    except PlcError as exc:
+        typer.secho(f"error: {exc}", err=True, fg=typer.colors.RED)
+        raise typer.Exit(1) from exc
+    rt = plc.runtime
+    typer.echo(
+        f"soft-PLC '{rt.config.name}' ({rt.clock} clock, cycle {rt.cycle_time_s * 1e3:g} ms) {rt.state.name}"
+    )
+    if plc.s7_address:
+        typer.echo(f"  S7      {plc.s7_address[0]}:{plc.s7_address[1]} (rack 0, slot 1)")
+    if plc.opcua_endpoint:
+        secured = "secured" if plc.opcua and plc.opcua.secure else "no security"
+        typer.echo(f"  OPC UA  {plc.opcua_endpoint} ({secured})")
+    try:
+        done.wait(duration_s if duration_s > 0 else None)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        plc.close()
+        typer.echo(
+            f"stopped after {rt.cycle_count} cycles, {rt.overruns} overruns, "
+            f"max scan {rt.max_cycle_s * 1e6:.0f} us; {rt.last_diagnostic()}"
+        )
 
 
 def register(app: typer.Typer) -> None:
-    """Add this package's commands to the ``cosim`` app (none yet)."""
+    """Add ``cosim plc ...`` to the ``cosim`` app."""
+    app.add_typer(plc_app, name="plc")

@@ -143,7 +143,7 @@ class TagDef:
         return self.access == "readwrite"
 
 
-def _make_codec(tag: TagDef, buf: bytearray) -> tuple[Callable[[], TagValue], Callable[[TagValue], None]]:
+def make_codec(tag: TagDef, buf: bytearray) -> tuple[Callable[[], TagValue], Callable[[TagValue], None]]:
     """Getter and setter closures bound to ``buf`` (the fast path of every tag access)."""
     off, n = tag.offset, tag.count
     if tag.datatype == "BOOL":
@@ -227,9 +227,9 @@ class ProcessImage:
         self._ext_set: dict[str, Callable[[TagValue], None]] = {}
         self._hooks: dict[AreaKey, list[_Hook]] = {}
         for tag in self.tags.values():
-            self._get[tag.name], self._set[tag.name] = _make_codec(tag, self.areas[tag.key])
+            self._get[tag.name], self._set[tag.name] = make_codec(tag, self.areas[tag.key])
             ext = self.external_buffer(tag.key)
-            self._ext_get[tag.name], self._ext_set[tag.name] = _make_codec(tag, ext)
+            self._ext_get[tag.name], self._ext_set[tag.name] = make_codec(tag, ext)
         for tag in self.tags.values():
             if tag.initial is not None:
                 self._set[tag.name](tag.initial)

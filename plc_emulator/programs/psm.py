@@ -99,15 +99,19 @@ def ramp_step(pos: float, vel: float, target: float, lim: AxisLimits, dt: float)
     """One scan of the time-optimal trapezoidal profile toward ``target``; returns (pos, vel).
 
     The wanted velocity is the largest one from which the axis can still stop at the target
-    (``sqrt(2 a |e|)``, capped at ``v_max``), evaluated half a scan ahead; the velocity moves
-    toward it by at most ``a_max dt``. The last fraction of a scan is snapped onto the target.
+    when it brakes by ``a_max dt`` per scan (``v^2 / 2a + v dt / 2 = |e|``), evaluated half a
+    scan ahead and capped at ``v_max``; the velocity moves toward it by at most ``a_max dt``
+    and the position integrates the trapezoid. The last fraction of a scan snaps onto the
+    target. (The continuous ``sqrt(2 a |e|)`` overshoots by ``v_max dt / 2``.)
     """
     dv_max = lim.a_max * dt
     e = target - pos
     if abs(e) <= 0.5 * dv_max * dt and abs(vel) <= dv_max:
         return target, 0.0
     e_ahead = e - 0.5 * vel * dt
-    v_want = math.copysign(min(lim.v_max, math.sqrt(2.0 * lim.a_max * abs(e_ahead))), e_ahead)
+    h = 0.5 * dv_max
+    v_stop = -h + math.sqrt(h * h + 2.0 * lim.a_max * abs(e_ahead))
+    v_want = math.copysign(min(lim.v_max, v_stop), e_ahead)
     v_new = vel + max(-dv_max, min(dv_max, v_want - vel))
     return pos + 0.5 * (vel + v_new) * dt, v_new
 

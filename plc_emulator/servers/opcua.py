@@ -44,7 +44,7 @@ from plc_emulator.runtime import CpuState, PlcRuntime
 from plc_emulator.servers.s7 import host_is_loopback
 
 Security = Literal["auto", "none", "sign_encrypt"]
-_VARIANT = {
+VARIANT_TYPES = {
     "BOOL": ua.VariantType.Boolean,
     "BYTE": ua.VariantType.Byte,
     "USINT": ua.VariantType.Byte,
@@ -235,7 +235,7 @@ class OpcUaServer:
             )
 
     async def _add_variable(self, server: Server, folder: Any, tag: TagDef) -> None:
-        vtype = _VARIANT[tag.datatype]
+        vtype = VARIANT_TYPES[tag.datatype]
         node_id = ua.NodeId(tag.name, self.ns)
         value = self.image.read_external(tag.name)
         var = await folder.add_variable(

@@ -1,0 +1,434 @@
+"""A PLC as a participant: a client over S7 (python-snap7) or OPC UA (asyncua), never its memory.
+
+Scenario entry (``source`` is the PLC's YAML, read for its tag table: addresses, types,
+units, cycle time; paths are relative to the scenario)::
+
+    - name: plc
+      kind: plc
+      source: ../plc_emulator/programs/psm.yaml
+      options:
+        protocol: s7                 # s7 | opcua
+        address: 127.0.0.1:1102      # s7: HOST[:PORT]; opcua: opc.tcp://HOST:PORT
+        rack: 0                      # s7 only
+        slot: 1
+        clock: virtual               # virtual: advance the PLC by dt / cycle_time scans per step;
+                                     # realtime: the PLC runs on its own, the step paces to the wall clock
+        emulator: false              # true: start the soft-PLC of `source` in this process (port 0)
+        inputs:  {slide_sp: unit1.slide_sp}     # scenario variable -> tag written before each step
+        outputs: {slide_cmd: unit1.slide_cmd}   # scenario variable <- tag read after each step
+
+Pointing it at a real S7-1500 is a change of ``address`` (and ``clock: realtime``: a real CPU
+has no virtual time); the tag table must then describe the CPU's non-optimised DBs.
+
+Per communication step over S7: one write per contiguous run of input tags, one write of k to
+``sys.advance`` (virtual clock; acknowledged after the k scans), one read per cluster of
+output tags. Over OPC UA: one write request, one ``Advance`` call, one read request. Every
+foreign call goes through ``_call``, which turns a library error into a ``ParticipantError``
+naming the participant, the call, the tags and what to do.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from cosim.errors import ParticipantError
+from cosim.participant import Participant, Value, Variable
+from plc_emulator.config import PlcConfig, load_config
+from plc_emulator.errors import PlcError
+from plc_emulator.image import TagDef, make_codec
+
+_VARTYPE = {"bool": "Boolean", "int": "Integer", "float": "Real", "time": "Real"}
+_MERGE_GAP = 32  # bytes: output tags closer than this are read in one request
+_OPTIONS = {
+    "protocol",
+    "address",
+    "rack",
+    "slot",
+    "clock",
+    "emulator",
+    "inputs",
+    "outputs",
+    "user",
+    "password",
+    "timeout_s",
+}
+
+
+@dataclass
+class _Range:
+    """One request's worth of bytes in one area, with the tags decoded from or encoded into it."""
+
+    key: tuple[str, int]
+    start: int
+    size: int
+    tags: list[tuple[str, TagDef]]  # (scenario variable, tag)
+    buf: bytearray
+    codecs: dict[str, tuple[Callable[[], Any], Callable[[Any], None]]]
+    bit: int | None = None  # a BOOL written as an S7 BIT item
+    written: bool = False
+
+
+def _plan(items: list[tuple[str, TagDef]], for_write: bool) -> list[_Range]:
+    """Group tags into requests: reads merge nearby tags, writes only exactly adjacent ones."""
+    ranges: list[_Range] = []
+    for var, tag in sorted(items, key=lambda it: (it[1].key, it[1].offset, it[1].bit)):
+        last = ranges[-1] if ranges else None
+        bit = tag.bit if (for_write and tag.datatype == "BOOL") else None
+        gap_ok = (
+            last is not None
+            and last.key == tag.key
+            and last.bit is None
+            and bit is None
+            and (
+                tag.offset == last.start + last.size
+                if for_write
+                else tag.offset <= last.start + last.size + _MERGE_GAP
+            )
+        )
+        if gap_ok and last is not None:
+            last.size = max(last.size, tag.offset + tag.size - last.start)
+            last.tags.append((var, tag))
+        else:
+            ranges.append(_Range(tag.key, tag.offset, tag.size, [(var, tag)], bytearray(), {}, bit))
+    for r in ranges:
+        r.buf = bytearray(r.size)
+        r.codecs = {var: make_codec(replace(tag, offset=tag.offset - r.start), r.buf) for var, tag in r.tags}
+    return ranges
+
+
+class _S7Link:
+    """python-snap7 client calls for the participant."""
+
+    def __init__(self, host: str, port: int, rack: int, slot: int, system_db: int):
+        import snap7
+        from snap7.type import Area, WordLen
+
+        self._area = {"I": Area.PE, "Q": Area.PA, "M": Area.MK, "DB": Area.DB}
+        self._bit = WordLen.Bit
+        self.client = snap7.Client()
+        self.client.connect(host, rack, slot, port)
+        self.system_db = system_db
+
+    def write(self, r: _Range) -> None:
+        area, db = self._area[r.key[0]], r.key[1]
+        if r.bit is not None:
+            self.client.write_area(
+                area, db, r.start * 8 + r.bit, bytearray([r.buf[0] >> r.bit & 1]), self._bit
+            )
+        else:
+            self.client.write_area(area, db, r.start, r.buf)
+
+    def read(self, r: _Range) -> None:
+        r.buf[:] = self.client.read_area(self._area[r.key[0]], r.key[1], r.start, r.size)
+
+    def advance(self, k: int) -> int:
+        self.client.db_write(self.system_db, 0, bytearray(struct.pack(">i", k)))
+        return struct.unpack(">i", self.client.db_read(self.system_db, 8, 4))[0]
+
+    def cpu_state(self) -> str:
+        from plc_emulator.servers.s7 import cpu_state_from_szl
+
+        return cpu_state_from_szl(bytes(self.client.read_szl(0x0424, 0).Data))
+
+    def close(self) -> None:
+        self.client.disconnect()
+
+
+class _OpcUaLink:
+    """asyncua (sync wrapper) client calls for the participant."""
+
+    def __init__(self, url: str, namespace: str, user: str | None, password: str | None, timeout_s: float):
+        from asyncua import sync, ua
+
+        self.ua = ua
+        self.client = sync.Client(url, timeout=timeout_s)
+        if user:
+            self.client.set_user(user)
+            self.client.set_password(password or "")
+        self.client.connect()
+        self.ns = self.client.get_namespace_index(namespace)
+        self.plc = self.client.get_node(ua.NodeId("PLC", self.ns))
+
+    def node(self, name: str) -> Any:
+        return self.client.get_node(self.ua.NodeId(name, self.ns))
+
+    def write_values(self, nodes: list[Any], variants: list[Any]) -> None:
+        self.client.write_values(nodes, variants)
+
+    def read_values(self, nodes: list[Any]) -> list[Any]:
+        return self.client.read_values(nodes)
+
+    def advance(self, k: int) -> int:
+        return int(
+            self.plc.call_method(
+                self.ua.NodeId("Advance", self.ns), self.ua.Variant(k, self.ua.VariantType.UInt32)
+            )
+        )
+
+    def cpu_state(self) -> str:
+        return "RUN" if int(self.node("sys.cpu_state").read_value()) == 1 else "STOP"
+
+    def close(self) -> None:
+        self.client.disconnect()
+
+
+class PlcParticipant(Participant):
+    """Scenario variables mapped to PLC tags, over S7 or OPC UA, in virtual or real time."""
+
+    def __init__(self, name: str, config: PlcConfig, options: Mapping[str, Any]):
+        unknown = sorted(set(options) - _OPTIONS)
+        if unknown:
+            raise ValueError(f"participant '{name}': unknown option(s) {unknown} (known: {sorted(_OPTIONS)})")
+        self.name = name
+        self.config = config
+        self.protocol = str(options.get("protocol", "s7"))
+        self.clock = str(options.get("clock", config.clock))
+        self.emulate = bool(options.get("emulator", False))
+        self.address = str(
+            options.get("address", "127.0.0.1:1102" if self.protocol == "s7" else "opc.tcp://127.0.0.1:4840")
+        )
+        self.options = dict(options)
+        if self.protocol not in ("s7", "opcua") or self.clock not in ("virtual", "realtime"):
+            raise ValueError(
+                f"participant '{name}': options.protocol is s7 or opcua and options.clock is virtual "
+                f"or realtime (got {self.protocol!r}, {self.clock!r})"
+            )
+        self.inputs = self._map(options.get("inputs") or {}, "inputs", need_write=True)
+        self.outputs = self._map(options.get("outputs") or {}, "outputs", need_write=False)
+        self._in_values: dict[str, Value] = {}
+        self._out_values: dict[str, Value] = {var: 0 for var in self.outputs}
+        self._link: Any = None
+        self._emulator: Any = None
+        self._t0_wall = 0.0
+        self._start_time = 0.0
+        self.cycles = 0
+
+    @classmethod
+    def from_spec(cls, spec: Any, base_dir: Path) -> PlcParticipant:
+        """Build from a ``cosim.scenario.ParticipantSpec`` (``source``: the PLC's YAML)."""
+        try:
+            config = load_config(Path(base_dir) / spec.source)
+        except PlcError as exc:
+            raise ValueError(str(exc)) from exc
+        participant = cls(spec.name, config, spec.options)
+        participant._in_values.update({k: v for k, v in spec.start_values.items() if k in participant.inputs})
+        return participant
+
+    def _map(self, mapping: Mapping[str, str], field: str, need_write: bool) -> dict[str, TagDef]:
+        tags = {t.name: t for t in self.config.tags}
+        out, problems = {}, []
+        for var, tag_name in mapping.items():
+            tag = tags.get(tag_name)
+            if tag is None:
+                near = ", ".join(
+                    sorted(n for n in tags if n.split(".")[0] == str(tag_name).split(".")[0])[:6]
+                )
+                problems.append(
+                    f"options.{field}.{var}: no tag '{tag_name}' in {self.config.source}"
+                    + (f" (similar: {near})" if near else "")
+                )
+            elif tag.count != 1:
+                problems.append(
+                    f"options.{field}.{var}: tag '{tag_name}' is an array of {tag.count}; map scalars"
+                )
+            elif need_write and not tag.writable:
+                problems.append(f"options.{field}.{var}: tag '{tag_name}' ({tag.address}) is read-only")
+            else:
+                out[var] = tag
+        if problems:
+            raise ValueError(f"participant '{self.name}': " + "; ".join(problems))
+        return out
+
+    # -- the contract --------------------------------------------------------------------------
+    def variables(self) -> list[Variable]:
+        def var(name: str, tag: TagDef, causality: str) -> Variable:
+            return Variable(name, causality, _VARTYPE[tag.kind], tag.unit, description=tag.description)  # type: ignore[arg-type]
+
+        return [var(n, t, "input") for n, t in self.inputs.items()] + [
+            var(n, t, "output") for n, t in self.outputs.items()
+        ]
+
+    def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:
+        self._start_time = start_time
+        if self.emulate:
+            self._start_emulator()
+        self._link = self._call("connect", self._connect)
+        state = self._call("read CPU state", self._link.cpu_state)
+        if state != "RUN":
+            raise ParticipantError(
+                self.name,
+                "setup",
+                f"the PLC at {self.address} is in {state}; start it "
+                "(RUN switch, plc_hot_start, or sys.command = 1) before the run",
+                start_time,
+            )
+        self._build_plans()
+        self._in_values.update({k: v for k, v in parameters.items() if k in self.inputs})
+        self._write_inputs(start_time)
+        if self.clock == "virtual":
+            self.cycles = self._call("advance", self._advance, 0, t=start_time)
+        self._read_outputs(start_time)
+        self._t0_wall = time.perf_counter()
+
+    def set_inputs(self, values: Mapping[str, Value]) -> None:
+        self._in_values.update(values)
+
+    def step(self, t: float, dt: float) -> None:
+        self._write_inputs(t)
+        if self.clock == "virtual":
+            k = max(1, round(dt / self.config.cycle_time_s))
+            before = self.cycles
+            self.cycles = self._call("advance", self._advance, k, t=t)
+            if self.cycles - before != k:
+                raise ParticipantError(
+                    self.name,
+                    "advance",
+                    f"the PLC ran {self.cycles - before} of {k} scans; "
+                    "it went to STOP (watchdog or program error: read its diagnostics, "
+                    "sys.diag_code) or another client drives it too",
+                    t,
+                )
+        else:
+            delay = self._t0_wall + (t + dt - self._start_time) - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+        self._read_outputs(t + dt)
+
+    def get_outputs(self) -> dict[str, Value]:
+        return dict(self._out_values)
+
+    def terminate(self) -> None:
+        if self._link is not None:
+            try:
+                self._link.close()
+            finally:
+                self._link = None
+        if self._emulator is not None:
+            self._emulator.close()
+            self._emulator = None
+
+    # -- plumbing ------------------------------------------------------------------------------
+    def _start_emulator(self) -> None:
+        from plc_emulator.host import ServeOptions, SoftPlc
+
+        opts = ServeOptions(
+            s7="127.0.0.1:0" if self.protocol == "s7" else None,
+            opcua="opc.tcp://127.0.0.1:0" if self.protocol == "opcua" else None,
+            clock=self.clock,
+        )  # type: ignore[arg-type]
+        self._emulator = SoftPlc(self.config.source, opts).start()
+        if self.protocol == "s7":
+            host, port = self._emulator.s7_address
+            self.address = f"{host}:{port}"
+        else:
+            self.address = self._emulator.opcua_endpoint
+
+    def _connect(self) -> Any:
+        if self.protocol == "s7":
+            host, _, port = self.address.partition(":")
+            return _S7Link(
+                host,
+                int(port or 102),
+                int(self.options.get("rack", 0)),
+                int(self.options.get("slot", 1)),
+                self.config.system_db,
+            )
+        return _OpcUaLink(
+            self.address,
+            f"urn:dem-cosim:plc:{self.config.name}",
+            self.options.get("user"),
+            self.options.get("password"),
+            float(self.options.get("timeout_s", 4.0)),
+        )
+
+    def _build_plans(self) -> None:
+        if self.protocol == "s7":
+            self._write_plan = _plan(list(self.inputs.items()), for_write=True)
+            self._read_plan = _plan(list(self.outputs.items()), for_write=False)
+        else:
+            from plc_emulator.servers.opcua import VARIANT_TYPES
+
+            self._vt = {v: VARIANT_TYPES[t.datatype] for v, t in {**self.inputs, **self.outputs}.items()}
+            self._in_nodes = {v: self._link.node(t.name) for v, t in self.inputs.items()}
+            self._out_nodes = {v: self._link.node(t.name) for v, t in self.outputs.items()}
+
+    def _advance(self, k: int) -> int:
+        return self._link.advance(k)
+
+    def _write_inputs(self, t: float) -> None:
+        if not self._in_values:
+            return
+        if self.protocol == "s7":
+            for r in self._write_plan:
+                before = bytes(r.buf)
+                for var, _tag in r.tags:
+                    if var in self._in_values:
+                        r.codecs[var][1](self._in_values[var])
+                if r.buf != before or not r.written:  # unchanged inputs are not sent again
+                    self._call("write", self._link.write, r, t=t, tags=[tag.name for _, tag in r.tags])
+                    r.written = True
+        else:
+            names = [v for v in self._in_values if v in self._in_nodes]
+            variants = [self._link.ua.Variant(self._in_values[v], self._vt[v]) for v in names]
+            self._call(
+                "write",
+                self._link.write_values,
+                [self._in_nodes[v] for v in names],
+                variants,
+                t=t,
+                tags=[self.inputs[v].name for v in names],
+            )
+
+    def _read_outputs(self, t: float) -> None:
+        if self.protocol == "s7":
+            for r in self._read_plan:
+                self._call("read", self._link.read, r, t=t, tags=[tag.name for _, tag in r.tags])
+                for var, _tag in r.tags:
+                    self._out_values[var] = r.codecs[var][0]()
+        elif self._out_nodes:
+            names = list(self._out_nodes)
+            values = self._call(
+                "read",
+                self._link.read_values,
+                [self._out_nodes[v] for v in names],
+                t=t,
+                tags=[self.outputs[v].name for v in names],
+            )
+            self._out_values.update(zip(names, values, strict=True))
+
+    def _call(
+        self,
+        call: str,
+        fn: Callable[..., Any],
+        *args: Any,
+        t: float | None = None,
+        tags: list[str] | None = None,
+    ) -> Any:
+        """The one place a client-library error becomes a ParticipantError (STYLE.md rule 4)."""
+        try:
+            return fn(*args)
+        except ParticipantError:
+            raise
+        except Exception as exc:  # snap7, asyncua and socket errors have no common base
+            what = f" of tag(s) {', '.join(tags)}" if tags else ""
+            hint = _hint(str(exc), self.protocol, self.address)
+            raise ParticipantError(
+                self.name, f"{call}{what}", f"{type(exc).__name__}: {exc}{hint}", t
+            ) from exc
+
+
+def _hint(message: str, protocol: str, address: str) -> str:
+    """What to do next, from the words of a client-library error."""
+    low = message.lower()
+    if "not allowed" in low or "accessdenied" in low or "0x03" in low:
+        return "; the tag is read-only in the PLC (access: read in its tag table)"
+    if "does not exist" in low or "0x0a" in low or "invalid address" in low or "0x05" in low:
+        return "; the address is outside the PLC's areas: check the tag table against the PLC's DBs"
+    if "refused" in low or "timed out" in low or "connect" in low:
+        return f"; is a PLC listening on {address} ({protocol})? start one with `cosim plc serve`"
+    return ""
