@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import TypeVar
 
 import zenoh
@@ -98,21 +97,14 @@ def check_key_chunk(value: str, what: str) -> str:
 
 
 def zenoh_call(fn: Callable[[], T], *, what: str, participant: str | None = None,
-               call: str | None = None, time: float | None = None) -> T:
+               call: str | None = None, time: float | None = None, detail: str | None = None) -> T:
     """Run one zenoh call; a ``zenoh.ZError`` becomes a ParticipantError (for a participant's
-    call) or a TransportError naming ``what`` failed."""
+    call) or a TransportError naming ``what`` failed. ``detail`` replaces zenoh's own words
+    where we know better what the failure means."""
     try:
         return fn()
     except zenoh.ZError as exc:
         if participant is not None:
-            raise ParticipantError(participant, call or what, f"zenoh: {exc}", time) from exc
-        raise TransportError(f"{what} failed: zenoh: {exc}") from exc
+            raise ParticipantError(participant, call or what, detail or f"zenoh: {exc}", time) from None
+        raise TransportError(f"{what} failed: {detail or f'zenoh: {exc}'}") from None
 
-
-@contextmanager
-def zenoh_errors(*, what: str) -> Iterator[None]:
-    """The checker as a context manager, for a block of zenoh calls outside any participant."""
-    try:
-        yield
-    except zenoh.ZError as exc:
-        raise TransportError(f"{what} failed: zenoh: {exc}") from exc

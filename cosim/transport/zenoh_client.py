@@ -146,8 +146,7 @@ class RemoteParticipant(Participant):
         try:
             if self._set_up and self._session is not None:
                 self._set_up = False
-                if self._pending is not None:  # a step still in flight: let it land first
-                    self._pending = None
+                self._pending = None  # a step still in flight (its failure ended the run): drop it
                 self._query("terminate")
         except ParticipantError as exc:
             if "no reply" not in exc.detail:
@@ -211,14 +210,10 @@ class RemoteParticipant(Participant):
                           participant=self.name, call=op, time=self._time)
 
     def _collect(self, op: str, replies: Any) -> Any:
-        try:
-            reply = replies.recv()
-        except zenoh.ZError:  # closed without any reply: no queryable answered
-            raise ParticipantError(
-                self.name, op,
-                f"no reply from the server at {self.endpoint}: it stopped or died "
-                f"(is `cosim serve` still running there?)", self._time,
-            ) from None
+        # zenoh closes the channel without a reply when no queryable answers (the server is gone).
+        reply = zenoh_call(replies.recv, what=f"reply to {op}", participant=self.name, call=op,
+                           time=self._time, detail=f"no reply from the server at {self.endpoint}: it "
+                           "stopped or died (is `cosim serve` still running there?)")
         sample = reply.ok
         if sample is not None:
             return protocol.unpack(sample.payload.to_bytes())

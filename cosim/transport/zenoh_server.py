@@ -25,6 +25,7 @@ from cosim.participant import Participant, Value
 from cosim.transport import protocol
 from cosim.transport.session import (
     DEFAULT_ENDPOINT,
+    TransportError,
     check_key_chunk,
     key,
     open_session,
@@ -153,13 +154,11 @@ class ParticipantServer:
             zenoh_call(lambda: publisher.put(protocol.pack(list(published))), what="publishing outputs")
 
     def _reply(self, query: zenoh.Query, payload: bytes, *, error: bool) -> None:
+        send = (lambda: query.reply_err(payload)) if error else (lambda: query.reply(query.key_expr, payload))
         try:
-            if error:
-                query.reply_err(payload)
-            else:
-                query.reply(query.key_expr, payload)
-        except zenoh.ZError as exc:  # the querier is gone (timed out or died): nothing to tell
-            log.warning("participant '%s': could not reply to %s: %s", self.name, query.key_expr, exc)
+            zenoh_call(send, what=f"replying to {query.key_expr}")
+        except TransportError as exc:  # the querier is gone (timed out or died): nothing to tell
+            log.warning("participant '%s': %s", self.name, exc)
         finally:
             query.drop()  # sends the final: the querier's channel closes now, not at its timeout
 
