@@ -43,6 +43,12 @@ def test_served_fmu_equals_in_process_fmu_and_the_analytic_response(tmp_path, la
     try:
         got = _step_response(remote, 100, 0.01, 1.0)
         assert remote.get_outputs()["n_steps"] == 100
+        assert remote.can_save_state  # the FMU's fmi2Get/SetFMUstate, over the wire
+        saved = remote.save_state()
+        remote.step(1.0, 0.5)
+        assert remote.get_outputs()["n_steps"] == 101
+        remote.load_state(saved)
+        assert remote.get_outputs() == {"y": got[-1], "n_steps": 100}
     finally:
         remote.terminate()
     local = FmuParticipant("lag", lag_fmu)
