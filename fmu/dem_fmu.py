@@ -46,8 +46,7 @@ class DemLogic:
         self._publisher = ParticlePublisher(self.run_id, instance_name, self.zenoh_endpoint,
                                             float(self.particles_rate_hz))
         self._publisher.next_t = start_time
-        self._apply_effectors()
-        self._update_outputs()
+        self._update_outputs()  # the effectors stay at the scene's start pose until the first step
         self._publisher.maybe_publish(self._time, self._scene.particle_positions)
 
     def _substeps(self, h: float) -> int:
@@ -63,9 +62,7 @@ class DemLogic:
 
     def _advance(self, t: float, h: float) -> None:
         self._apply_effectors()
-        n = self._substeps(h)
-        self._scene.advance(h, n)
-        self.dem_substeps = n
+        self.dem_substeps = self._scene.advance(h, self._substeps(h))
         self._time = t + h
         self._update_outputs()
         self._publisher.maybe_publish(self._time, self._scene.particle_positions)

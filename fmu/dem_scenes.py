@@ -33,21 +33,21 @@ SCENES = {
 
 _PARAMS: tuple[Var, ...] = (
     Var("scene", "parameter", "String", None, "scene: " + ", ".join(SCENES)),
-    Var("dem_dt", "parameter", "Real", "s", "DEM time step; 0 = the scene's default (Table 4.2: 5e-5 s)"),
+    Var("dem_dt", "parameter", "Real", "s", "DEM time step; 0 = the scene's default"),
     Var("n_effectors", "parameter", "Integer", None, "number of effectors (actuator-units), 1 or 2"),
+    Var("effector1_x0", "parameter", "Real", "m", "start x of effector 1 (under the film, stroke 0)"),
+    Var("effector2_x0", "parameter", "Real", "m", "start x of effector 2"),
     Var("parcel_x0", "parameter", "Real", "m", "initial parcel centre x (4.4.2: 1.3 m)"),
-    Var("parcel_y0", "parameter", "Real", "m", "initial parcel centre y"),
     Var("parcel_mass", "parameter", "Real", "kg", "parcel mass (4.4.2: 0.7 kg)"),
-    Var("parcel_length", "parameter", "Real", "m", "parcel edge along x (4.4.2: 0.2 m)"),
-    Var("parcel_width", "parameter", "Real", "m", "parcel edge along y (4.4.2: 0.4 m)"),
-    Var("parcel_height", "parameter", "Real", "m", "parcel edge along z (4.4.2: 0.1 m)"),
-    Var("youngs_modulus", "parameter", "Real", "Pa", "Young's modulus (Table 4.2)"),
-    Var("poisson_ratio", "parameter", "Real", None, "Poisson's ratio (Table 4.2)"),
-    Var("restitution", "parameter", "Real", None, "coefficient of restitution (Table 4.2)"),
+    Var("parcel_length", "parameter", "Real", "m", "parcel edge along x"),
+    Var("parcel_width", "parameter", "Real", "m", "parcel edge along y"),
+    Var("parcel_height", "parameter", "Real", "m", "parcel edge along z"),
     Var("friction_parcel_film", "parameter", "Real", None, "COF parcel-film (Table 4.2)"),
     Var("friction_parcel_effector", "parameter", "Real", None, "COF parcel-effector (Table 4.2)"),
     Var("friction_parcel_parcel", "parameter", "Real", None, "COF parcel-parcel (Table 4.2)"),
     Var("rolling_parcel_film", "parameter", "Real", None, "CORF parcel-film (Table 4.2)"),
+    Var("rolling_parcel_effector", "parameter", "Real", None, "CORF parcel-effector (Table 4.2)"),
+    Var("friction_film_effector", "parameter", "Real", None, "COF film-effector (free-wheeling wheels)"),
     Var("film_particle_diameter", "parameter", "Real", "m", "film sphere diameter; 0 = scene default"),
     Var("film_width", "parameter", "Real", "m", "simulated film width (y); 0 = scene default"),
     Var("cache_dir", "parameter", "String", None, "folder of the settled-film cache; empty = scene default"),
@@ -84,14 +84,13 @@ DEM_VARIABLES: tuple[Var, ...] = (*_PARAMS, *_effector_vars(1), *_effector_vars(
 
 
 def default_values() -> dict[str, Any]:
-    """Start value of every variable (Table 4.2 materials, 4.4.2 parcel)."""
+    """Start value of every variable: Table 4.2 frictions, the PSM scene's defaults (PsmParams;
+    a test keeps them equal), so an FMU left at its defaults shares the scene's film cache."""
     values: dict[str, Any] = {
-        "scene": "psm", "dem_dt": 0.0, "n_effectors": 1,
-        "parcel_x0": 1.3, "parcel_y0": 0.0, "parcel_mass": 0.7,
-        "parcel_length": 0.2, "parcel_width": 0.4, "parcel_height": 0.1,
-        "youngs_modulus": 5e6, "poisson_ratio": 0.3, "restitution": 0.055,
+        "scene": "psm", "dem_dt": 0.0, "n_effectors": 1, "effector1_x0": 1.0, "effector2_x0": 3.0,
+        "parcel_x0": 1.3, "parcel_mass": 0.7, "parcel_length": 0.4, "parcel_width": 0.2, "parcel_height": 0.1,
         "friction_parcel_film": 0.6, "friction_parcel_effector": 0.02, "friction_parcel_parcel": 0.02,
-        "rolling_parcel_film": 0.9,
+        "rolling_parcel_film": 0.9, "rolling_parcel_effector": 0.05, "friction_film_effector": 0.05,
         "film_particle_diameter": 0.0, "film_width": 0.0, "cache_dir": "",
         "particles_rate_hz": 0.0, "zenoh_endpoint": "", "run_id": "default",
     }
@@ -130,7 +129,132 @@ def _check_dt(params: dict[str, Any]) -> float | None:
 
 
 class PsmAdapter:
-    """``dem.scenes.psm`` behind the adapter interface."""
+    """``dem.scenes.psm.PsmScene`` behind the adapter interface.
+
+    The FMU's parameters map onto ``PsmParams`` (so they key the scene's settled-film
+    cache); the pair frictions of Table 4.2 are applied on top of the loaded scene, since
+    the scene takes its materials from ``dem.materials.TABLE_4_2``.
+    """
 
     def __init__(self, module: Any, params: dict[str, Any]):
-        raise ValueError("scene 'psm': dem.scenes.psm has not landed with its scene API yet")
+        import numpy as np
+
+        self._np = np
+        self.module = module
+        p = self._psm_params(module, params)
+        build_env = {"DEM_COSIM_CACHE": str(params["cache_dir"])} if params.get("cache_dir") else {}
+        try:
+            with _environment(build_env):
+                self.scene = module.PsmScene.build(p)
+        except Exception as exc:  # DemError and numba's errors alike: name the scene and the params
+            raise ValueError(f"scene 'psm' could not be built from the FMU parameters: "
+                             f"{type(exc).__name__}: {exc}") from exc
+        self._apply_frictions(params)
+        self.dt_s = float(p.dt_s)
+        self.n_effectors = len(p.effector_x_m)
+
+    @staticmethod
+    def _psm_params(module: Any, params: dict[str, Any]) -> Any:
+        from dataclasses import replace
+
+        n_eff = int(params["n_effectors"])
+        over: dict[str, Any] = {
+            "effector_x_m": tuple(float(params[f"effector{i}_x0"]) for i in range(1, n_eff + 1)),
+            "parcel_x_m": float(params["parcel_x0"]),
+            "parcel_mass_kg": float(params["parcel_mass"]),
+            "parcel_size_m": (float(params["parcel_length"]), float(params["parcel_width"]),
+                              float(params["parcel_height"])),
+            "film_effector_cof": float(params["friction_film_effector"]),
+        }
+        dt = _check_dt(params)
+        if dt is not None:
+            over["dt_s"] = dt
+        for fmu_name, psm_name in (("film_particle_diameter", "particle_diameter_m"),
+                                   ("film_width", "film_width_m")):
+            if float(params[fmu_name]) > 0:
+                over[psm_name] = float(params[fmu_name])
+        p = replace(module.PsmParams(), **over)
+        try:
+            p.check()
+        except Exception as exc:
+            raise ValueError(f"scene 'psm': {exc} (set by the FMU parameters parcel_*, effector*_x0, "
+                             "film_*, dem_dt)") from exc
+        return p
+
+    def _apply_frictions(self, params: dict[str, Any]) -> None:
+        from dem.materials import TABLE_4_2
+
+        pp = ("parcel", "parcel")
+        wanted = {
+            ("parcel", "film"): (params["friction_parcel_film"], params["rolling_parcel_film"]),
+            ("parcel", "effector"): (params["friction_parcel_effector"], params["rolling_parcel_effector"]),
+            pp: (params["friction_parcel_parcel"], TABLE_4_2["corf"][pp]),
+        }
+        table = {k: (TABLE_4_2["cof"][k], TABLE_4_2["corf"][k]) for k in wanted}
+        if all(table[k] == (float(a), float(b)) for k, (a, b) in wanted.items()):
+            return  # the scene's own table: keep its state bit for bit
+        materials = self.module.psm_materials(self.scene.params)
+        for (a, b), (cof, corf) in wanted.items():
+            materials.set_pair(a, b, cof=float(cof), corf=float(corf))
+        self.scene.materials = materials
+        self.scene.table = self._np.ascontiguousarray(materials.pair_table())
+        self.scene.prime()
+
+    @property
+    def n_particles(self) -> int:
+        return int(self.scene.n_film + len(self.scene.parcels))
+
+    def set_effector(self, i: int, pos: tuple[float, ...], vel: tuple[float, ...], tilt: float,
+                     omega: float) -> None:
+        if i <= self.n_effectors:
+            self.scene.set_effector_pose(i - 1, pos, vel, float(tilt), float(omega))
+
+    def advance(self, h_s: float, n_substeps: int) -> int:
+        """Advance by h_s; returns the DEM steps taken (the scene carries any remainder)."""
+        before = round(self.scene.time / self.dt_s)
+        self.scene.advance(h_s)
+        return round(self.scene.time / self.dt_s) - before
+
+    def outputs(self) -> dict[str, float]:
+        pos, quat = self.scene.parcel_pose()
+        vel, omega = self.scene.parcel_velocity()
+        out = {f"parcel_{c}": float(v) for c, v in zip("xyz", pos, strict=True)}
+        out.update({f"parcel_v{c}": float(v) for c, v in zip("xyz", vel, strict=True)})
+        out.update({f"parcel_q{c}": float(v) for c, v in zip("wxyz", quat, strict=True)})
+        out.update({f"parcel_w{c}": float(v) for c, v in zip("xyz", omega, strict=True)})
+        out["angle_of_repose"] = 0.0
+        return out
+
+    def particle_positions(self) -> Any:
+        """Film spheres, then parcel centres (m)."""
+        return self._np.vstack([self.scene.x, self.scene.parcels.pos])
+
+    def save_state(self) -> bytes:
+        return self.scene.save_state()
+
+    def load_state(self, blob: bytes) -> None:
+        self.scene.load_state(blob)
+
+
+class _environment:
+    """Set environment variables for a block (the scene reads its cache folder from one)."""
+
+    def __init__(self, values: dict[str, str]):
+        self.values = values
+        self.saved: dict[str, str | None] = {}
+
+    def __enter__(self) -> None:
+        import os
+
+        for k, v in self.values.items():
+            self.saved[k] = os.environ.get(k)
+            os.environ[k] = v
+
+    def __exit__(self, *exc: object) -> None:
+        import os
+
+        for k, v in self.saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

@@ -18,6 +18,7 @@ parcel is pushed, not overtaken.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 DEFAULTS = {"x_start": 1.05, "x_end": 3.4, "stroke_up": 0.2, "tilt": 0.0, "t_lift": 1.0,
@@ -39,3 +40,49 @@ def wave(t: float, inputs: Mapping[str, float]) -> dict[str, float]:
     """FunctionParticipant entry: setpoints for the end of the step at ``t``."""
     slide, tilt, stroke = wave_setpoints(t, inputs)
     return {"set_slide": slide, "set_tilt": tilt, "set_stroke": stroke}
+
+
+# --- two units: a hand-over (4.5.1) ------------------------------------------------------------
+
+HANDOVER = {"x1_start": 1.0, "x2_start": 3.0, "handover_x": 2.0, "x_end": 3.3, "stroke_up": 0.25,
+            "t_lift": 1.0, "v_wave": 0.35, "t_lower": 1.0, "t_swap": 2.5, "x1_park": 0.6}
+"""Defaults of ``handover_setpoints`` (m, s, m/s)."""
+
+
+def _ramp(t: float, t0: float, x0: float, x1: float, v: float) -> float:
+    """x0 until t0, then towards x1 at speed v (m/s)."""
+    if t <= t0 or v <= 0:
+        return x0
+    return x0 + math.copysign(min(abs(x1 - x0), v * (t - t0)), x1 - x0)
+
+
+def handover_setpoints(t: float, p: Mapping[str, float]) -> tuple[tuple[float, float, float], ...]:
+    """Axis setpoints ((slide, tilt, stroke) of unit 1, of unit 2) for the scripted hand-over.
+
+    Unit 1 lifts behind the parcel and carries it to ``handover_x``; it then lowers and parks
+    at ``x1_park`` while unit 2, low under the film, comes back from ``x2_start`` to where
+    unit 1 was, lifts and carries the parcel to ``x_end``. The units never come closer than
+    their retreat allows: unit 2 moves back only after unit 1 has lowered.
+    """
+    q = {**HANDOVER, **{k: float(v) for k, v in p.items() if k in HANDOVER}}
+    if q["v_wave"] <= 0:
+        raise ValueError(f"psm_wave: v_wave ({q['v_wave']}) must be > 0")
+    t1_done = q["t_lift"] + abs(q["handover_x"] - q["x1_start"]) / q["v_wave"]
+    t_back = t1_done + q["t_lower"]  # unit 1 is down: both may move under the film
+    if t < t_back:
+        slide1 = _ramp(t, q["t_lift"], q["x1_start"], q["handover_x"], q["v_wave"])
+    else:
+        slide1 = _ramp(t, t_back, q["handover_x"], q["x1_park"], 1.0)
+    stroke1 = q["stroke_up"] if t < t1_done else 0.0
+    t2_lift = t1_done + q["t_swap"]
+    slide2 = _ramp(t, t_back, q["x2_start"], q["handover_x"], 1.0)
+    if t >= t2_lift + q["t_lift"]:
+        slide2 = _ramp(t, t2_lift + q["t_lift"], q["handover_x"], q["x_end"], q["v_wave"])
+    stroke2 = q["stroke_up"] if t >= t2_lift else 0.0
+    return (slide1, 0.0, stroke1), (slide2, 0.0, stroke2)
+
+
+def handover(t: float, inputs: Mapping[str, float]) -> dict[str, float]:
+    """FunctionParticipant entry: axis setpoints of both units (``u1_*``, ``u2_*``)."""
+    (s1, t1, l1), (s2, t2, l2) = handover_setpoints(t, inputs)
+    return {"u1_slide": s1, "u1_tilt": t1, "u1_stroke": l1, "u2_slide": s2, "u2_tilt": t2, "u2_stroke": l2}

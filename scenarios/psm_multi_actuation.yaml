@@ -1,0 +1,65 @@
+# PSM multi-actuation transport (reference 4.5.1): two actuator-units start at x = 0.5 m and
+# x = 3.0 m, one parcel at x = 1.3 m. A scripted hand-over stands in for the HRL agents:
+# unit 1 carries the parcel to 2.0 m, lowers and parks; unit 2 comes back low under the film,
+# lifts behind the parcel and carries it past 3.0 m.
+#
+#   handover (python) --u1_*--> actuator1 (FMU) --P1, v1, tilt1--+
+#                     --u2_*--> actuator2 (FMU) --P2, v2, tilt2--+--> dem (FMU, PSM twin, 2 effectors)
+#
+# Frames: the actuators' P_z is measured from the floor (z_origin 0), as the scene's; the
+# reference's P_z = 500 mm of 4.5.1 is in a frame shifted to the lowest stroke, i.e. stroke 0 here.
+name: psm_multi_actuation
+description: Two actuator-units hand the parcel over (4.5.1), scripted, 12 s
+start_time: 0.0      # s
+stop_time: 12.0      # s
+step_size: 0.02      # s
+algorithm: jacobi
+participants:
+  - name: handover
+    kind: python
+    source: psm_wave.py:handover
+    options:
+      inputs: {}
+      outputs: {u1_slide: 0.5, u1_tilt: 0.0, u1_stroke: 0.0, u2_slide: 3.0, u2_tilt: 0.0, u2_stroke: 0.0}
+      parameters: {x1_start: 1.0, x2_start: 3.0, handover_x: 2.0, x_end: 3.3, stroke_up: 0.25,
+                   t_lift: 1.0, v_wave: 0.35, t_lower: 1.0, t_swap: 2.5, x1_park: 0.6}
+  - name: actuator1
+    kind: fmu
+    source: ../fmu/actuator_fmu.py
+    parameters: {unit: 1, command_mode: 3, initial_slide: 0.5, initial_tilt: 0.0, initial_stroke: 0.0}
+  - name: actuator2
+    kind: fmu
+    source: ../fmu/actuator_fmu.py
+    parameters: {unit: 2, command_mode: 3, initial_slide: 3.0, initial_tilt: 0.0, initial_stroke: 0.0}
+  - name: dem
+    kind: fmu
+    source: ../fmu/dem_fmu.py
+    parameters: {scene: psm, n_effectors: 2, effector1_x0: 0.5, effector2_x0: 3.0, parcel_x0: 1.3,
+                 parcel_mass: 0.7}
+connections:
+  - {from: handover.u1_slide, to: actuator1.set_slide}
+  - {from: handover.u1_tilt, to: actuator1.set_tilt}
+  - {from: handover.u1_stroke, to: actuator1.set_stroke}
+  - {from: handover.u2_slide, to: actuator2.set_slide}
+  - {from: handover.u2_tilt, to: actuator2.set_tilt}
+  - {from: handover.u2_stroke, to: actuator2.set_stroke}
+  - {from: actuator1.P_x, to: dem.effector1_x}
+  - {from: actuator1.P_y, to: dem.effector1_y}
+  - {from: actuator1.P_z, to: dem.effector1_z}
+  - {from: actuator1.v_x, to: dem.effector1_vx}
+  - {from: actuator1.v_y, to: dem.effector1_vy}
+  - {from: actuator1.v_z, to: dem.effector1_vz}
+  - {from: actuator1.phi_tilt, to: dem.effector1_tilt}
+  - {from: actuator1.omega_tilt, to: dem.effector1_omega}
+  - {from: actuator2.P_x, to: dem.effector2_x}
+  - {from: actuator2.P_y, to: dem.effector2_y}
+  - {from: actuator2.P_z, to: dem.effector2_z}
+  - {from: actuator2.v_x, to: dem.effector2_vx}
+  - {from: actuator2.v_y, to: dem.effector2_vy}
+  - {from: actuator2.v_z, to: dem.effector2_vz}
+  - {from: actuator2.phi_tilt, to: dem.effector2_tilt}
+  - {from: actuator2.omega_tilt, to: dem.effector2_omega}
+recording:
+  variables: [dem.parcel_x, dem.parcel_z, actuator1.P_x, actuator1.P_z, actuator2.P_x, actuator2.P_z]
+  every: 5
+  format: csv

@@ -1,0 +1,67 @@
+# PSM single-actuation transport (reference 4.4): one actuator-unit makes a peristaltic wave
+# under the film that carries the parcel from x = 1.3 m past 3.0 m. The scripted wave stands in
+# for a trained agent (swap `wave` for an `agent` participant driving the accelerations).
+#
+#   wave (python) --set_slide/tilt/stroke--> actuator (FMU, axis setpoints) --P, v, tilt--> dem (FMU, PSM twin)
+#       ^                                                                                      |
+#       +------------------------------------- parcel_x ---------------------------------------+
+#
+# Jacobi coupling: the DEM gets the effector pose at the start of each step and its velocity,
+# and moves the effector through the step; the actuator's frame is the scene's (z from the floor).
+name: psm_single_actuation
+description: One actuator-unit's scripted wave carries the parcel along the film (4.4, 10 s)
+start_time: 0.0      # s
+stop_time: 10.0      # s
+step_size: 0.02      # s, communication step (the DEM runs dt = 1e-4 s inside: 200 sub-steps)
+algorithm: jacobi
+participants:
+  - name: wave
+    kind: python
+    source: psm_wave.py:wave
+    options:
+      inputs: {parcel_x: 1.3}                                   # m, from the DEM
+      outputs: {set_slide: 1.0, set_tilt: 0.0, set_stroke: 0.0}  # m, rad, m
+      parameters:
+        x_start: 1.0      # m, behind the parcel (its rear edge is at 1.1 m)
+        x_end: 3.3        # m
+        stroke_up: 0.25   # m, transport height of the wave
+        tilt: 0.0         # rad
+        t_lift: 1.5       # s, lift first, then slide
+        v_wave: 0.35      # m/s, speed of the wave
+        follow_gap: 0.0   # m, 0 = open loop
+  - name: actuator
+    kind: fmu
+    source: ../fmu/actuator_fmu.py          # pythonfmu script, built into the FMU cache on first use
+    parameters:
+      unit: 1
+      command_mode: 3                       # axis setpoints (slide m, tilt rad, stroke m)
+      initial_slide: 1.0                    # m: under the film at the DEM's effector start
+      initial_tilt: 0.0
+      initial_stroke: 0.0
+  - name: dem
+    kind: fmu
+    source: ../fmu/dem_fmu.py
+    parameters:
+      scene: psm
+      n_effectors: 1
+      effector1_x0: 1.0                     # m, as the actuator's initial slide
+      parcel_x0: 1.3                        # m (4.4.2)
+      parcel_mass: 0.7                      # kg (4.4.2)
+      particles_rate_hz: 0.0                # frames/s on zenoh for a live view (0 = off)
+connections:
+  - {from: wave.set_slide, to: actuator.set_slide}
+  - {from: wave.set_tilt, to: actuator.set_tilt}
+  - {from: wave.set_stroke, to: actuator.set_stroke}
+  - {from: actuator.P_x, to: dem.effector1_x}
+  - {from: actuator.P_y, to: dem.effector1_y}
+  - {from: actuator.P_z, to: dem.effector1_z}
+  - {from: actuator.v_x, to: dem.effector1_vx}
+  - {from: actuator.v_y, to: dem.effector1_vy}
+  - {from: actuator.v_z, to: dem.effector1_vz}
+  - {from: actuator.phi_tilt, to: dem.effector1_tilt}
+  - {from: actuator.omega_tilt, to: dem.effector1_omega}
+  - {from: dem.parcel_x, to: wave.parcel_x}
+recording:
+  variables: [dem.parcel_x, dem.parcel_z, dem.parcel_vx, actuator.P_x, actuator.P_z, wave.set_slide]
+  every: 5             # every 0.1 s
+  format: csv
