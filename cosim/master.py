@@ -16,6 +16,7 @@ its outputs become visible when its macro step ends (no look-ahead).
 from __future__ import annotations
 
 import contextlib
+import math
 import time as _time
 import uuid
 from collections.abc import Callable, Iterable, Mapping
@@ -48,9 +49,13 @@ class _Slot:
 
     participant: Participant
     multiple: int
+    dt: float  # s, its own step: multiple x the communication step
     parameters: dict[str, Value]
+    outputs: set[str]
     incoming: list[tuple[str, str, str, float, float]] = field(default_factory=list)
     # (source participant, source output, target input, gain, offset)
+    plain: list[tuple[str, dict, str]] = field(default_factory=list)  # (input, source's published, output)
+    scaled: list[tuple[str, dict, str, float, float]] = field(default_factory=list)
     base: dict[str, Value] = field(default_factory=dict)  # unconnected inputs: value without modifiers
     dirty: set[str] = field(default_factory=set)  # unconnected inputs to send at the next step
     pending: dict[str, Value] | None = None  # outputs of a macro step not yet due
@@ -84,22 +89,37 @@ class Cosimulation:
         self.dt = scenario.step_size  # s, communication step
         self.recorders = list(recorders)
         self.warnings = list(warnings)
-        self._slots = {spec.name: _Slot(participants[spec.name], spec.step_multiple,
-                                        {**spec.parameters, **spec.start_values})
-                       for spec in scenario.participants}
+        self._slots: dict[str, _Slot] = {}
+        for spec in scenario.participants:
+            p = participants[spec.name]
+            outputs = {v.name for v in p.variables() if v.causality == "output"}
+            self._slots[spec.name] = _Slot(p, spec.step_multiple, spec.step_multiple * self.dt,
+                                           {**spec.parameters, **spec.start_values}, outputs)
+        # published outputs (modifiers applied), raw outputs and last inputs sent, per participant;
+        # the dicts stay the same objects for the whole run, so connections can hold them
+        self._pub: dict[str, dict[str, Value]] = {name: {} for name in self._slots}
+        self._raw: dict[str, dict[str, Value]] = {name: {} for name in self._slots}
+        self._applied: dict[str, dict[str, Value]] = {name: {} for name in self._slots}
         for c in scenario.connections:
             (sp, sv), (dp, dv) = c.from_.split(".", 1), c.to.split(".", 1)
-            self._slots[dp].incoming.append((sp, sv, dv, c.gain, c.offset))
+            slot = self._slots[dp]
+            slot.incoming.append((sp, sv, dv, c.gain, c.offset))
+            if c.gain == 1.0 and c.offset == 0.0:
+                slot.plain.append((dv, self._pub[sp], sv))
+            else:
+                slot.scaled.append((dv, self._pub[sp], sv, c.gain, c.offset))
+        self._order = list(self._slots.items())
+        self._uniform = all(slot.multiple == 1 for slot in self._slots.values())
+        self._jacobi = scenario.algorithm == "jacobi"
         self._record_names = self._recorded(scenario)
         self._events: list[Event] = sorted(scenario.events, key=lambda e: e.time)
-        self._modifiers: dict[tuple[str, str], _Modifier] = {}
-        self._published: dict[tuple[str, str], Value] = {}
-        self._raw: dict[tuple[str, str], Value] = {}
-        self._applied: dict[tuple[str, str], Value] = {}  # last value sent to each input
+        self._in_mods: dict[str, dict[str, _Modifier]] = {name: {} for name in self._slots}
+        self._out_mods: dict[str, dict[str, _Modifier]] = {name: {} for name in self._slots}
         self.step_index = 0
         self.time = scenario.start_time
         self._ready = False
         self._next_event = 0
+        self._next_event_time = math.inf
 
     # --- construction --------------------------------------------------------------------------
 
@@ -153,10 +173,10 @@ class Cosimulation:
         if self._ready:
             self._terminate_all()
         self.time, self.step_index, self._next_event = self.scenario.start_time, 0, 0
-        self._modifiers.clear()
-        self._published.clear()
-        self._raw.clear()
-        self._applied.clear()
+        self._next_event_time = self._events[0].time if self._events else math.inf
+        for table in (self._pub, self._raw, self._applied, self._in_mods, self._out_mods):
+            for d in table.values():
+                d.clear()
         for name, slot in self._slots.items():
             start = self._initial_inputs(name, slot)
             slot.participant.setup(self.time, {**start, **slot.parameters})
@@ -177,7 +197,7 @@ class Cosimulation:
             if var.causality == "input":
                 slot.base[var.name] = slot.parameters.get(var.name, var.start)
         for sp, sv, dv, gain, offset in slot.incoming:
-            value = self._published.get((sp, sv))
+            value = self._pub[sp].get(sv)
             if value is None:
                 src = self._slots[sp]
                 value = src.parameters.get(sv, next((v.start for v in src.participant.variables()
@@ -185,11 +205,8 @@ class Cosimulation:
             if value is not None:
                 start[dv] = _scale(value, gain, offset)
             slot.base.pop(dv, None)
-        for dv, value in start.items():
-            self._applied[(name, dv)] = value
-        for dv, value in slot.base.items():
-            if value is not None:
-                self._applied[(name, dv)] = value
+        self._applied[name].update(start)
+        self._applied[name].update({dv: v for dv, v in slot.base.items() if v is not None})
         return start
 
     # --- one communication step ----------------------------------------------------------------
@@ -199,83 +216,109 @@ class Cosimulation:
         if not self._ready:
             raise SimulationError("call reset() before stepping the co-simulation")
         t, k = self.time, self.step_index
-        self._apply_events(t)
-        active = [(n, s) for n, s in self._slots.items() if k % s.multiple == 0]
-        if self.scenario.algorithm == "jacobi":
-            for name, slot in active:
-                slot.participant.set_inputs(self._inputs_for(name, slot))
-            for _, slot in active:
-                slot.participant.start_step(t, slot.multiple * self.dt)
-            for _, slot in active:
-                slot.participant.finish_step()
-            for _, slot in active:
-                slot.pending = slot.participant.get_outputs()
+        if self._next_event_time <= t + _EPS * max(1.0, abs(t)):
+            self._apply_events(t)
+        active = self._order if self._uniform else [(n, s) for n, s in self._order if k % s.multiple == 0]
+        if self._jacobi:
+            self._step_jacobi(active, t)
         else:
-            for name, slot in active:
-                slot.participant.set_inputs(self._inputs_for(name, slot))
-                slot.participant.start_step(t, slot.multiple * self.dt)
-                slot.participant.finish_step()
-                slot.pending = slot.participant.get_outputs()
-                if slot.multiple == 1:
+            self._step_gauss_seidel(active, t)
+        k += 1
+        self.step_index = k
+        self.time = self.scenario.start_time + k * self.dt
+        if not self._uniform:
+            for name, slot in self._order:
+                if slot.pending is not None and k % slot.multiple == 0:
                     self._publish(name, slot.pending)
                     slot.pending = None
-        self.step_index = k + 1
-        self.time = self.scenario.start_time + self.step_index * self.dt
-        for name, slot in self._slots.items():
-            if slot.pending is not None and self.step_index % slot.multiple == 0:
-                self._publish(name, slot.pending)
-                slot.pending = None
-        if self.step_index % self.scenario.recording.every == 0 or self.done:
+        if self.recorders and (k % self.scenario.recording.every == 0 or k >= self.scenario.n_steps):
             self._record()
 
+    def _step_jacobi(self, active: list[tuple[str, _Slot]], t: float) -> None:
+        """Every phase for all before the next: remote participants' steps overlap."""
+        for name, slot in active:
+            slot.participant.set_inputs(self._inputs_for(name, slot))
+        for _, slot in active:
+            slot.participant.start_step(t, slot.dt)
+        for _, slot in active:
+            slot.participant.finish_step()
+        for name, slot in active:
+            outputs = slot.participant.get_outputs()
+            if slot.multiple == 1:  # due now; every input of this step was set already
+                self._publish(name, outputs)
+            else:
+                slot.pending = outputs
+
+    def _step_gauss_seidel(self, active: list[tuple[str, _Slot]], t: float) -> None:
+        """The whole sequence participant by participant, in the order listed."""
+        for name, slot in active:
+            participant = slot.participant
+            participant.set_inputs(self._inputs_for(name, slot))
+            participant.start_step(t, slot.dt)
+            participant.finish_step()
+            outputs = participant.get_outputs()
+            if slot.multiple == 1:
+                self._publish(name, outputs)
+            else:
+                slot.pending = outputs
+
     def _inputs_for(self, name: str, slot: _Slot) -> dict[str, Value]:
-        values: dict[str, Value] = {}
-        published, modifiers = self._published, self._modifiers
-        for sp, sv, dv, gain, offset in slot.incoming:
-            value = _scale(published[(sp, sv)], gain, offset)
-            mod = modifiers.get((name, dv))
-            values[dv] = mod.apply(value) if mod is not None else value
-        for dv in slot.dirty:
-            mod = modifiers.get((name, dv))
-            values[dv] = mod.apply(slot.base[dv]) if mod is not None else slot.base[dv]
-        slot.dirty.clear()
-        for dv, value in values.items():
-            self._applied[(name, dv)] = value
+        values = {dv: src[sv] for dv, src, sv in slot.plain}
+        for dv, src, sv, gain, offset in slot.scaled:
+            values[dv] = gain * src[sv] + offset
+        mods = self._in_mods[name]
+        if mods:
+            for dv, mod in mods.items():
+                if dv in values:
+                    values[dv] = mod.apply(values[dv])
+        if slot.dirty:
+            for dv in slot.dirty:
+                mod = mods.get(dv)
+                values[dv] = mod.apply(slot.base[dv]) if mod is not None else slot.base[dv]
+            slot.dirty.clear()
+        self._applied[name].update(values)
         return values
 
     def _publish(self, name: str, outputs: Mapping[str, Value]) -> None:
-        for var, value in outputs.items():
-            key = (name, var)
-            self._raw[key] = value
-            mod = self._modifiers.get(key)
-            self._published[key] = mod.apply(value) if mod is not None else value
+        self._raw[name].update(outputs)
+        pub = self._pub[name]
+        pub.update(outputs)
+        mods = self._out_mods[name]
+        if mods:
+            raw = self._raw[name]
+            for var, mod in mods.items():
+                if var in raw:
+                    pub[var] = mod.apply(raw[var])
 
     # --- events (OSP semantics: set = override, bias = add, reset = remove both) ---------------
 
     def _apply_events(self, t: float) -> None:
-        events = self._events
-        while self._next_event < len(events) and events[self._next_event].time <= t + _EPS * max(1.0, abs(t)):
+        events, tol = self._events, _EPS * max(1.0, abs(t))
+        while self._next_event < len(events) and events[self._next_event].time <= t + tol:
             event = events[self._next_event]
             self._next_event += 1
             pname, var = event.variable.split(".", 1)
             self.manipulate(pname, var, event.action, event.value)
+        more = self._next_event < len(events)
+        self._next_event_time = events[self._next_event].time if more else math.inf
 
     def manipulate(self, participant: str, variable: str, action: str, value: Value | None = None) -> None:
         """Apply an event now: ``set`` overrides, ``bias`` adds, ``reset`` removes both."""
-        key = (participant, variable)
-        mod = self._modifiers.setdefault(key, _Modifier())
+        slot = self._slots[participant]
+        is_output = variable in slot.outputs
+        mods = (self._out_mods if is_output else self._in_mods)[participant]
         if action == "set":
-            mod.override = value
+            mods.setdefault(variable, _Modifier()).override = value
         elif action == "bias":
-            mod.bias = float(value)
+            mods.setdefault(variable, _Modifier()).bias = float(value)
         elif action == "reset":
-            del self._modifiers[key]
+            mods.pop(variable, None)
         else:
             raise SimulationError(f"unknown action '{action}' for {participant}.{variable}; "
                                   "use set, bias or reset")
-        slot = self._slots[participant]
-        if key in self._raw:  # an output: consumers and recorders see the modified value at once
-            self._publish(participant, {variable: self._raw[key]})
+        if is_output:  # consumers and recorders see the modified value at once
+            if variable in self._raw[participant]:
+                self._publish(participant, {variable: self._raw[participant][variable]})
         elif not any(dv == variable for _, _, dv, _, _ in slot.incoming):
             # an unconnected input or a parameter: send it (modified, or back to its base) next step
             if variable not in slot.base:
@@ -308,21 +351,21 @@ class Cosimulation:
 
     def outputs(self) -> dict[str, Value]:
         """Every published output as `p.var` -> value (with event modifiers applied)."""
-        return {f"{p}.{v}": value for (p, v), value in self._published.items()}
+        return {f"{p}.{v}": value for p, pub in self._pub.items() for v, value in pub.items()}
 
     def value(self, name: str) -> Value:
         """Current value of an output or of an input (the last value sent to it)."""
-        key = tuple(name.split(".", 1))
-        if key in self._published:
-            return self._published[key]
-        if key in self._applied:
-            return self._applied[key]
+        pname, _, var = name.partition(".")
+        for table in (self._pub, self._applied):
+            if var in table.get(pname, {}):
+                return table[pname][var]
         raise SimulationError(f"no value for '{name}' (outputs: {', '.join(self.outputs())})")
 
     def _record(self) -> None:
         if not self.recorders:
             return
-        row = [self._published.get(key, self._applied.get(key, float("nan"))) for key in self._record_names]
+        nan = float("nan")
+        row = [self._pub[p].get(v, self._applied[p].get(v, nan)) for p, v in self._record_names]
         for rec in self.recorders:
             rec.record(self.time, row)
 

@@ -9,6 +9,7 @@ through ``FmuParticipant._call``, the one place that turns a failed status into 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import shutil
 import tempfile
 from collections.abc import Callable, Mapping
@@ -29,10 +30,28 @@ _TYPE = {
 _CAST: dict[str, Callable[[Any], Value]] = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 
 
+def _status(exc: Exception) -> int:
+    """The FMI status of a failed fmpy call (fmpy raises FMICallException for error and worse)."""
+    from fmpy.fmi1 import FMICallException
+
+    if isinstance(exc, FMICallException):
+        return exc.status
+    raise exc
+
+
 class _Fmi2:
-    """FMI 2.0 co-simulation calls in one vocabulary: (fmpy method, FMI function name)."""
+    """FMI 2.0 co-simulation calls in one vocabulary.
+
+    Cold calls (instantiate, initialise, state, terminate) go through fmpy's methods. The
+    per-step calls are closures over fmpy's ctypes functions with preallocated arrays,
+    returning the raw FMI status for ``FmuParticipant`` to check: fmpy's methods allocate
+    new ctypes arrays on every call, which costs more than a small FMU's doStep.
+    """
 
     version = "2.0"
+    prefix = "fmi2"
+    ctypes = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+    cname = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
 
     def __init__(self, md: Any, unzip_dir: str, instance_name: str):
         from fmpy.fmi2 import FMU2Slave
@@ -54,9 +73,61 @@ class _Fmi2:
     def exit_initialization(self) -> None:
         self.fmu.exitInitializationMode()
 
-    def do_step(self, t: float, dt: float) -> str | None:
-        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-        return None
+    # --- per-step closures: each returns the FMI status (and values, for getters) --------------
+
+    def _arrays(self, kind: str, vrs: list[int]) -> tuple[Any, Any, Any, int]:
+        n = len(vrs)
+        return self.fmu.component, (ctypes.c_uint * n)(*vrs), (self.ctypes[kind] * n)(), n
+
+    def _fn(self, op: str, kind: str) -> Callable:
+        return self.fmu._functions[f"{self.prefix}{op}{self.cname[kind]}"]
+
+    def setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
+        if kind not in self.ctypes:
+            return self._slow_setter(kind, vrs)
+        f, (comp, vr, buf, n) = self._fn("Set", kind), self._arrays(kind, vrs)
+
+        def set_values(values: list[Value]) -> int:
+            buf[:] = values
+            return f(comp, vr, n, buf)
+
+        return set_values
+
+    def getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
+        if kind not in self.ctypes:
+            return self._slow_getter(kind, vrs)
+        f, (comp, vr, buf, n) = self._fn("Get", kind), self._arrays(kind, vrs)
+        return lambda: (f(comp, vr, n, buf), buf[:])
+
+    def stepper(self) -> Callable[[float, float], int | str]:
+        f, comp = self.fmu._functions["fmi2DoStep"], self.fmu.component
+        return lambda t, dt: f(comp, t, dt, 1)
+
+    def _slow_setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
+        fn = self.setters[kind]
+
+        def set_values(values: list[Value]) -> int:
+            try:
+                fn(vrs, values)
+            except Exception as exc:
+                return _status(exc)
+            return 0
+
+        return set_values
+
+    def _slow_getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
+        fn = self.getters[kind]
+
+        def get_values() -> tuple[int, list[Value]]:
+            try:
+                values = fn(vrs)
+            except Exception as exc:
+                return _status(exc), []
+            return 0, [v.decode() if isinstance(v, bytes) else v for v in values]
+
+        return get_values
+
+    # --- state and the end ---------------------------------------------------------------------
 
     def get_state(self) -> bytes:
         state = self.fmu.getFMUstate()
@@ -85,9 +156,12 @@ class _Fmi2:
 
 
 class _Fmi3(_Fmi2):
-    """FMI 3.0 co-simulation calls, same vocabulary as ``_Fmi2``."""
+    """FMI 3.0 co-simulation calls, same vocabulary as ``_Fmi2`` (Real is Float64, Integer Int32)."""
 
     version = "3.0"
+    prefix = "fmi3"
+    ctypes = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool}
+    cname = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 
     def __init__(self, md: Any, unzip_dir: str, instance_name: str):
         from fmpy.fmi3 import FMU3Slave
@@ -102,14 +176,40 @@ class _Fmi3(_Fmi2):
     def enter_initialization(self, start_time: float) -> None:
         self.fmu.enterInitializationMode(startTime=start_time)
 
-    def do_step(self, t: float, dt: float) -> str | None:
-        _event, terminate, early, last_t = self.fmu.doStep(currentCommunicationPoint=t,
-                                                           communicationStepSize=dt)
-        if terminate:
-            return "the FMU asked to terminate the simulation"
-        if early:
-            return f"the FMU returned early at t={last_t:.9g} s (early return is not supported)"
-        return None
+    def setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
+        if kind not in self.ctypes:
+            return self._slow_setter(kind, vrs)
+        f, (comp, vr, buf, n) = self._fn("Set", kind), self._arrays(kind, vrs)
+
+        def set_values(values: list[Value]) -> int:
+            buf[:] = values
+            return f(comp, vr, n, buf, n)
+
+        return set_values
+
+    def getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
+        if kind not in self.ctypes:
+            return self._slow_getter(kind, vrs)
+        f, (comp, vr, buf, n) = self._fn("Get", kind), self._arrays(kind, vrs)
+        return lambda: (f(comp, vr, n, buf, n), buf[:])
+
+    def stepper(self) -> Callable[[float, float], int | str]:
+        f, comp = self.fmu._functions["fmi3DoStep"], self.fmu.component
+        event, terminate, early, last_t = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(),
+                                           ctypes.c_double())
+        refs = (ctypes.byref(event), ctypes.byref(terminate), ctypes.byref(early), ctypes.byref(last_t))
+
+        def do_step(t: float, dt: float) -> int | str:
+            status = f(comp, t, dt, True, *refs)
+            if status > 1:
+                return status
+            if terminate.value:
+                return "the FMU asked to terminate the simulation"
+            if early.value:
+                return f"the FMU returned early at t={last_t.value:.9g} s (early return is not supported)"
+            return status
+
+        return do_step
 
     def get_state(self) -> bytes:
         state = self.fmu.getFMUState()
@@ -128,6 +228,7 @@ class _Fmi3(_Fmi2):
     names = {key: value.replace("fmi2", "fmi3").replace("FMUstate", "FMUState")
              for key, value in _Fmi2.names.items()}
     names["instantiate"] = "fmi3InstantiateCoSimulation"
+    names["get"], names["set"] = "fmi3Get{type}", "fmi3Set{type}"
 
 
 def read_model(path: Path) -> Any:
@@ -180,38 +281,37 @@ class FmuParticipant(Participant):
         self.md = read_model(self.path)
         self._variables = fmu_variables(self.md)
         self._by_name = {v.name: v for v in self.md.modelVariables}
+        self._kind = {v.name: v.type for v in self._variables}
         self._unzip_dir: str | None = None
         self._api: _Fmi2 | None = None
         self._time = 0.0
-        outputs = [v for v in self._variables if v.causality == "output"]
-        self._out_groups = self._group([v.name for v in outputs])
-        self._in_type = {v.name: v.type for v in self._variables if v.causality != "output"}
-
-    def _group(self, names: list[str]) -> list[tuple[str, list[int], list[str]]]:
-        groups: dict[str, tuple[list[int], list[str]]] = {}
-        for name in names:
-            var = self._by_name[name]
-            vrs, nms = groups.setdefault(_TYPE[var.type], ([], []))
-            vrs.append(var.valueReference)
-            nms.append(name)
-        return [(kind, vrs, nms) for kind, (vrs, nms) in groups.items()]
+        self._outputs = [v.name for v in self._variables if v.causality == "output"]
+        self._get_plan: list[tuple[str, Callable, list[str]]] = []
+        self._set_plans: dict[tuple[str, ...], list[tuple[str, Callable, list[int]]]] = {}
+        self._do_step: Callable[[float, float], int | str] | None = None
 
     # --- the one checker -----------------------------------------------------------------------
 
-    def _call(self, op: str, fn: Callable[..., Any], *args: Any, kind: str = "") -> Any:
-        """Run one FMI call; a failed status or a crash becomes a ParticipantError."""
-        from fmpy.fmi1 import FMICallException
+    def _failure(self, op: str, result: int | str | Exception, kind: str = "") -> ParticipantError:
+        """The ParticipantError for a failed FMI call: a bad status, a message, or an exception."""
+        call = self._api.names[op].format(type=self._api.cname.get(kind, kind)) if self._api else op
+        if isinstance(result, Exception):
+            try:
+                result = _status(result)
+            except Exception as exc:  # ctypes/fmpy raise plain Exceptions (e.g. failed instantiation)
+                return ParticipantError(self.name, call, f"{type(exc).__name__}: {exc}", self._time)
+        if isinstance(result, str):
+            return ParticipantError(self.name, call, result, self._time)
+        label = ["ok", "warning", "discard", "error", "fatal", "pending"]
+        status = label[result] if 0 <= result < len(label) else f"illegal return code {result}"
+        return ParticipantError(self.name, call, f"status {status}", self._time)
 
-        call = self._api.names[op].format(type=kind) if self._api else op
+    def _call(self, op: str, fn: Callable[..., Any], *args: Any) -> Any:
+        """Run one cold FMI call through fmpy; any failure becomes a ParticipantError."""
         try:
-            result = fn(*args)
-        except FMICallException as exc:
-            label = ["ok", "warning", "discard", "error", "fatal", "pending"]
-            status = label[exc.status] if 0 <= exc.status < len(label) else str(exc.status)
-            raise ParticipantError(self.name, call, f"status {status}", self._time) from exc
-        except Exception as exc:  # ctypes/fmpy raise plain Exceptions (e.g. failed instantiation)
-            raise ParticipantError(self.name, call, f"{type(exc).__name__}: {exc}", self._time) from exc
-        return result
+            return fn(*args)
+        except Exception as exc:
+            raise self._failure(op, exc) from exc
 
     # --- the participant contract --------------------------------------------------------------
 
@@ -237,44 +337,72 @@ class FmuParticipant(Participant):
         except Exception as exc:
             raise ParticipantError(self.name, "load", f"cannot load the FMU's binary: {exc}") from exc
         self._call("instantiate", self._api.instantiate)
+        self._get_plan = [(kind, self._api.getter(kind, vrs), names)
+                          for kind, vrs, names in self._groups(self._outputs)]
+        self._set_plans = {}
+        self._do_step = self._api.stepper()
+
+    def _groups(self, names: list[str]) -> list[tuple[str, list[int], list[str]]]:
+        groups: dict[str, tuple[list[int], list[str]]] = {}
+        for name in names:
+            vrs, nms = groups.setdefault(self._kind[name], ([], []))
+            vrs.append(self._by_name[name].valueReference)
+            nms.append(name)
+        return [(kind, vrs, nms) for kind, (vrs, nms) in groups.items()]
 
     def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:
         self._time = start_time
         if self._api is None:
             self._open()
-        self._set(parameters)
+        self.set_inputs(parameters)
         self._call("enter_initialization", self._api.enter_initialization, start_time)
         self._call("exit_initialization", self._api.exit_initialization)
 
-    def _set(self, values: Mapping[str, Value]) -> None:
-        groups: dict[str, tuple[list[int], list[Value]]] = {}
-        for name, value in values.items():
-            kind = _TYPE[self._by_name[name].type]
-            vrs, vals = groups.setdefault(kind, ([], []))
-            vrs.append(self._by_name[name].valueReference)
-            vals.append(_CAST[kind](value))
-        for kind, (vrs, vals) in groups.items():
-            self._call("set", self._api.setters[kind], vrs, vals, kind=kind)
+    def _set_plan(self, key: tuple[str, ...]) -> list[tuple[str, Callable, list[int]]]:
+        position = {name: i for i, name in enumerate(key)}
+        plan = [(kind, self._api.setter(kind, vrs), [position[n] for n in names])
+                for kind, vrs, names in self._groups(list(key))]
+        self._set_plans[key] = plan
+        return plan
 
     def set_inputs(self, values: Mapping[str, Value]) -> None:
-        if values:
-            self._set(values)
+        if not values:
+            return
+        key = tuple(values)
+        plan = self._set_plans.get(key) or self._set_plan(key)
+        vals = list(values.values())
+        for kind, setter, index in plan:
+            group = vals if len(plan) == 1 else [vals[i] for i in index]
+            if kind != "Real":
+                group = [_CAST[kind](v) for v in group]
+            try:
+                status = setter(group)
+            except Exception as exc:
+                raise self._failure("set", exc, kind) from exc
+            if status and status != 1:
+                raise self._failure("set", status, kind)
 
     def step(self, t: float, dt: float) -> None:
         self._time = t
-        problem = self._call("do_step", self._api.do_step, t, dt)
-        if problem:
-            raise ParticipantError(self.name, self._api.names["do_step"], problem, t)
+        try:
+            result = self._do_step(t, dt)
+        except Exception as exc:
+            raise self._failure("do_step", exc) from exc
+        if result and result != 1:
+            raise self._failure("do_step", result)
         self._time = t + dt
 
     def get_outputs(self) -> dict[str, Value]:
         out: dict[str, Value] = {}
-        for kind, vrs, names in self._out_groups:
-            values = self._call("get", self._api.getters[kind], vrs, kind=kind)
+        for kind, getter, names in self._get_plan:
+            try:
+                status, values = getter()
+            except Exception as exc:
+                raise self._failure("get", exc, kind) from exc
+            if status and status != 1:
+                raise self._failure("get", status, kind)
             if kind == "Boolean":
                 values = [bool(v) for v in values]
-            elif kind == "String":
-                values = [v.decode() if isinstance(v, bytes) else v for v in values]
             out.update(zip(names, values, strict=True))
         return out
 
