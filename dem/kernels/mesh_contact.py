@@ -1,0 +1,297 @@
+"""Numba kernel: contact forces between spheres and one rigid, moving triangle mesh.
+
+For each particle (in parallel, fixed chunks so sums are bitwise reproducible):
+
+1. its centre is taken into the mesh's body frame, the grid cell gives the candidate
+   triangles (dem/kernels/mesh_geom.py); every triangle closer than the radius is a
+   candidate, with the region of its closest point (face, edge, corner);
+2. de-duplication, the standard rule: a face contact is kept; an edge contact is dropped
+   when a face contact of a triangle holding that edge exists, or the same edge was
+   already taken from the other triangle; a corner contact is dropped when a face or edge
+   contact holding that corner exists, or the corner was already taken. A sphere on the
+   shared edge of two coplanar triangles thus feels one contact, not two;
+3. the history (tangential spring, rolling torque) is keyed by (particle, triangle) and
+   kept in fixed slots per particle, double-buffered; a new contact without history takes
+   over the released history of an adjacent triangle (one sharing a corner) of the
+   previous step, so a sphere sliding across a tessellated plane keeps its friction spring;
+4. the shared contact law (dem/kernels/contact_law.py) gives the force with the wall's
+   velocity at the contact point, v_mesh + omega_mesh x (c - origin), in damping and friction.
+
+Per chunk the kernel also sums the force on the mesh and its torque about the mesh origin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from dem.kernels.contact_law import contact_law
+from dem.kernels.mesh_geom import EDGE_AB, FACE, VERTEX_C, closest_point_triangle
+from dem.materials import P_BETA, P_CED, P_ESTAR, P_GSTAR, P_MU, P_MUR
+
+CHUNK = 256  # particles per parallel task (fixed: the mesh force sum does not depend on threads)
+MAX_CANDIDATES = 32  # triangles closer than the radius, before de-duplication
+NHIST = 6  # history per contact: tangential spring (3, m), rolling torque (3, N m)
+# overflow codes (bit flags per particle)
+OVER_CANDIDATES, OVER_SLOTS = 1, 2
+
+
+@nb.njit(inline="always", cache=True, nogil=True)
+def _edge_has(edge_verts, e, v):
+    return edge_verts[e, 0] == v or edge_verts[e, 1] == v
+
+
+@nb.njit(inline="always", cache=True, nogil=True)
+def _tri_has_edge(tri_edges, t, e):
+    return tri_edges[t, 0] == e or tri_edges[t, 1] == e or tri_edges[t, 2] == e
+
+
+@nb.njit(inline="always", cache=True, nogil=True)
+def _tri_has_vertex(faces, t, v):
+    return faces[t, 0] == v or faces[t, 1] == v or faces[t, 2] == v
+
+
+@nb.njit(cache=True, nogil=True)
+def dedupe(cand_tri, cand_reg, count, faces, tri_edges, edge_verts, keep):
+    """Mark in ``keep`` which of ``count`` candidates survive the face > edge > corner rule."""
+    for k in range(count):
+        t, reg = cand_tri[k], cand_reg[k]
+        keep[k] = True
+        if reg == FACE:
+            continue
+        if reg >= EDGE_AB:
+            e = tri_edges[t, reg - EDGE_AB]
+            for m in range(count):
+                tm, rm = cand_tri[m], cand_reg[m]
+                face_holds = rm == FACE and _tri_has_edge(tri_edges, tm, e)
+                taken = m < k and rm >= EDGE_AB and tri_edges[tm, rm - EDGE_AB] == e
+                if face_holds or taken:
+                    keep[k] = False
+        else:
+            gv = faces[t, reg - 1]
+            for m in range(count):
+                tm, rm = cand_tri[m], cand_reg[m]
+                face_holds = rm == FACE and _tri_has_vertex(faces, tm, gv)
+                edge_holds = rm >= EDGE_AB and _edge_has(edge_verts, tri_edges[tm, rm - EDGE_AB], gv)
+                taken = m < k and 1 <= rm <= VERTEX_C and faces[tm, rm - 1] == gv
+                if face_holds or edge_holds or taken:
+                    keep[k] = False
+
+
+@nb.njit(inline="always", cache=True, nogil=True)
+def _find_cell(xb, yb, zb, grid_lo, h, dims):
+    i = int(math.floor((xb - grid_lo[0]) / h))
+    j = int(math.floor((yb - grid_lo[1]) / h))
+    k = int(math.floor((zb - grid_lo[2]) / h))
+    if i < 0 or j < 0 or k < 0 or i >= dims[0] or j >= dims[1] or k >= dims[2]:
+        return -1
+    return (i * dims[1] + j) * dims[2] + k
+
+
+@nb.njit(cache=True, nogil=True)
+def _gather(i, x, radius, verts_b, faces, pose, grid_lo, h, dims, cell_start, cell_tris,
+            cand_tri, cand_reg, cand_q, cand_d):
+    """Candidates of particle i (body frame closest points); returns (count, overflowed)."""
+    o0, o1, o2 = pose[0], pose[1], pose[2]
+    dx, dy, dz = x[i, 0] - o0, x[i, 1] - o1, x[i, 2] - o2
+    # body frame: xb = R^T (x - o), R row-major in pose[3:12]
+    xb = pose[3] * dx + pose[6] * dy + pose[9] * dz
+    yb = pose[4] * dx + pose[7] * dy + pose[10] * dz
+    zb = pose[5] * dx + pose[8] * dy + pose[11] * dz
+    cell = _find_cell(xb, yb, zb, grid_lo, h, dims)
+    if cell < 0:
+        return 0, False
+    r = radius[i]
+    count = 0
+    over = False
+    for s in range(cell_start[cell], cell_start[cell + 1]):
+        t = cell_tris[s]
+        a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+        qx, qy, qz, reg = closest_point_triangle(
+            xb, yb, zb, verts_b[a, 0], verts_b[a, 1], verts_b[a, 2], verts_b[b, 0], verts_b[b, 1],
+            verts_b[b, 2], verts_b[c, 0], verts_b[c, 1], verts_b[c, 2])
+        ddx, ddy, ddz = xb - qx, yb - qy, zb - qz
+        d2 = ddx * ddx + ddy * ddy + ddz * ddz
+        if d2 < r * r:
+            if count == cand_tri.shape[0]:
+                over = True
+                break
+            cand_tri[count] = t
+            cand_reg[count] = reg
+            cand_q[count, 0] = qx
+            cand_q[count, 1] = qy
+            cand_q[count, 2] = qz
+            cand_d[count] = math.sqrt(d2)
+            count += 1
+    return count, over
+
+
+@nb.njit(cache=True, nogil=True)
+def _adjacent(faces, t, u):
+    for a in range(3):
+        for b in range(3):
+            if faces[t, a] == faces[u, b]:
+                return True
+    return False
+
+
+@nb.njit(cache=True, nogil=True)
+def _history_slot(i, t, faces, prev_n, prev_tri, claimed, exact):
+    """Slot of the previous step's history of particle i to continue for triangle t, or -1."""
+    for s in range(prev_n[i]):
+        if not claimed[s] and prev_tri[i, s] == t:
+            return s
+    if exact:
+        return -1
+    for s in range(prev_n[i]):
+        if not claimed[s] and _adjacent(faces, t, prev_tri[i, s]):
+            return s
+    return -1
+
+
+@nb.njit(parallel=True, cache=True, nogil=True)
+def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
+                verts_b, faces, tri_edges, edge_verts, normals_b,
+                grid_lo, h, dims, cell_start, cell_tris,
+                pose, motion, wall_type, table, dt, rolling,
+                prev_n, prev_tri, prev_hist, new_n, new_tri, new_hist, chunk_sums, overflow):
+    """Add the mesh contact forces of particles 0..n-1 into force/torque; see the module docstring.
+
+    pose: origin (3) then R (9, row-major, body to world); motion: v (3), omega (3) of the mesh.
+    chunk_sums (n_chunks, 6): per chunk, force (N) and torque about the origin (N m) on the mesh.
+    """
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    kslots = prev_tri.shape[1]
+    for ch in nb.prange(n_chunks):
+        cand_tri = np.empty(MAX_CANDIDATES, dtype=np.int32)
+        cand_reg = np.empty(MAX_CANDIDATES, dtype=np.int32)
+        cand_q = np.empty((MAX_CANDIDATES, 3))
+        cand_d = np.empty(MAX_CANDIDATES)
+        keep = np.empty(MAX_CANDIDATES, dtype=np.bool_)
+        slot_of = np.empty(MAX_CANDIDATES, dtype=np.int32)
+        claimed = np.empty(kslots, dtype=np.bool_)
+        sfx = sfy = sfz = stx = sty = stz = 0.0
+        o0, o1, o2 = pose[0], pose[1], pose[2]
+        for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+            new_n[i] = 0
+            overflow[i] = 0
+            count, over = _gather(i, x, radius, verts_b, faces, pose, grid_lo, h, dims, cell_start,
+                                  cell_tris, cand_tri, cand_reg, cand_q, cand_d)
+            if over:
+                overflow[i] |= OVER_CANDIDATES
+            if count == 0:
+                continue
+            dedupe(cand_tri, cand_reg, count, faces, tri_edges, edge_verts, keep)
+            for s in range(kslots):
+                claimed[s] = False
+            # exact continuations first, then transfers from adjacent triangles
+            for k in range(count):
+                slot_of[k] = -1
+                if keep[k]:
+                    slot_of[k] = _history_slot(i, cand_tri[k], faces, prev_n, prev_tri, claimed, True)
+                    if slot_of[k] >= 0:
+                        claimed[slot_of[k]] = True
+            for k in range(count):
+                if keep[k] and slot_of[k] < 0:
+                    slot_of[k] = _history_slot(i, cand_tri[k], faces, prev_n, prev_tri, claimed, False)
+                    if slot_of[k] >= 0:
+                        claimed[slot_of[k]] = True
+            ri, mi = radius[i], mass[i]
+            par = table[mtype[i], wall_type]
+            for k in range(count):
+                if not keep[k]:
+                    continue
+                t = cand_tri[k]
+                # world normal (from the wall to the particle) and contact point
+                d = cand_d[k]
+                if d > 1e-14 * ri:
+                    bx = (x[i, 0] - o0) * pose[3] + (x[i, 1] - o1) * pose[6] + (x[i, 2] - o2) * pose[9]
+                    by = (x[i, 0] - o0) * pose[4] + (x[i, 1] - o1) * pose[7] + (x[i, 2] - o2) * pose[10]
+                    bz = (x[i, 0] - o0) * pose[5] + (x[i, 1] - o1) * pose[8] + (x[i, 2] - o2) * pose[11]
+                    nbx, nby, nbz = (bx - cand_q[k, 0]) / d, (by - cand_q[k, 1]) / d, (bz - cand_q[k, 2]) / d
+                else:  # centre on the triangle: take the face normal
+                    nbx, nby, nbz = normals_b[t, 0], normals_b[t, 1], normals_b[t, 2]
+                nx = pose[3] * nbx + pose[4] * nby + pose[5] * nbz
+                ny = pose[6] * nbx + pose[7] * nby + pose[8] * nbz
+                nz = pose[9] * nbx + pose[10] * nby + pose[11] * nbz
+                qx, qy, qz = cand_q[k, 0], cand_q[k, 1], cand_q[k, 2]
+                # contact point relative to the origin, R q; the wall's velocity there
+                cx = pose[3] * qx + pose[4] * qy + pose[5] * qz
+                cy = pose[6] * qx + pose[7] * qy + pose[8] * qz
+                cz = pose[9] * qx + pose[10] * qy + pose[11] * qz
+                wvx = motion[0] + motion[4] * cz - motion[5] * cy
+                wvy = motion[1] + motion[5] * cx - motion[3] * cz
+                wvz = motion[2] + motion[3] * cy - motion[4] * cx
+                # particle surface velocity at the contact: v + omega x (-r n)
+                wix, wiy, wiz = omega[i, 0], omega[i, 1], omega[i, 2]
+                rvx = v[i, 0] - ri * (wiy * nz - wiz * ny) - wvx
+                rvy = v[i, 1] - ri * (wiz * nx - wix * nz) - wvy
+                rvz = v[i, 2] - ri * (wix * ny - wiy * nx) - wvz
+                delta = ri - d
+                area = math.pi * (2.0 * ri * delta - delta * delta)
+                s = slot_of[k]
+                if s >= 0:
+                    h0, h1, h2 = prev_hist[i, s, 0], prev_hist[i, s, 1], prev_hist[i, s, 2]
+                    h3, h4, h5 = prev_hist[i, s, 3], prev_hist[i, s, 4], prev_hist[i, s, 5]
+                else:
+                    h0 = h1 = h2 = h3 = h4 = h5 = 0.0
+                fn, ftx, fty, ftz, mrx, mry, mrz, h0, h1, h2, h3, h4, h5 = contact_law(
+                    nx, ny, nz, delta, rvx, rvy, rvz, wix - motion[3], wiy - motion[4], wiz - motion[5],
+                    ri, mi, par[P_ESTAR], par[P_GSTAR], par[P_BETA], par[P_MU], par[P_MUR], par[P_CED],
+                    area, h0, h1, h2, h3, h4, h5, dt, rolling)
+                m = new_n[i]
+                if m < kslots:
+                    new_tri[i, m] = t
+                    new_hist[i, m, 0], new_hist[i, m, 1], new_hist[i, m, 2] = h0, h1, h2
+                    new_hist[i, m, 3], new_hist[i, m, 4], new_hist[i, m, 5] = h3, h4, h5
+                    new_n[i] = m + 1
+                else:
+                    overflow[i] |= OVER_SLOTS
+                fx, fy, fz = fn * nx + ftx, fn * ny + fty, fn * nz + ftz
+                force[i, 0] += fx
+                force[i, 1] += fy
+                force[i, 2] += fz
+                # lever-arm torque -r n x F_t plus the rolling torque
+                tx = -ri * (ny * ftz - nz * fty) + mrx
+                ty = -ri * (nz * ftx - nx * ftz) + mry
+                tz = -ri * (nx * fty - ny * ftx) + mrz
+                torque[i, 0] += tx
+                torque[i, 1] += ty
+                torque[i, 2] += tz
+                # reaction on the mesh: -F at c, -M_r
+                sfx -= fx
+                sfy -= fy
+                sfz -= fz
+                stx -= cy * fz - cz * fy + mrx
+                sty -= cz * fx - cx * fz + mry
+                stz -= cx * fy - cy * fx + mrz
+        chunk_sums[ch, 0], chunk_sums[ch, 1], chunk_sums[ch, 2] = sfx, sfy, sfz
+        chunk_sums[ch, 3], chunk_sums[ch, 4], chunk_sums[ch, 5] = stx, sty, stz
+
+
+@nb.njit(cache=True, nogil=True)
+def kept_contacts(n, x, radius, verts_b, faces, tri_edges, edge_verts, pose, grid_lo, h, dims,
+                  cell_start, cell_tris, out):
+    """The contacts that survive de-duplication: rows (particle, triangle, region) into ``out``.
+
+    Returns the number of rows (for tests and inspection; the force kernel does the same inline).
+    """
+    cand_tri = np.empty(MAX_CANDIDATES, dtype=np.int32)
+    cand_reg = np.empty(MAX_CANDIDATES, dtype=np.int32)
+    cand_q = np.empty((MAX_CANDIDATES, 3))
+    cand_d = np.empty(MAX_CANDIDATES)
+    keep = np.empty(MAX_CANDIDATES, dtype=np.bool_)
+    rows = 0
+    for i in range(n):
+        count, _ = _gather(i, x, radius, verts_b, faces, pose, grid_lo, h, dims, cell_start, cell_tris,
+                           cand_tri, cand_reg, cand_q, cand_d)
+        dedupe(cand_tri, cand_reg, count, faces, tri_edges, edge_verts, keep)
+        for k in range(count):
+            if keep[k] and rows < out.shape[0]:
+                out[rows, 0] = i
+                out[rows, 1] = cand_tri[k]
+                out[rows, 2] = cand_reg[k]
+                rows += 1
+    return rows
