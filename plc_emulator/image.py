@@ -18,6 +18,7 @@ One re-entrant lock (``lock``) guards every area; the runtime holds it for a who
 
 from __future__ import annotations
 
+import difflib
 import struct
 import threading
 from collections.abc import Callable, Iterable, Sequence
@@ -300,7 +301,7 @@ class ProcessImage:
 
     def _known(self, name: str) -> str:
         if name not in self.tags:
-            near = ", ".join(sorted(n for n in self.tags if n.split(".")[0] == name.split(".")[0])[:8])
+            near = ", ".join(difflib.get_close_matches(name, list(self.tags), n=4, cutoff=0.6))
             raise PlcError(f"no tag '{name}' in the tag table" + (f" (similar: {near})" if near else ""))
         return name
 

@@ -29,6 +29,7 @@ naming the participant, the call, the tags and what to do.
 
 from __future__ import annotations
 
+import difflib
 import struct
 import time
 from collections.abc import Callable, Mapping
@@ -225,9 +226,7 @@ class PlcParticipant(Participant):
         for var, tag_name in mapping.items():
             tag = tags.get(tag_name)
             if tag is None:
-                near = ", ".join(
-                    sorted(n for n in tags if n.split(".")[0] == str(tag_name).split(".")[0])[:6]
-                )
+                near = ", ".join(difflib.get_close_matches(str(tag_name), list(tags), n=4, cutoff=0.6))
                 problems.append(
                     f"options.{field}.{var}: no tag '{tag_name}' in {self.config.source}"
                     + (f" (similar: {near})" if near else "")

@@ -1,0 +1,87 @@
+"""The PLC participant: scenario variables to tags, over S7 and OPC UA, lock-step and errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+from plc.plc_support import PSM_YAML
+
+from cosim.errors import ParticipantError
+from cosim.participants.plc import PlcParticipant
+
+MAP = {
+    "inputs": {"sp": "unit1.slide_sp", "estop_ok": "estop_ok"},
+    "outputs": {"x": "unit1.slide_cmd", "v": "unit1.slide_vel", "status": "unit1.status"},
+}
+
+
+def _spec(**options: object) -> SimpleNamespace:
+    return SimpleNamespace(name="plc", source=str(PSM_YAML), start_values={}, options={**MAP, **options})
+
+
+@pytest.mark.parametrize("protocol", ["s7", "opcua"])
+def test_lock_step_move_matches_the_ramp(protocol: str) -> None:
+    plc = PlcParticipant.from_spec(_spec(protocol=protocol, emulator=True), Path("."))
+    variables = {v.name: v for v in plc.variables()}
+    assert (variables["sp"].causality, variables["sp"].unit, variables["status"].type) == (
+        "input",
+        "m",
+        "Integer",
+    )
+    plc.setup(0.0, {})
+    try:
+        plc.set_inputs({"sp": 0.6, "estop_ok": True})  # 0.1 m from 0.5 m: 2 sqrt(0.1) = 0.632 s
+        dt, t, xs = 0.01, 0.0, []
+        for _ in range(70):
+            plc.step(t, dt)
+            t += dt
+            xs.append(plc.get_outputs()["x"])
+        assert plc.cycles == 700  # 10 scans of 1 ms per 10 ms communication step
+        assert xs[-1] == pytest.approx(0.6, abs=1e-6) and max(xs) <= 0.6 + 1e-6
+        assert xs[31] == pytest.approx(0.55, abs=2e-3)  # half way at half the move time (0.316 s)
+        assert plc.get_outputs()["v"] == 0.0
+    finally:
+        plc.terminate()
+
+
+def test_unknown_and_read_only_tags_are_refused_before_the_run() -> None:
+    with pytest.raises(ValueError) as info:
+        PlcParticipant.from_spec(_spec(inputs={"a": "unit1.slide_spp", "b": "unit1.slide_pos"}), Path("."))
+    text = str(info.value)
+    assert "options.inputs.a: no tag 'unit1.slide_spp'" in text and "similar: unit1.slide_sp" in text
+    assert "options.inputs.b: tag 'unit1.slide_pos' (DB10.DBD16:REAL) is read-only" in text
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['colour'\]"):
+        PlcParticipant.from_spec(_spec(colour="red"), Path("."))
+
+
+def test_no_plc_listening_names_the_address() -> None:
+    plc = PlcParticipant.from_spec(_spec(address="127.0.0.1:1"), Path("."))
+    with pytest.raises(
+        ParticipantError, match=r"participant 'plc': connect failed.*127.0.0.1:1.*cosim plc serve"
+    ):
+        plc.setup(0.0, {})
+
+
+def test_a_plc_in_stop_is_reported_at_setup() -> None:
+    from plc_emulator.host import ServeOptions, SoftPlc
+
+    with SoftPlc(PSM_YAML, ServeOptions(s7="127.0.0.1:0", run=False)) as soft:
+        host, port = soft.s7_address
+        plc = PlcParticipant.from_spec(_spec(address=f"{host}:{port}"), Path("."))
+        with pytest.raises(ParticipantError, match=r"is in STOP; start it"):
+            plc.setup(0.0, {})
+        plc.terminate()
+
+
+def test_a_plc_that_stops_mid_run_fails_the_step_with_its_reason() -> None:
+    plc = PlcParticipant.from_spec(_spec(emulator=True), Path("."))
+    plc.setup(0.0, {})
+    try:
+        plc.step(0.0, 0.002)
+        plc._emulator.runtime.stop("test: operator pressed STOP")
+        with pytest.raises(ParticipantError, match=r"advance failed at t=0.002 s"):
+            plc.step(0.002, 0.002)
+    finally:
+        plc.terminate()
