@@ -76,12 +76,31 @@ def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_t
     return 0
 
 
-def validate_scenario(path: Path) -> int:
+def _init_problem(sim, source, exc: Exception):
+    """Where an initialisation failure belongs: the failing participant's entry, if named."""
+    from cosim.errors import ParticipantError
+
+    names = [spec.name for spec in sim.scenario.participants]
+    who = getattr(exc, "participant", None) if isinstance(exc, ParticipantError) else None
+    path = ("participants", names.index(who)) if who in names else ()
+    return source.problem(path, f"initialisation failed: {exc}")
+
+
+def validate_scenario(path: Path, initialise: bool = True) -> int:
     """Everything `cosim run` does up to t=0; print every problem; return the exit code."""
     from cosim.master import Cosimulation
+    from cosim.scenario import load_scenario
 
     try:
-        sim = Cosimulation.from_file(path)
+        scenario, source = load_scenario(path)
+        sim = Cosimulation.from_scenario(scenario, path.parent, source)
+        if initialise:
+            try:
+                sim.reset()  # instantiate, set parameters and start values, enter/exit initialisation
+            except CosimError as exc:
+                raise ScenarioError([*sim.warnings, _init_problem(sim, source, exc)]) from None
+            finally:
+                sim.close()
     except ScenarioError as exc:
         for problem in exc.problems:
             colour = typer.colors.RED if problem.severity == "error" else typer.colors.YELLOW
@@ -95,7 +114,7 @@ def validate_scenario(path: Path) -> int:
     s = sim.scenario
     typer.echo(f"{path}: ok ({len(s.participants)} participants, {len(s.connections)} connections, "
                f"{len(s.events)} events, {s.n_steps} steps of {s.step_size:g} s, {s.algorithm}; "
-               f"{len(sim.warnings)} warning(s))")
+               f"{len(sim.warnings)} warning(s){'; initialised at t=0' if initialise else ''})")
     return 0
 
 
@@ -150,9 +169,12 @@ def register(app: typer.Typer) -> None:
             raise typer.Exit(code)
 
     @app.command()
-    def validate(scenario: Annotated[Path, typer.Argument(help="Scenario YAML to check.")]) -> None:
-        """Check a scenario up to t=0 (participants built, variables read) and list every problem."""
-        code = validate_scenario(scenario)
+    def validate(
+        scenario: Annotated[Path, typer.Argument(help="Scenario YAML to check.")],
+        init: Annotated[bool, typer.Option("--init/--no-init", help="Also initialise at t=0.")] = True,
+    ) -> None:
+        """Check a scenario up to t=0 (participants built and initialised) and list every problem."""
+        code = validate_scenario(scenario, init)
         if code:
             raise typer.Exit(code)
 

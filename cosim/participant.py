@@ -73,6 +73,15 @@ class Participant(ABC):
         """Wait for the step begun by ``start_step``; the default has nothing to wait for."""
 
     @property
+    def direct_feedthrough(self) -> bool:
+        """Whether an output at the end of a step depends directly on that step's inputs.
+
+        A plain function does; an FMU's outputs after doStep come from its states and do
+        not, unless its model structure says so. Gauss-Seidel loop detection uses it.
+        """
+        return False
+
+    @property
     def can_save_state(self) -> bool:
         """Whether ``save_state``/``load_state`` are supported."""
         return False

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from cosim.errors import ParticipantError
+from cosim.participant import Participant, Variable
+
 
 def double(t, inputs):
     """y = 2 u (direct feedthrough)."""
@@ -16,3 +19,25 @@ def clock(t, inputs):
 def not_a_participant():
     """A factory that returns no Participant: used to test bad sources."""
     return 42
+
+
+class FailsAtSetup(Participant):
+    """A participant whose initialisation fails (tests of `cosim validate` up to t=0)."""
+
+    def __init__(self, name: str = "bad"):
+        self.name = name
+
+    def variables(self) -> list[Variable]:
+        return [Variable("y", "output", start=0.0)]
+
+    def setup(self, start_time, parameters):
+        raise ParticipantError(self.name, "setup", "the device does not answer", start_time)
+
+    def set_inputs(self, values):
+        pass
+
+    def step(self, t, dt):
+        pass
+
+    def get_outputs(self):
+        return {"y": 0.0}

@@ -213,3 +213,18 @@ def test_participant_spec_file_for_serve(tmp_path):
     path.write_text("name: mass1\nkind: fmu\nsourse: m.fmu\n")
     text = str(pytest.raises(ScenarioError, load_participant_spec, path).value)
     assert "source (line 1): required field is missing" in text and "sourse (line 3): unknown field" in text
+
+
+def test_validate_initialises_up_to_t0(write_scenario, capsys):
+    from cosim.commands import validate_scenario
+
+    data = {"name": "init", "stop_time": 1.0, "step_size": 0.5, "participants": [
+        {"name": "fine", "kind": "python", "source": f"{PYPARTS}:double",
+         "options": {"inputs": {"u": 0.0}, "outputs": {"y": 0.0}}},
+        {"name": "dead", "kind": "python", "source": f"{PYPARTS}:FailsAtSetup"}]}
+    path = write_scenario(data)
+    assert validate_scenario(path, initialise=False) == 0
+    assert validate_scenario(path) == 1
+    out = capsys.readouterr().out
+    assert "participants[1] (line 13): initialisation failed: participant 'dead': setup failed at t=0 s: " \
+           "the device does not answer" in out
