@@ -97,10 +97,6 @@ class ParticipantServer:
         )
         return self
 
-    def wait(self, timeout_s: float | None = None) -> bool:
-        """Block until stopped (or ``timeout_s`` passed); True if stopped."""
-        return self._stopped.wait(timeout_s)
-
     def serve_forever(self, poll_s: float = 0.2) -> None:
         """Wait until :meth:`stop`; polling keeps the main thread responsive to signals."""
         while not self._stopped.wait(poll_s):
