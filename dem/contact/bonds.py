@@ -15,7 +15,7 @@ import numpy as np
 
 from dem.errors import DemError
 from dem.interaction import Interaction
-from dem.kernels.bonds import NHIST, bond_forces, bond_pairs_within, bond_params
+from dem.kernels.bonds import NHIST, bond_coefficients, bond_forces, bond_pairs_within, bond_params
 from dem.kernels.bonds_stepper import bonded_forces, run_bonded
 
 if TYPE_CHECKING:
@@ -79,6 +79,19 @@ class BondSet(Interaction):
         self.params = model.packed()
         self.hist = np.zeros((len(pairs), NHIST))
         self.broken = np.zeros(len(pairs), np.uint8)
+        self._coef: np.ndarray | None = None
+        self._coef_key: tuple | None = None
+
+    def coefficients(self, mass: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+        """Per-bond stiffness and damping constants for these particle masses (cached)."""
+        key = (len(mass), float(mass.sum()), float(inertia.sum()), len(self.pairs))
+        if self._coef is None or key != self._coef_key:
+            if len(self.pairs) and self.pairs.max() >= len(mass):
+                raise DemError(f"BondSet: bond joins particle {int(self.pairs.max())}, but there are only "
+                               f"{len(mass)} particles")
+            self._coef = bond_coefficients(mass, inertia, self.pairs, self.rest, self.params)
+            self._coef_key = key
+        return self._coef
 
     @classmethod
     def between_neighbours(cls, x: np.ndarray, radius: np.ndarray, model: BondModel,
@@ -100,7 +113,8 @@ class BondSet(Interaction):
 
     def add_forces(self, sim: Simulation) -> None:
         s = sim.state
-        bond_forces(s.x, s.v, s.omega, s.mass, s.inertia, self.pairs, self.rest, self.hist, self.broken,
+        coef = self.coefficients(s.mass, s.inertia)
+        bond_forces(s.x, s.v, s.omega, self.pairs, self.rest, coef, self.hist, self.broken,
                     self.params, float(sim.dt), s.force, s.torque)
 
     def state_dict(self) -> dict[str, Any]:
@@ -113,6 +127,7 @@ class BondSet(Interaction):
         self.hist = np.ascontiguousarray(state["hist"], dtype=np.float64)
         self.broken = np.ascontiguousarray(state["broken"], dtype=np.uint8)
         self.params = np.ascontiguousarray(state["params"], dtype=np.float64)
+        self._coef = None
 
 
 class BondedSpheres:
@@ -146,7 +161,8 @@ class BondedSpheres:
     def _args(self) -> tuple:
         b = self.bonds
         return (self.x, self.v, self.omega, self.mass, self.inertia, self.flags, self.ext_force,
-                b.pairs, b.rest, b.hist, b.broken, b.params, *self.gravity, self.damping_per_s, self.dt,
+                b.pairs, b.rest, b.coefficients(self.mass, self.inertia), b.hist, b.broken, b.params,
+                *self.gravity, self.damping_per_s, self.dt,
                 self.force, self.torque)
 
     def prime(self) -> None:

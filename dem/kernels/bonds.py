@@ -30,6 +30,7 @@ import numpy as np
 BP_RB, BP_KN_A, BP_KT_A, BP_KN_I, BP_KT_IP, BP_BETA, BP_SIGMA, BP_TAU, BP_BREAK = range(9)
 NBP = 9
 NHIST = 9
+NCOEF = 8
 
 
 def bond_params(radius_m: float, youngs_pa: float, shear_pa: float, beta: float,
@@ -64,16 +65,38 @@ def _onto_plane(hx: float, hy: float, hz: float, nx: float, ny: float, nz: float
 
 
 @nb.njit(cache=True, nogil=True)
-def bond_forces(x, v, omega, mass, inertia, bonds, rest, hist, broken, p, dt, force, torque):
+def bond_coefficients(mass, inertia, bonds, rest, p):
+    """Per-bond constants (nb, NCOEF): K_n A, K_t A, K_n I, K_t I_p (divided by l_b) and the four
+    damping coefficients 2 beta sqrt(M_e A K_n), ... of eqs 3.49-3.52."""
+    coef = np.empty((bonds.shape[0], NCOEF))
+    beta = p[BP_BETA]
+    for b in range(bonds.shape[0]):
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        lb = rest[b]
+        me = mass[i] * mass[j] / (mass[i] + mass[j])
+        js = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
+        coef[b, 0] = p[BP_KN_A] / lb
+        coef[b, 1] = p[BP_KT_A] / lb
+        coef[b, 2] = p[BP_KN_I] / lb
+        coef[b, 3] = p[BP_KT_IP] / lb
+        coef[b, 4] = 2.0 * beta * math.sqrt(me * coef[b, 0])
+        coef[b, 5] = 2.0 * beta * math.sqrt(me * coef[b, 1])
+        coef[b, 6] = 2.0 * beta * math.sqrt(js * coef[b, 3])
+        coef[b, 7] = 2.0 * beta * math.sqrt(js * coef[b, 2])
+    return coef
+
+
+@nb.njit(cache=True, nogil=True)
+def bond_forces(x, v, omega, bonds, rest, coef, hist, broken, p, dt, force, torque):
     """Add the forces and torques of every intact bond into ``force``/``torque`` (N, N m).
 
-    x, v, omega, force, torque: (N, 3); mass, inertia: (N,); bonds: (nb, 2) int32;
-    rest: (nb,) rest length l_b (m); hist: (nb, NHIST); broken: (nb,) uint8 (set here on
-    breakage). Returns the number of bonds broken in this call.
+    x, v, omega, force, torque: (N, 3); bonds: (nb, 2) int32; rest: (nb,) rest length l_b
+    (m); coef: (nb, NCOEF) from ``bond_coefficients``; hist: (nb, NHIST); broken: (nb,) uint8
+    (set here on breakage). Returns the number of bonds broken in this call.
     """
     n_broken = 0
     rb = p[BP_RB]
-    beta = p[BP_BETA]
     area = math.pi * rb * rb
     i_bend = math.pi * rb**4 / 4.0
     for b in range(bonds.shape[0]):
@@ -103,10 +126,10 @@ def bond_forces(x, v, omega, mass, inertia, bonds, rest, hist, broken, p, dt, fo
         wn = wx * nx + wy * ny + wz * nz
         wtx, wty, wtz = wx - wn * nx, wy - wn * ny, wz - wn * nz
 
-        kn_a = p[BP_KN_A] / lb
-        kt_a = p[BP_KT_A] / lb
-        kn_i = p[BP_KN_I] / lb
-        kt_ip = p[BP_KT_IP] / lb
+        kn_a = coef[b, 0]
+        kt_a = coef[b, 1]
+        kn_i = coef[b, 2]
+        kt_ip = coef[b, 3]
         # incremental tangential force and bending moment, rotated with the bond (eqs 3.54, 3.56)
         ftx, fty, ftz = _onto_plane(hist[b, 0], hist[b, 1], hist[b, 2], nx, ny, nz)
         ftx += kt_a * vtx * dt
@@ -135,12 +158,7 @@ def bond_forces(x, v, omega, mass, inertia, bonds, rest, hist, broken, p, dt, fo
         hist[b, 6] = mn
 
         # local damping (eqs 3.49-3.52) with the pair's effective mass and moment of inertia
-        me = mass[i] * mass[j] / (mass[i] + mass[j])
-        js = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
-        cn = 2.0 * beta * math.sqrt(me * kn_a)
-        ct = 2.0 * beta * math.sqrt(me * kt_a)
-        cwn = 2.0 * beta * math.sqrt(js * kt_ip)
-        cwt = 2.0 * beta * math.sqrt(js * kn_i)
+        cn, ct, cwn, cwt = coef[b, 4], coef[b, 5], coef[b, 6], coef[b, 7]
         fx = fn * nx + ftx + cn * vn * nx + ct * vtx
         fy = fn * ny + fty + cn * vn * ny + ct * vty
         fz = fn * nz + ftz + cn * vn * nz + ct * vtz

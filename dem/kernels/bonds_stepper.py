@@ -13,7 +13,7 @@ from dem.kernels.bonds import bond_forces
 
 
 @nb.njit(cache=True, nogil=True)
-def bonded_forces(x, v, omega, mass, inertia, flags, ext_force, bonds, rest, hist, broken, p,
+def bonded_forces(x, v, omega, mass, inertia, flags, ext_force, bonds, rest, coef, hist, broken, p,
                   gx, gy, gz, damping_per_s, dt, force, torque):
     """Zero and recompute force/torque: bonds + gravity + ext_force - damping * m v."""
     n = x.shape[0]
@@ -21,7 +21,7 @@ def bonded_forces(x, v, omega, mass, inertia, flags, ext_force, bonds, rest, his
         for k in range(3):
             force[a, k] = ext_force[a, k]
             torque[a, k] = 0.0
-    nbr = bond_forces(x, v, omega, mass, inertia, bonds, rest, hist, broken, p, dt, force, torque)
+    nbr = bond_forces(x, v, omega, bonds, rest, coef, hist, broken, p, dt, force, torque)
     for a in range(n):
         m = mass[a]
         force[a, 0] += m * gx - damping_per_s * m * v[a, 0]
@@ -54,7 +54,7 @@ def drift(x, v, flags, dt):
 
 
 @nb.njit(cache=True, nogil=True)
-def run_bonded(nsteps, x, v, omega, mass, inertia, flags, ext_force, bonds, rest, hist, broken, p,
+def run_bonded(nsteps, x, v, omega, mass, inertia, flags, ext_force, bonds, rest, coef, hist, broken, p,
                gx, gy, gz, damping_per_s, dt, force, torque):
     """Advance ``nsteps`` steps; ``force``/``torque`` must hold the forces of the current state
     (call ``bonded_forces`` once first). Returns the number of bonds broken."""
@@ -62,7 +62,7 @@ def run_bonded(nsteps, x, v, omega, mass, inertia, flags, ext_force, bonds, rest
     for _ in range(nsteps):
         half_kick(v, omega, mass, inertia, flags, force, torque, dt)
         drift(x, v, flags, dt)
-        nbr += bonded_forces(x, v, omega, mass, inertia, flags, ext_force, bonds, rest, hist, broken, p,
+        nbr += bonded_forces(x, v, omega, mass, inertia, flags, ext_force, bonds, rest, coef, hist, broken, p,
                              gx, gy, gz, damping_per_s, dt, force, torque)
         half_kick(v, omega, mass, inertia, flags, force, torque, dt)
     return nbr
