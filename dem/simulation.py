@@ -345,6 +345,14 @@ class Simulation:
             it.integrate(self, dt)
         self.steps_done += 1
 
+    def compute_forces(self) -> None:
+        """Evaluate sim.state.force/torque at the current positions without advancing time.
+
+        The compiled part uses dt = 0, so contact histories do not change.
+        """
+        self._forces_ready = False
+        self._prepare()
+
     def run(self, duration_s: float) -> int:
         """Advance by ``duration_s`` seconds (rounded to whole steps); returns the steps taken."""
         n = int(round(duration_s / self.dt))

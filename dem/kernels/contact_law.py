@@ -60,7 +60,7 @@ def contact_law(nx, ny, nz, delta, vx, vy, vz, wx, wy, wz, reff, meff,
     fty = -kt * sy
     ftz = -kt * sz
     fsq = ftx * ftx + fty * fty + ftz * ftz
-    fcap = mu * abs(fn)
+    fcap = mu * abs(fn)  # LIGGGHTS: |F_n|, damping included
     if fsq > fcap * fcap:
         ratio = fcap / math.sqrt(fsq)
         ftx *= ratio

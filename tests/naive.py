@@ -1,0 +1,180 @@
+"""Slow, obviously correct twins of the DEM kernels (STYLE.md rule 10): an O(n^2) contact
+search and the contact law in plain Python, stepping exactly like the compiled loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SQRT_5_6 = math.sqrt(5.0 / 6.0)
+
+
+def naive_pairs_within(x: np.ndarray, radius: np.ndarray, extra: float) -> set[tuple[int, int]]:
+    """All pairs i < j with |x_i - x_j| < r_i + r_j + extra, by checking every pair."""
+    out = set()
+    for i in range(len(x)):
+        for j in range(i + 1, len(x)):
+            if np.linalg.norm(x[i] - x[j]) < radius[i] + radius[j] + extra:
+                out.add((i, j))
+    return out
+
+
+def naive_contact_law(n, delta, vrel, wrel, reff, meff, estar, gstar, beta, mu, mu_r, ced, area, s, r, dt,
+                      rolling):
+    """The contact law of dem.kernels.contact_law written with numpy vectors."""
+    n, vrel, wrel, s, r = (np.asarray(a, float) for a in (n, vrel, wrel, s, r))
+    vn = vrel @ n
+    vt = vrel - vn * n
+    kn = 4.0 / 3.0 * estar * math.sqrt(reff * delta)
+    kt = 8.0 * gstar * math.sqrt(reff * delta)
+    sn, st = 2.0 * estar * math.sqrt(reff * delta), kt
+    gamma_n = -2.0 * SQRT_5_6 * beta * math.sqrt(sn * meff)
+    gamma_t = -2.0 * SQRT_5_6 * beta * math.sqrt(st * meff)
+    fn = kn * delta - gamma_n * vn
+    s = s + vt * dt
+    s = s - (s @ n) * n
+    ft = -kt * s
+    if np.linalg.norm(ft) > mu * abs(fn):
+        ft = ft * (mu * abs(fn) / np.linalg.norm(ft))
+        s = -ft / kt
+    else:
+        ft = ft - gamma_t * vt
+    mr = np.zeros(3)
+    if rolling:
+        wt = wrel - (wrel @ n) * n
+        r = r + kt * reff**2 * wt * dt
+        r = r - (r @ n) * n
+        rmax = mu_r * reff * abs(fn)
+        if np.linalg.norm(r) > rmax:
+            r = r * (rmax / np.linalg.norm(r))
+        mr = -r
+    return fn - ced * area, ft, mr, s, r
+
+
+def naive_forces(x, v, omega, radius, mass, mtype, pp, planes, hist, whist, dt, gravity, rolling, cohesion):
+    """Forces and torques of all touching pairs (O(n^2)) and planes (rows of point, normal, mtype).
+
+    hist: {(i, j): (s, r)} for i < j; whist: {(i, w): (s, r)}; both updated in place.
+    """
+    n = len(x)
+    f = mass[:, None] * np.asarray(gravity)[None, :]
+    t = np.zeros((n, 3))
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = x[i] - x[j]
+            dist = np.linalg.norm(d)
+            rsum = radius[i] + radius[j]
+            if dist >= rsum:
+                hist.pop((i, j), None)
+                continue
+            nrm = d / dist
+            vrel = v[i] - v[j] - np.cross(radius[i] * omega[i] + radius[j] * omega[j], nrm)
+            p = pp[mtype[i], mtype[j]]
+            a2 = radius[i] ** 2 - (dist**2 - radius[j] ** 2 + radius[i] ** 2) ** 2 / (4 * dist**2)
+            area = math.pi * max(a2, 0.0) if cohesion else 0.0
+            s, r = hist.get((i, j), (np.zeros(3), np.zeros(3)))
+            fn, ft, mr, s, r = naive_contact_law(nrm, rsum - dist, vrel, omega[i] - omega[j],
+                                                 radius[i] * radius[j] / rsum,
+                                                 mass[i] * mass[j] / (mass[i] + mass[j]),
+                                                 *p[:6], area, s, r, dt, rolling)
+            hist[(i, j)] = (s, r)
+            fi = fn * nrm + ft
+            f[i] += fi
+            f[j] -= fi
+            t[i] += np.cross(-radius[i] * nrm, ft) + mr
+            t[j] += np.cross(-radius[j] * nrm, ft) - mr
+    for w, (point, normal, wtype) in enumerate(planes):
+        for i in range(n):
+            dist = (x[i] - point) @ normal
+            delta = radius[i] - dist
+            if not (delta > 0 and dist > -radius[i]):
+                whist.pop((i, w), None)
+                continue
+            vrel = v[i] - radius[i] * np.cross(omega[i], normal)
+            area = math.pi * (2 * radius[i] * delta - delta**2) if cohesion else 0.0
+            s, r = whist.get((i, w), (np.zeros(3), np.zeros(3)))
+            fn, ft, mr, s, r = naive_contact_law(normal, delta, vrel, omega[i], radius[i], mass[i],
+                                                 *pp[mtype[i], wtype][:6], area, s, r, dt, rolling)
+            whist[(i, w)] = (s, r)
+            f[i] += fn * normal + ft
+            t[i] += np.cross(-radius[i] * normal, ft) + mr
+    return f, t
+
+
+def naive_step(state: dict, pp, planes, hist, whist, dt, gravity, rolling, cohesion) -> dict:
+    """One velocity-Verlet step (half kick, drift, forces, half kick) on copies of the arrays."""
+    s = {k: np.array(a, copy=True) for k, a in state.items()}
+    inertia = 0.4 * s["mass"] * s["radius"] ** 2
+    s["v"] += 0.5 * dt * s["force"] / s["mass"][:, None]
+    s["omega"] += 0.5 * dt * s["torque"] / inertia[:, None]
+    s["x"] += dt * s["v"]
+    s["force"], s["torque"] = naive_forces(s["x"], s["v"], s["omega"], s["radius"], s["mass"], s["mtype"], pp,
+                                           planes, hist, whist, dt, gravity, rolling, cohesion)
+    s["v"] += 0.5 * dt * s["force"] / s["mass"][:, None]
+    s["omega"] += 0.5 * dt * s["torque"] / inertia[:, None]
+    return s
+
+
+# --- triangle meshes (dem/kernels/mesh_geom.py, dem/kernels/mesh_contact.py): slow twins ---------
+def closest_point_triangle_naive(p, a, b, c):
+    """Closest point of triangle abc to p and its region (0 face, 1-3 corner a-c, 4-6 edge ab, bc, ca).
+
+    Projection onto the plane if it falls inside (barycentric coordinates), else the nearest of
+    the three clamped segment projections: a different method from Ericson's region test.
+    """
+    p, a, b, c = (np.asarray(u, dtype=float) for u in (p, a, b, c))
+    n = np.cross(b - a, c - a)
+    q = p - np.dot(p - a, n) / np.dot(n, n) * n
+    # barycentric coordinates of q from sub-triangle areas
+    area = np.dot(np.cross(b - a, c - a), n)
+    wa = np.dot(np.cross(c - b, q - b), n) / area
+    wb = np.dot(np.cross(a - c, q - c), n) / area
+    wc = 1.0 - wa - wb
+    if min(wa, wb, wc) > 0.0:
+        return q, 0
+    best = None
+    for s0, s1, k0, k1, edge in ((a, b, 1, 2, 4), (b, c, 2, 3, 5), (c, a, 3, 1, 6)):
+        t = min(max(np.dot(p - s0, s1 - s0) / np.dot(s1 - s0, s1 - s0), 0.0), 1.0)
+        point = s0 + t * (s1 - s0)
+        region = k0 if t == 0.0 else (k1 if t == 1.0 else edge)
+        d = float(np.linalg.norm(p - point))
+        if best is None or d < best[0]:
+            best = (d, point, region)
+    return best[1], best[2]
+
+
+def mesh_contacts_naive(x, radius, vertices, faces):
+    """Per particle, the set of touched mesh features after de-duplication, by brute force.
+
+    A feature is ("f", triangle), ("e", frozenset of 2 vertices) or ("v", vertex). Rule: an
+    edge is dropped if a touched face holds it, a corner if a touched face or edge holds it;
+    a feature touched through several triangles counts once.
+    """
+    out = []
+    for p, r in zip(np.asarray(x), np.asarray(radius), strict=True):
+        touched = set()
+        for t, (ia, ib, ic) in enumerate(np.asarray(faces)):
+            q, region = closest_point_triangle_naive(p, vertices[ia], vertices[ib], vertices[ic])
+            if np.linalg.norm(p - q) >= r:
+                continue
+            corners = (int(ia), int(ib), int(ic))
+            if region == 0:
+                touched.add(("f", t))
+            elif region <= 3:
+                touched.add(("v", corners[region - 1]))
+            else:
+                k = region - 4
+                touched.add(("e", frozenset((corners[k], corners[(k + 1) % 3]))))
+        faces_touched = [set(int(v) for v in faces[t]) for kind, t in touched if kind == "f"]
+        edges_touched = [e for kind, e in touched if kind == "e"]
+        kept = set()
+        for kind, what in touched:
+            if kind == "e" and any(what <= f for f in faces_touched):
+                continue
+            held = any(what in f for f in faces_touched) or any(what in e for e in edges_touched)
+            if kind == "v" and held:
+                continue
+            kept.add((kind, what))
+        out.append(kept)
+    return out
