@@ -93,8 +93,12 @@ class Cosimulation:
         for spec in scenario.participants:
             p = participants[spec.name]
             outputs = {v.name for v in p.variables() if v.causality == "output"}
+            parameters = {**spec.parameters, **spec.start_values}
+            if "seed" not in parameters and any(v.name == "seed" and v.causality == "parameter"
+                                                for v in p.variables()):
+                parameters["seed"] = scenario.seed  # the scenario's seed, unless set per participant
             self._slots[spec.name] = _Slot(p, spec.step_multiple, spec.step_multiple * self.dt,
-                                           {**spec.parameters, **spec.start_values}, outputs)
+                                           parameters, outputs)
         # published outputs (modifiers applied), raw outputs and last inputs sent, per participant;
         # the dicts stay the same objects for the whole run, so connections can hold them
         self._pub: dict[str, dict[str, Value]] = {name: {} for name in self._slots}

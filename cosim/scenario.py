@@ -142,7 +142,9 @@ class Scenario(_Model):
     real_time_factor: float | None = Field(
         None, gt=0, description="Pace to this multiple of wall-clock time; none = as fast as possible."
     )
-    seed: int = Field(0, description="Seed handed to participants that draw random numbers.")
+    seed: int = Field(
+        0, description="Given to every participant with a parameter named `seed` that does not set it."
+    )
 
     @field_validator("stop_time")
     @classmethod

@@ -41,3 +41,8 @@ class FailsAtSetup(Participant):
 
     def get_outputs(self):
         return {"y": 0.0}
+
+
+def echo_seed(t, inputs):
+    """y = the seed parameter it was given."""
+    return {"y": inputs["seed"]}

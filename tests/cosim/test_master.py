@@ -132,3 +132,23 @@ def test_real_time_pacing_is_not_faster_than_asked(msd_scenario, tmp_path):
     summary = sim.run(real_time_factor=2.0)
     assert time.perf_counter() - start >= 0.15
     assert summary.real_time_factor <= 2.0 + 1e-6 and summary.steps == 30
+
+
+def test_set_on_a_connected_input_overrides_the_connection_until_reset(tmp_path):
+    data = events_scenario("jacobi")
+    data["events"] = [{"time": 0.5, "variable": "b.u", "action": "set", "value": 7.0},
+                      {"time": 0.8, "variable": "b.u", "action": "reset"}]
+    rec = run(data, tmp_path)
+    # a.y = 2 from t = 0.1; b.y = 2 * a.y of the step before, but 2 * 7 in the steps 0.5 -> 0.8
+    np.testing.assert_array_equal(rec["b.y"], [0, 0, 4, 4, 4, 4, 14, 14, 14, 4, 4, 4, 4])
+
+
+def test_the_scenario_seed_reaches_seed_parameters(tmp_path):
+    data = {"name": "seeded", "stop_time": 0.2, "step_size": 0.1, "seed": 1234, "participants": [
+        {"name": "a", "kind": "python", "source": f"{PYPARTS}:echo_seed",
+         "options": {"inputs": {}, "outputs": {"y": 0}, "parameters": {"seed": 0}}},
+        {"name": "b", "kind": "python", "source": f"{PYPARTS}:echo_seed", "parameters": {"seed": 5},
+         "options": {"inputs": {}, "outputs": {"y": 0}, "parameters": {"seed": 0}}}],
+        "recording": {"variables": ["a.y", "b.y"]}}
+    rec = run(data, tmp_path)
+    assert rec["a.y"][-1] == 1234 and rec["b.y"][-1] == 5

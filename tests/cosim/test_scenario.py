@@ -228,3 +228,16 @@ def test_validate_initialises_up_to_t0(write_scenario, capsys):
     out = capsys.readouterr().out
     assert "participants[1] (line 13): initialisation failed: participant 'dead': setup failed at t=0 s: " \
            "the device does not answer" in out
+
+
+def test_readme_example_is_a_valid_scenario(tmp_path):
+    text = (SCHEMA_PATH.parent.parent / "README.md").read_text(encoding="utf-8")
+    start = text.index("name: msd_jacobi  ")
+    block = text[start:text.index("```", start)]
+    examples = SCHEMA_PATH.parent.parent / "fmu" / "examples"
+    block = block.replace("../fmu/examples/", f"{examples}/")
+    path = tmp_path / "readme.yaml"
+    path.write_text(block, encoding="utf-8")
+    sim = Cosimulation.from_file(path)
+    assert sim.warnings == [] and len(sim.scenario.connections) == 3
+    sim.close()
