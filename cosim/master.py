@@ -16,6 +16,7 @@ its outputs become visible when its macro step ends (no look-ahead).
 from __future__ import annotations
 
 import contextlib
+import copy
 import math
 import time as _time
 import uuid
@@ -59,6 +60,17 @@ class _Slot:
     base: dict[str, Value] = field(default_factory=dict)  # unconnected inputs: value without modifiers
     dirty: set[str] = field(default_factory=set)  # unconnected inputs to send at the next step
     pending: dict[str, Value] | None = None  # outputs of a macro step not yet due
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The complete state of a co-simulation at a communication point (``Cosimulation.snapshot``)."""
+
+    time: float  # s
+    step_index: int
+    next_event: int
+    states: dict[str, bytes]  # participant name -> its save_state()
+    master: dict  # published/raw outputs, inputs sent, modifiers, bases, pending outputs (deep copies)
 
 
 @dataclass
@@ -336,6 +348,41 @@ class Cosimulation:
         if pname not in self._slots:
             raise SimulationError(f"no participant '{pname}' (participants: {', '.join(self._slots)})")
         self.manipulate(pname, var, "set", value)
+
+    # --- snapshots (fast resets for RL, what-if branches) ----------------------------------------
+
+    def snapshot(self) -> Snapshot:
+        """Save every participant's state and the master's own; all must support save_state."""
+        if not self._ready:
+            raise SimulationError("call reset() before taking a snapshot")
+        unable = [n for n, slot in self._order if not slot.participant.can_save_state]
+        if unable:
+            raise SimulationError(f"participants {', '.join(unable)} cannot save their state, so the "
+                                  "co-simulation cannot be snapshot; use reset() to start over instead")
+        states = {name: slot.participant.save_state() for name, slot in self._order}
+        master = copy.deepcopy({
+            "pub": self._pub, "raw": self._raw, "applied": self._applied, "in_mods": self._in_mods,
+            "out_mods": self._out_mods,
+            "slots": {n: (s.base, s.dirty, s.pending) for n, s in self._order}})
+        return Snapshot(self.time, self.step_index, self._next_event, states, master)
+
+    def restore(self, snap: Snapshot) -> dict[str, Value]:
+        """Return to a snapshot of this co-simulation; return the outputs there."""
+        if not self._ready:
+            raise SimulationError("call reset() before restoring a snapshot")
+        for name, slot in self._order:
+            slot.participant.load_state(snap.states[name])
+        saved = copy.deepcopy(snap.master)
+        for key in ("pub", "raw", "applied", "in_mods", "out_mods"):
+            for name, table in getattr(self, f"_{key}").items():
+                table.clear()  # the same dict objects: connections hold them
+                table.update(saved[key][name])
+        for name, slot in self._order:
+            slot.base, slot.dirty, slot.pending = saved["slots"][name]
+        self.time, self.step_index, self._next_event = snap.time, snap.step_index, snap.next_event
+        more = self._next_event < len(self._events)
+        self._next_event_time = self._events[self._next_event].time if more else math.inf
+        return self.outputs()
 
     # --- running -------------------------------------------------------------------------------
 

@@ -10,6 +10,7 @@ import pytest
 
 from cosim.errors import SimulationError
 from cosim.master import Cosimulation
+from cosim.participant import Participant, Variable
 from cosim.recorders import Hdf5Recorder, MemoryRecorder, read_series
 from cosim.scenario import Scenario
 
@@ -152,3 +153,43 @@ def test_the_scenario_seed_reaches_seed_parameters(tmp_path):
         "recording": {"variables": ["a.y", "b.y"]}}
     rec = run(data, tmp_path)
     assert rec["a.y"][-1] == 1234 and rec["b.y"][-1] == 5
+
+
+def test_snapshot_and_restore_branch_exactly(msd_scenario, write_scenario):
+    data = msd_scenario("gauss-seidel", step=0.01, stop=2.0)
+    data["events"] = [{"time": 0.7, "variable": "mass1.F_c", "action": "bias", "value": 1.5}]
+    sim = Cosimulation.from_file(write_scenario(data))
+    sim.reset()
+    sim.advance(0.5)
+    snap = sim.snapshot()
+    at_half = sim.outputs()
+    ahead = sim.advance(1.0)  # crosses the event at 0.7 s
+    assert sim.restore(snap) == at_half and sim.time == pytest.approx(0.5)
+    assert sim.advance(1.0) == ahead  # the event acts again, the same way, bit for bit
+    sim.close()
+
+
+def test_snapshot_needs_every_participant_to_save_state(tmp_path):
+    class NoState(Participant):  # the default contract: no save_state
+        def variables(self):
+            return [Variable("y", "output", start=0.0)]
+
+        def setup(self, start_time, parameters):
+            pass
+
+        def set_inputs(self, values):
+            pass
+
+        def step(self, t, dt):
+            pass
+
+        def get_outputs(self):
+            return {"y": 0.0}
+
+    scenario = Scenario.model_validate(
+        {"name": "ns", "stop_time": 1.0, "step_size": 0.5,
+         "participants": [{"name": "plain", "kind": "python", "source": "x:y"}]})
+    sim = Cosimulation(scenario, {"plain": NoState()})
+    sim.reset()
+    with pytest.raises(SimulationError, match="participants plain cannot save their state"):
+        sim.snapshot()
