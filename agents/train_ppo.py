@@ -1,0 +1,97 @@
+"""Training runs of PPO (stable-baselines3) with our logs, evaluations, checkpoints and resume."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+from tqdm import tqdm
+
+from agents.algos.ppo import make_ppo, preset
+from agents.config import TrainConfig
+from agents.evaluate import EvalResult
+from agents.train import EpisodeLogger, TrainSummary, _log_eval, greedy_eval, make_env
+
+CHECKPOINT = "checkpoint.zip"
+CHECKPOINT_STEPS = 10_000
+
+
+class _LogCallback(BaseCallback):
+    """Per-episode CSV rows, progress bar, periodic greedy evaluation, checkpoints, early stop."""
+
+    def __init__(self, cfg: TrainConfig, out: Path, logger: EpisodeLogger, bar: tqdm):
+        super().__init__()
+        self.cfg, self.out, self.ep_logger, self.bar = cfg, out, logger, bar
+        self.next_eval = (logger.count // cfg.eval.every + 1) * cfg.eval.every
+        self.last_ckpt = 0
+        self.reached = False
+        self.last_eval: EvalResult | None = None
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.training_env.num_envs)
+        for info in self.locals["infos"]:
+            ep = info.get("episode")
+            if ep is not None:
+                self.ep_logger.log(float(ep["r"]), int(ep["l"]), bool(info.get("success", False)))
+        self.bar.set_postfix(self.ep_logger.postfix())
+        if self.num_timesteps - self.last_ckpt >= CHECKPOINT_STEPS:
+            self.save_checkpoint()
+        if self.ep_logger.count >= self.next_eval:
+            self.next_eval += self.cfg.eval.every
+            res = greedy_eval(lambda o: self.model.predict(o, deterministic=True)[0], self.cfg,
+                              self.cfg.eval.episodes)
+            _log_eval(self.out / "eval.csv", self.ep_logger.count, res)
+            self.bar.write(f"episode {self.ep_logger.count} ({self.num_timesteps} steps): greedy success "
+                           f"{res.success_rate:.2f}, mean return {res.mean_return:.1f}")
+            self.last_eval = res
+            if self.cfg.stop_at_success and res.success_rate >= self.cfg.eval.target_success:
+                self.reached = True
+                return False
+        return True
+
+    def save_checkpoint(self) -> None:
+        """Model (with optimiser state) and the counters, so that --resume continues here."""
+        self.last_ckpt = self.num_timesteps
+        self.model.save(self.out / CHECKPOINT)
+        (self.out / "checkpoint.json").write_text(json.dumps({"steps": self.num_timesteps,
+                                                              "episodes": self.ep_logger.count}))
+
+
+def train_ppo_run(cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> TrainSummary:
+    """PPO on ``cfg.env`` until ``ppo.total_steps`` or the target success rate."""
+    from stable_baselines3 import PPO
+
+    pcfg = preset(cfg.ppo.preset, **{"seed": cfg.seed, **cfg.ppo.overrides})
+    vec = DummyVecEnv([lambda: Monitor(make_env(cfg), info_keywords=("success",))
+                       for _ in range(pcfg.n_envs)])
+    vec.seed(cfg.seed)
+    ckpt = out / CHECKPOINT
+    model = PPO.load(ckpt, env=vec, device="cpu") if resume and ckpt.exists() else make_ppo(pcfg, vec)
+    logger = EpisodeLogger(out / "log.csv", append=resume and ckpt.exists())
+    done = model.num_timesteps
+    bar = tqdm(total=cfg.ppo.total_steps, initial=done, desc=cfg.name, unit="step", disable=not progress,
+               dynamic_ncols=True)
+    cb = _LogCallback(cfg, out, logger, bar)
+    if cfg.ppo.total_steps > done:
+        model.learn(cfg.ppo.total_steps - done, callback=cb, reset_num_timesteps=False)
+    bar.close()
+    cb.save_checkpoint()
+    final = greedy_eval(lambda o: model.predict(o, deterministic=True)[0], cfg, cfg.eval.final_episodes)
+    _log_eval(out / "eval.csv", logger.count, final, "final")
+    pol = cfg.final_policy_dir()
+    pol.mkdir(parents=True, exist_ok=True)
+    model.save(pol / "model.zip", exclude=["env", "_last_obs", "_last_episode_starts", "ep_info_buffer",
+                                           "ep_success_buffer"])
+    from agents.policy import write_policy_meta
+
+    write_policy_meta(pol, {"algo": "ppo", "weights": "model.zip", "env_id": cfg.env,
+                            "env_kwargs": cfg.env_kwargs, "name": cfg.name, "ppo": asdict(pcfg),
+                            "trained": {"episodes": logger.count, "env_steps": int(model.num_timesteps),
+                                        "eval_success_rate": final.success_rate,
+                                        "eval_episodes": final.episodes}})
+    notes = ["target success reached"] if cb.reached else []
+    return TrainSummary(cfg.name, logger.count, int(model.num_timesteps), 0.0, final, pol, notes)
