@@ -35,9 +35,11 @@ def test_built_fmus_pass_fmpy_validation(msd_fmus, gain3_fmu):
 def test_cosim_run_equals_fmpy_simulate_fmu(which, lag_fmu_path, msd_fmus, write_scenario, tmp_path):
     """Issue 2, test a: one FMU through `cosim run` equals fmpy.simulate_fmu to 1e-12."""
     if which == "lag":
-        path, outputs, params, starts = lag_fmu_path, ["y"], {"K": 2.0, "T": 0.3, "y0": 0.5}, {"u": 1.0}
+        path, outputs = lag_fmu_path, ["y", "n_steps"]
+        params, starts = {"K": 2.0, "T": 0.3, "y0": 0.5}, {"u": 1.0}
     else:
-        path, outputs, params, starts = msd_fmus["mass1"], ["x1", "v1"], {"k1": 12.0}, {"x1": 0.7, "F_c": 0.5}
+        path, outputs = msd_fmus["mass1"], ["x1", "v1"]
+        params, starts = {"k1": 12.0}, {"x1": 0.7, "F_c": 0.5}
     step, stop = 0.01, 1.5
     scenario = write_scenario(one_fmu(path, outputs, step, stop, params, starts, name=f"a_{which}"))
     assert run_scenario(scenario, tmp_path / "results", True, False, None, None) == 0
@@ -69,13 +71,18 @@ def test_single_mass_matches_the_damped_oscillator(msd_fmus, tmp_path):
 def test_fmi3_fmu_runs_through_the_fmi3_adapter(gain3_fmu, tmp_path):
     p = FmuParticipant("g", gain3_fmu)
     assert p.md.fmiVersion == "3.0"
-    assert {v.name: v.causality for v in p.variables()} == {"gain": "parameter", "u": "input",
-                                                             "y": "output", "z": "output"}
+    assert {v.name: (v.causality, v.type) for v in p.variables()} == {
+        "gain": ("parameter", "Real"), "u": ("input", "Real"), "y": ("output", "Real"),
+        "z": ("output", "Real"), "enable": ("input", "Boolean"), "count": ("output", "Integer"),
+        "positive": ("output", "Boolean")}
     p.setup(0.0, {"gain": 3.0})
+    assert p.get_outputs() == {"y": 0.0, "z": 0.0, "count": 0, "positive": False}
     for k in range(4):
-        p.set_inputs({"u": 0.5})
+        p.set_inputs({"u": 0.5, "enable": k < 2})
         p.step(k * 0.25, 0.25)
-    assert p.get_outputs() == {"y": 1.5, "z": 0.5}
+    out = p.get_outputs()
+    assert out == {"y": 1.5, "z": 0.25, "count": 4, "positive": True}
+    assert type(out["count"]) is int and type(out["positive"]) is bool
     p.terminate()
 
 
