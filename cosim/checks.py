@@ -123,8 +123,9 @@ class _Checker:
                 if var.causality != "input" or full in fed or full in given:
                     continue
                 if var.required or var.start is None:
-                    self.add(("participants", i), f"input '{full}' is required but not connected and has no "
-                             "start value; connect it or give start_values", "warning")
+                    why = "is required" if var.required else "has no start value"
+                    self.add(("participants", i), f"input '{full}' {why} but is not connected; connect "
+                             f"it, or give it start_values: {{{var.name}: ...}}", "warning")
 
     def loops(self) -> None:
         if self.scenario.algorithm != "gauss-seidel":

@@ -46,3 +46,26 @@ class FailsAtSetup(Participant):
 def echo_seed(t, inputs):
     """y = the seed parameter it was given."""
     return {"y": inputs["seed"]}
+
+
+class NeedsInput(Participant):
+    """A participant with a required input (a PLC tag it cannot run without, say)."""
+
+    def __init__(self, name: str = "needs"):
+        self.name = name
+        self.u = 0.0
+
+    def variables(self) -> list[Variable]:
+        return [Variable("u", "input", start=0.0, required=True), Variable("y", "output", start=0.0)]
+
+    def setup(self, start_time, parameters):
+        self.u = parameters.get("u", 0.0)
+
+    def set_inputs(self, values):
+        self.u = values.get("u", self.u)
+
+    def step(self, t, dt):
+        pass
+
+    def get_outputs(self):
+        return {"y": self.u}

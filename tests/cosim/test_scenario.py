@@ -241,3 +241,17 @@ def test_readme_example_is_a_valid_scenario(tmp_path):
     sim = Cosimulation.from_file(path)
     assert sim.warnings == [] and len(sim.scenario.connections) == 3
     sim.close()
+
+
+def test_required_input_left_unconnected_is_a_warning(write_scenario):
+    data = {"name": "req", "stop_time": 1.0, "step_size": 0.5, "participants": [
+        {"name": "plc", "kind": "python", "source": f"{PYPARTS}:NeedsInput"}]}
+    sim = Cosimulation.from_file(write_scenario(data))
+    (warning,) = sim.warnings
+    assert warning.severity == "warning" and warning.field.startswith("participants[0] (line 5)")
+    assert "input 'plc.u' is required but is not connected" in warning.message
+    sim.close()
+    data["participants"][0]["start_values"] = {"u": 2.0}  # given explicitly: no warning
+    sim = Cosimulation.from_file(write_scenario(data, "given.yaml"))
+    assert sim.warnings == []
+    assert sim.run().status == "ok" and sim.value("plc.y") == 2.0
