@@ -18,7 +18,11 @@ parameters:
     slide: {a_max: 1.0, v_max: 1.0, lo: 0.0, hi: 3.5}            # m/s^2, m/s, m, m
     tilt: {a_max: 0.9, v_max: 0.36, lo: -0.349066, hi: 0.349066}  # rad/s^2, rad/s, rad, rad
     lift: {a_max: 0.5, v_max: 0.36, lo: 0.0, hi: 0.55}            # m/s^2, m/s, m, m
+areas:
+  - {area: M, size: 256}   # marker memory for HMI scratch data (untagged bytes are writable)
 tags:
+  # HMI recipe: 16 retentive REALs (kept across a warm restart), also the benchmark's 64-byte block
+  - {name: hmi.recipe, address: "DB20.DBD0:REAL[16]", access: readwrite, retain: true, description: HMI recipe values}
   # inputs (written by the plant or the co-simulation; latched at the start of each scan)
   - {name: estop_ok, address: "%I0.0", access: readwrite, initial: true, description: "E-stop channel, normally closed (0 = E-stop)"}
   - {name: parcel_valid, address: "%I0.1", access: readwrite, description: the camera sees a parcel}
