@@ -12,7 +12,8 @@ communication step for:
   (iv)  a bare zenoh get round trip to another process, with payloads of a step's size.
 
 Goals: (ii) at most 1.5x (i); (iii) at most 1.3x (iv), one or two remote. Figures are the
-best of ``--repeats`` runs (2 shared cores: medians are printed too). Ends with
+best of ``--repeats`` runs, the cases taking turns within each repeat
+(2 shared cores: medians and the load average are printed too). Ends with
 ``BENCH fmpy_us=... inproc_us=... inproc_ratio=... zenoh1_us=... zenoh2_us=... zenoh_rt_us=...
 zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the round trip).
 
@@ -22,6 +23,8 @@ zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the ro
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import select
 import signal
 import statistics
@@ -47,13 +50,6 @@ BARE_KEY = "bench/roundtrip"
 
 
 # -- measurement --------------------------------------------------------------------------
-
-
-def best_and_median(run: Callable[[int], float], steps: int, repeats: int) -> tuple[float, float]:
-    """Microseconds per step: best and median of ``repeats`` runs of ``steps`` steps."""
-    run(max(50, steps // 20))  # warm-up: first calls, caches, connections
-    samples = [run(steps) / steps * 1e6 for _ in range(repeats)]
-    return min(samples), statistics.median(samples)
 
 
 def fmpy_loop(fmu: Path) -> tuple[Callable[[int], float], Callable[[], None]]:
@@ -211,25 +207,43 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
 
 
-def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace) -> dict[str, tuple[float, float]]:
-    out = {}
-    run, close = fmpy_loop(fmu)
-    out["fmpy"] = best_and_median(run, args.steps, args.repeats)
-    close()
-    run, close = master_loop(scenario_file(folder, fmu, {}, 1, args.steps * (args.repeats + 2)))
-    out["inproc"] = best_and_median(run, args.steps, args.repeats)
-    close()
-    total = args.remote_steps * (args.repeats + 2)
-    for label, names in (("zenoh1", ["a"]), ("zenoh2", ["a", "b"])):
-        endpoints = {name: free_endpoint() for name in names}
-        procs = [serve(folder, fmu, name, ep) for name, ep in endpoints.items()]
-        try:
-            run, close = master_loop(scenario_file(folder, fmu, endpoints, len(names), total))
-            out[label] = best_and_median(run, args.remote_steps, args.repeats)
-            close()
-        finally:
-            stop(procs)
-    return out
+def interleaved(cases: dict[str, tuple[Callable[[int], float], int]], repeats: int,
+                desc: str) -> dict[str, tuple[float, float]]:
+    """Microseconds per step of each case, best and median of ``repeats``; the cases take turns
+    within each repeat, so that a change of load on the shared machine hits them all alike."""
+    from tqdm import tqdm
+
+    for run, steps in cases.values():
+        run(max(50, steps // 20))  # warm-up: first calls, caches, connections
+    samples: dict[str, list[float]] = {name: [] for name in cases}
+    for _ in tqdm(range(repeats), desc=desc, unit="repeat"):
+        for name, (run, steps) in cases.items():
+            samples[name].append(run(steps) / steps * 1e6)
+    return {name: (min(v), statistics.median(v)) for name, v in samples.items()}
+
+
+def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
+                bare: Callable[[int], float]) -> dict[str, tuple[float, float]]:
+    """Every case on one FMU, servers of the remote cases all up at once."""
+    local_steps = args.steps * (args.repeats + 1)
+    remote_steps = args.remote_steps * (args.repeats + 1)
+    with contextlib.ExitStack() as stack:
+        run_fmpy, close = fmpy_loop(fmu)
+        stack.callback(close)
+        run_inproc, close = master_loop(scenario_file(folder, fmu, {}, 1, local_steps))
+        stack.callback(close)
+        remote_runs = {}
+        for case, names in (("zenoh1", ["a"]), ("zenoh2", ["a", "b"])):
+            endpoints = {name: free_endpoint() for name in names}
+            procs = [serve(folder, fmu, name, ep) for name, ep in endpoints.items()]
+            stack.callback(stop, procs)
+            run, close = master_loop(scenario_file(folder, fmu, endpoints, len(names), remote_steps))
+            stack.callback(close)
+            remote_runs[case] = run
+        cases = {"fmpy": (run_fmpy, args.steps), "inproc": (run_inproc, args.steps),
+                 "zenoh1": (remote_runs["zenoh1"], args.remote_steps),
+                 "zenoh2": (remote_runs["zenoh2"], args.remote_steps), "rt": (bare, args.remote_steps)}
+        return interleaved(cases, args.repeats, label)
 
 
 def profile_master(fmu: Path, folder: Path, steps: int) -> str:
@@ -261,26 +275,24 @@ def main() -> None:
         bare_server(args.bare_server)
         return
 
-    from tqdm import tqdm
-
     from cosim.build import build_fmu_from_script
 
     fmus = {"compiled": build_lag_fmu(CACHE),
             "pythonfmu": build_fmu_from_script(REPO / "tests" / "resources" / "pylag.py")}
+    load_before = os.getloadavg()[0]
     results: dict[str, dict[str, tuple[float, float]]] = {}
-    with tempfile.TemporaryDirectory(prefix="cosim_overhead_") as tmp:
-        for kind, fmu in tqdm(fmus.items(), desc="FMUs", unit="fmu"):
-            results[kind] = measure_fmu(fmu, Path(tmp), args)
+    with tempfile.TemporaryDirectory(prefix="cosim_overhead_") as tmp, contextlib.ExitStack() as stack:
         endpoint = free_endpoint()
         proc = _wait_ready(subprocess.Popen([sys.executable, __file__, "--bare-server", endpoint],
                                             stdout=subprocess.PIPE, text=True), "bare: ready")
-        try:
-            run, close = bare_loop(endpoint)
-            rt = best_and_median(run, args.remote_steps, args.repeats)
-            close()
-        finally:
-            stop([proc])
+        stack.callback(stop, [proc])
+        bare, close = bare_loop(endpoint)
+        stack.callback(close)
+        for kind, fmu in fmus.items():
+            results[kind] = measure_fmu(fmu, Path(tmp), args, kind, bare)
         profile = profile_master(fmus["compiled"], Path(tmp), args.steps) if args.profile else ""
+    rt = results["compiled"]["rt"]
+    load_after = os.getloadavg()[0]
 
     print(f"\nmicroseconds per communication step (best / median of {args.repeats}; dt = {DT} s)")
     print(f"{'case':<34}{'compiled':>20}{'pythonfmu':>20}")
@@ -289,7 +301,10 @@ def main() -> None:
     for case, label in labels.items():
         cells = "".join(f"{results[k][case][0]:>11.2f} /{results[k][case][1]:>7.2f}" for k in fmus)
         print(f"{label:<34}{cells}")
-    print(f"{'(iv) bare zenoh get round trip':<34}{rt[0]:>11.2f} /{rt[1]:>7.2f}")
+    cells = "".join(f"{results[k]['rt'][0]:>11.2f} /{results[k]['rt'][1]:>7.2f}" for k in fmus)
+    print(f"{'(iv) bare zenoh get round trip':<34}{cells}")
+    print(f"load average (1 min) before/after: {load_before:.1f} / {load_after:.1f} "
+          f"on {os.cpu_count()} cores")
     c = {case: v[0] for case, v in results["compiled"].items()}
     p = {case: v[0] for case, v in results["pythonfmu"].items()}
     inproc_ratio = c["inproc"] / c["fmpy"]

@@ -223,3 +223,14 @@ def test_a_master_that_vanished_without_terminate_does_not_block_the_next(served
     second.terminate()
     built = served_lag[1]
     assert len(built) == 2 and built[0].terminated and built[1].terminated
+
+
+def test_a_server_bound_to_a_run_answers_only_that_run(endpoint):
+    with ParticipantServer(lambda run: PyLag("lag"), "lag", endpoint=endpoint, run="mine"):
+        other = RemoteParticipant.at("lag", endpoint, run_id="theirs", timeout_s=0.3)
+        with pytest.raises(ParticipantError, match="nothing serves cosim/theirs/lag/"):
+            other.variables()
+        other.close()
+        mine = RemoteParticipant.at("lag", endpoint, run_id="mine", timeout_s=5.0)
+        assert "y" in {v.name for v in mine.variables()}
+        mine.close()
