@@ -85,3 +85,24 @@ def test_a_plc_that_stops_mid_run_fails_the_step_with_its_reason() -> None:
             plc.step(0.002, 0.002)
     finally:
         plc.terminate()
+
+
+def test_real_time_paces_to_the_wall_clock_while_the_plc_runs_free() -> None:
+    import time
+
+    plc = PlcParticipant.from_spec(_spec(emulator=True, clock="realtime"), Path("."))
+    plc.setup(0.0, {})
+    try:
+        plc.set_inputs({"sp": 0.7, "estop_ok": True})
+        t0 = time.perf_counter()
+        for i in range(40):
+            plc.step(i * 0.01, 0.01)
+        wall = time.perf_counter() - t0
+        scans = plc._emulator.runtime.cycle_count
+    finally:
+        plc.terminate()
+    assert wall >= 0.4 - 1e-3  # never ahead of the wall clock
+    assert wall < 2.0
+    assert scans >= 200  # about 400 scans of 1 ms ran on their own in 0.4 s
+    assert plc.cycles == 0  # the participant did not advance anything
+    assert plc.get_outputs()["x"] > 0.5  # and the axis moved on the PLC's clock

@@ -1,0 +1,93 @@
+"""The PLC in a co-simulation run by the master: the PSM program drives an actuator FMU over S7.
+
+    plc (soft-PLC over S7, virtual time) --unit1.*_cmd--> actuator (FMU, axis setpoints)
+    actuator.s_slide --> plc.parcel_x (the camera input, closing the loop through the PLC)
+
+The master steps every 5 ms; the participant advances the PLC 5 scans of 1 ms per step.
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import pytest
+from plc.plc_support import PSM_YAML
+
+from cosim.master import Cosimulation
+from cosim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _scenario(tmp_path: Path, protocol: str, stop_s: float = 1.5) -> Path:
+    path = tmp_path / f"lockstep_{protocol}.yaml"
+    path.write_text(textwrap.dedent(f"""
+        name: plc_lockstep_{protocol}
+        start_time: 0.0
+        stop_time: {stop_s}
+        step_size: 0.005
+        algorithm: jacobi
+        participants:
+          - name: plc
+            kind: plc
+            source: {PSM_YAML}
+            start_values: {{sp: 0.8}}
+            options:
+              protocol: {protocol}
+              emulator: true
+              clock: virtual
+              inputs: {{sp: unit1.slide_sp, camera_x: parcel_x}}
+              outputs: {{slide_cmd: unit1.slide_cmd, lift_cmd: unit1.lift_cmd, camera_seen: parcel_x}}
+          - name: actuator
+            kind: fmu
+            source: {ROOT / "fmu" / "actuator_fmu.py"}
+            parameters: {{unit: 1, command_mode: 3, initial_slide: 0.5, initial_tilt: 0.0,
+                          initial_stroke: 0.1}}
+        connections:
+          - {{from: plc.slide_cmd, to: actuator.set_slide}}
+          - {{from: plc.lift_cmd, to: actuator.set_stroke}}
+          - {{from: actuator.s_slide, to: plc.camera_x}}
+        recording:
+          variables: [plc.slide_cmd, actuator.s_slide]
+    """))
+    return path
+
+
+def _run(path: Path) -> list[tuple[float, float, float]]:
+    scenario, source = load_scenario(path)
+    sim = Cosimulation.from_scenario(scenario, path.parent, source, [])
+    trace = []
+    try:
+        sim.reset()
+        while not sim.done:
+            sim.step()
+            out = sim.outputs()
+            trace.append((out["plc.slide_cmd"], out["actuator.s_slide"], out["plc.camera_seen"]))
+    finally:
+        sim.close()
+    return trace
+
+
+def test_the_psm_program_drives_the_actuator_fmu(tmp_path: Path) -> None:
+    trace = _run(_scenario(tmp_path, "s7"))
+    t_move = 2.0 * math.sqrt(0.3 / 1.0)  # 0.3 m at 1 m/s^2: 1.095 s
+    cmd, slide, seen = zip(*trace, strict=True)
+    assert cmd[-1] == pytest.approx(0.8, abs=1e-6) and slide[-1] == pytest.approx(0.8, abs=1e-3)
+    i_half = round(t_move / 2 / 0.005) - 1
+    assert cmd[i_half] == pytest.approx(0.65, abs=0.01)  # half way at half the move time
+    assert all(b - a <= 1.0 * 0.005 + 1e-6 for a, b in zip(cmd, cmd[1:], strict=False))  # <= v_max dt
+    assert seen[-1] == pytest.approx(slide[-2], abs=1e-6)  # the camera tag carried the FMU's output back
+
+
+def test_two_lock_step_co_simulations_are_identical(tmp_path: Path) -> None:
+    first = _run(_scenario(tmp_path, "s7", 0.6))
+    second = _run(_scenario(tmp_path, "s7", 0.6))
+    assert first == second and len(set(first)) > 50
+
+
+def test_opcua_and_s7_give_the_same_run(tmp_path: Path) -> None:
+    s7 = _run(_scenario(tmp_path, "s7", 0.3))
+    ua = _run(_scenario(tmp_path, "opcua", 0.3))
+    assert s7 == ua  # the same REALs travel either way: equal to the bit
