@@ -99,9 +99,9 @@ class _Fmi2:
         f, (comp, vr, buf, n) = self._fn("Get", kind), self._arrays(kind, vrs)
         return lambda: (f(comp, vr, n, buf), buf[:])
 
-    def stepper(self) -> Callable[[float, float], int | str]:
-        f, comp = self.fmu._functions["fmi2DoStep"], self.fmu.component
-        return lambda t, dt: f(comp, t, dt, 1)
+    def stepper(self, no_set_prior: bool) -> Callable[[float, float], int | str]:
+        f, comp, flag = self.fmu._functions["fmi2DoStep"], self.fmu.component, int(no_set_prior)
+        return lambda t, dt: f(comp, t, dt, flag)
 
     def _slow_setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
         fn = self.setters[kind]
@@ -193,14 +193,14 @@ class _Fmi3(_Fmi2):
         f, (comp, vr, buf, n) = self._fn("Get", kind), self._arrays(kind, vrs)
         return lambda: (f(comp, vr, n, buf, n), buf[:])
 
-    def stepper(self) -> Callable[[float, float], int | str]:
+    def stepper(self, no_set_prior: bool) -> Callable[[float, float], int | str]:
         f, comp = self.fmu._functions["fmi3DoStep"], self.fmu.component
         event, terminate, early, last_t = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(),
                                            ctypes.c_double())
         refs = (ctypes.byref(event), ctypes.byref(terminate), ctypes.byref(early), ctypes.byref(last_t))
 
         def do_step(t: float, dt: float) -> int | str:
-            status = f(comp, t, dt, True, *refs)
+            status = f(comp, t, dt, no_set_prior, *refs)
             if status > 1:
                 return status
             if terminate.value:
@@ -340,7 +340,8 @@ class FmuParticipant(Participant):
         self._get_plan = [(kind, self._api.getter(kind, vrs), names)
                           for kind, vrs, names in self._groups(self._outputs)]
         self._set_plans = {}
-        self._do_step = self._api.stepper()
+        # an FMU whose state we may restore must not drop its history (noSetFMUStatePriorToCurrentPoint)
+        self._do_step = self._api.stepper(no_set_prior=not self.can_save_state)
 
     def _groups(self, names: list[str]) -> list[tuple[str, list[int], list[str]]]:
         groups: dict[str, tuple[list[int], list[str]]] = {}

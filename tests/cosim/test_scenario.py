@@ -255,3 +255,14 @@ def test_required_input_left_unconnected_is_a_warning(write_scenario):
     sim = Cosimulation.from_file(write_scenario(data, "given.yaml"))
     assert sim.warnings == []
     assert sim.run().status == "ok" and sim.value("plc.y") == 2.0
+
+
+def test_a_pythonfmu_script_that_does_not_build_names_the_source(write_scenario, tmp_path):
+    script = tmp_path / "broken_model.py"
+    script.write_text("from pythonfmu import Fmi2Slave\n\n\nclass Broken(Fmi2Slave):\n"
+                      "    def do_step(self, t, dt)\n")  # no colon
+    data = {"name": "broken", "stop_time": 1.0, "step_size": 0.5,
+            "participants": [{"name": "b", "kind": "fmu", "source": str(script)}]}
+    (problem,) = problems_of(write_scenario(data))
+    assert "participants[0].source (line 7)" in problem and "pythonfmu could not build" in problem
+    assert "SyntaxError" in problem
