@@ -232,3 +232,36 @@ class RemoteParticipant(Participant):
 
     def _query(self, op: str, payload: bytes | None = None) -> Any:
         return self._collect(op, self._send(op, payload))
+
+
+class OutputsWatcher:
+    """Live outputs of served participants, for dashboards and recorders outside the master.
+
+    Calls ``on_outputs(participant, t_s, outputs)`` for every step a server publishes on
+    ``cosim/<run>/<participant>/outputs`` (``run`` and ``participant`` may be ``*``), in a
+    zenoh thread. Publishing never waits for watchers: a slow one misses samples.
+    """
+
+    def __init__(self, endpoint: str, on_outputs: Any, *, run: str = "*", participant: str = "*"):
+        self._session = open_session(connect=[endpoint])
+        session = self._session
+        key_expr = key(run, participant, protocol.OUTPUTS_OP)
+
+        def deliver(sample: zenoh.Sample) -> None:
+            t, outputs = protocol.unpack(sample.payload.to_bytes())
+            on_outputs(str(sample.key_expr).split("/")[2], t, outputs)
+
+        self._subscriber = zenoh_call(lambda: session.declare_subscriber(key_expr, deliver),
+                                      what=f"subscribing to {key_expr} at {endpoint}")
+
+    def close(self) -> None:
+        """Stop watching (idempotent)."""
+        session, self._session = self._session, None
+        if session is not None:
+            zenoh_call(session.close, what="closing the zenoh session")
+
+    def __enter__(self) -> OutputsWatcher:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()

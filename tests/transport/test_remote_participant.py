@@ -16,9 +16,7 @@ import zenoh
 from transport.lag_participant import PyLag
 
 from cosim.errors import ParticipantError
-from cosim.transport import protocol
-from cosim.transport.session import open_session
-from cosim.transport.zenoh_client import RemoteParticipant
+from cosim.transport.zenoh_client import OutputsWatcher, RemoteParticipant
 from cosim.transport.zenoh_server import ParticipantServer
 
 
@@ -173,25 +171,22 @@ def test_save_and_load_state_round_trip(served_lag, endpoint):
 
 
 def test_outputs_are_published_for_live_subscribers(served_lag, endpoint):
-    samples: list[list] = []
-    watcher = open_session(connect=[endpoint])
-    sub = watcher.declare_subscriber("cosim/r7/lag/outputs", lambda s: samples.append(
-        protocol.unpack(s.payload.to_bytes())))
-    time.sleep(0.3)  # let the subscription reach the server
-    remote = RemoteParticipant.at("lag", endpoint, run_id="r7", timeout_s=5.0)
-    remote.setup(0.0, {})
-    remote.set_inputs({"u": 1.0})
-    for k in range(4):
-        remote.step(k * 0.1, 0.1)
-    last = remote.get_outputs()
-    remote.terminate()
-    deadline = time.monotonic() + 5.0
-    while len(samples) < 5 and time.monotonic() < deadline:
-        time.sleep(0.02)
-    sub.undeclare()
-    watcher.close()
-    assert [s[1]["n_steps"] for s in samples] == [0, 1, 2, 3, 4]
-    assert samples[-1][0] == pytest.approx(0.4) and samples[-1][1] == last
+    samples: list[tuple[str, float, dict]] = []
+    with OutputsWatcher(endpoint, lambda p, t, out: samples.append((p, t, out)), run="r7"):
+        time.sleep(0.3)  # let the subscription reach the server
+        remote = RemoteParticipant.at("lag", endpoint, run_id="r7", timeout_s=5.0)
+        remote.setup(0.0, {})
+        remote.set_inputs({"u": 1.0})
+        for k in range(4):
+            remote.step(k * 0.1, 0.1)
+        last = remote.get_outputs()
+        remote.terminate()
+        deadline = time.monotonic() + 5.0
+        while len(samples) < 5 and time.monotonic() < deadline:
+            time.sleep(0.02)
+    assert [s[2]["n_steps"] for s in samples] == [0, 1, 2, 3, 4]  # setup, then every step
+    assert {s[0] for s in samples} == {"lag"}
+    assert samples[-1][1] == pytest.approx(0.4) and samples[-1][2] == last
 
 
 def test_a_new_setup_after_terminate_gets_a_fresh_participant(served_lag, endpoint):
