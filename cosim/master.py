@@ -133,7 +133,8 @@ class Cosimulation:
         self._out_mods: dict[str, dict[str, _Modifier]] = {name: {} for name in self._slots}
         self.step_index = 0
         self.time = scenario.start_time
-        self._ready = False
+        self._ready = False  # set up and steppable
+        self._live = True  # participants may hold resources: close() must terminate them
         self._next_event = 0
         self._next_event_time = math.inf
 
@@ -188,6 +189,7 @@ class Cosimulation:
         """(Re)initialise every participant at start_time; return the initial outputs."""
         if self._ready:
             self._terminate_all()
+        self._live = True
         self.time, self.step_index, self._next_event = self.scenario.start_time, 0, 0
         self._next_event_time = self._events[0].time if self._events else math.inf
         for table in (self._pub, self._raw, self._applied, self._in_mods, self._out_mods):
@@ -462,11 +464,11 @@ class Cosimulation:
         """Close recorders and terminate every participant (each once, failures or not)."""
         for rec in self.recorders:
             rec.close()
-        if self._ready:
+        if self._live:
             self._terminate_all()
 
     def _terminate_all(self) -> None:
-        self._ready = False
+        self._ready = self._live = False
         for slot in self._slots.values():
             # one broken participant must not keep the others running
             with contextlib.suppress(Exception):

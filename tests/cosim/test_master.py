@@ -193,3 +193,50 @@ def test_snapshot_needs_every_participant_to_save_state(tmp_path):
     sim.reset()
     with pytest.raises(SimulationError, match="participants plain cannot save their state"):
         sim.snapshot()
+
+
+class Tracked(Participant):
+    """Counts terminate calls; can fail its setup."""
+
+    def __init__(self, fail_setup: bool = False):
+        self.fail_setup, self.terminated = fail_setup, 0
+
+    def variables(self):
+        return [Variable("y", "output", start=0.0)]
+
+    def setup(self, start_time, parameters):
+        if self.fail_setup:
+            raise SimulationError("cannot start")
+
+    def set_inputs(self, values):
+        pass
+
+    def step(self, t, dt):
+        pass
+
+    def get_outputs(self):
+        return {"y": 1.0}
+
+    def terminate(self):
+        self.terminated += 1
+
+
+def two_tracked(fail_second: bool) -> tuple[Cosimulation, Tracked, Tracked]:
+    scenario = Scenario.model_validate(
+        {"name": "t", "stop_time": 1.0, "step_size": 0.5,
+         "participants": [{"name": n, "kind": "python", "source": "x:y"} for n in ("a", "b")]})
+    a, b = Tracked(), Tracked(fail_setup=fail_second)
+    return Cosimulation(scenario, {"a": a, "b": b}), a, b
+
+
+def test_close_terminates_every_participant_once():
+    sim, a, b = two_tracked(fail_second=False)
+    sim.close()  # never set up: remote proxies and the like still hold resources
+    assert (a.terminated, b.terminated) == (1, 1)
+    sim.run()  # run again after close: set up anew, terminated at the end
+    sim.close()
+    assert (a.terminated, b.terminated) == (2, 2)
+    sim, a, b = two_tracked(fail_second=True)
+    with pytest.raises(SimulationError, match="cannot start"):
+        sim.run()
+    assert (a.terminated, b.terminated) == (1, 1)  # a was set up before b failed: it is released too
