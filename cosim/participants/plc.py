@@ -349,6 +349,8 @@ class PlcParticipant(Participant):
         if self.protocol == "s7":
             self._write_plan = _plan(list(self.inputs.items()), for_write=True)
             self._read_plan = _plan(list(self.outputs.items()), for_write=False)
+            for r in self._write_plan:  # start from the PLC's bytes: an input without a value keeps its own
+                self._call("read", self._link.read, r, tags=[tag.name for _, tag in r.tags])
         else:
             from plc_emulator.servers.opcua import VARIANT_TYPES
 

@@ -16,14 +16,27 @@ from plc_emulator.host import ServeOptions, SoftPlc, split_host_port
 
 
 @pytest.fixture(scope="module")
-def plc_address() -> Iterator[tuple[str, int]]:
-    """(host, port) of the S7 server under test."""
+def emulator() -> Iterator[SoftPlc]:
+    """The PSM soft-PLC on the wall clock, S7 and OPC UA on free loopback ports (started on demand)."""
+    with SoftPlc(
+        PSM_YAML, ServeOptions(s7="127.0.0.1:0", opcua="opc.tcp://127.0.0.1:0", clock="realtime")
+    ) as plc:
+        yield plc
+
+
+@pytest.fixture(scope="module")
+def plc_address(request: pytest.FixtureRequest) -> tuple[str, int]:
+    """(host, port) of the S7 server under test: COSIM_PLC_S7, or the emulator's."""
     given = os.environ.get("COSIM_PLC_S7")
     if given:
-        yield split_host_port(given, "COSIM_PLC_S7")
-        return
-    with SoftPlc(PSM_YAML, ServeOptions(s7="127.0.0.1:0", clock="realtime")) as plc:
-        yield plc.s7_address
+        return split_host_port(given, "COSIM_PLC_S7")
+    return request.getfixturevalue("emulator").s7_address
+
+
+@pytest.fixture(scope="module")
+def opcua_endpoint(request: pytest.FixtureRequest) -> str:
+    """opc.tcp:// URL of the OPC UA server under test: COSIM_PLC_OPCUA, or the emulator's."""
+    return os.environ.get("COSIM_PLC_OPCUA") or request.getfixturevalue("emulator").opcua_endpoint
 
 
 @pytest.fixture

@@ -7,6 +7,7 @@ tolerances allow a soft real-time PLC on a shared machine: a few ms of jitter pe
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import pytest
@@ -80,3 +81,29 @@ def test_handshake_timing(psm: TagClient) -> None:
     step_s = psm.wait_for(lambda: psm.read("rl.state_seq") == seq + 2, 2.0)
     assert 0.5 - JITTER_S <= step_s <= 0.5 + 2 * JITTER_S  # rl_step_s of psm.yaml
     assert psm.read("rl.step") == 1 and psm.read("rl.state_len") == 8
+
+
+def test_handshake_over_opcua(opcua_endpoint: str) -> None:
+    """The agent's side of the handshake through OPC UA variables, in real time."""
+    from asyncua import sync, ua
+
+    client = sync.Client(opcua_endpoint, timeout=4)
+    user = os.environ.get("COSIM_PLC_OPCUA_USER")
+    if user:
+        client.set_user(user)
+        client.set_password(os.environ.get("COSIM_PLC_OPCUA_PASSWORD", ""))
+    client.connect()
+    try:
+        ns = client.get_namespace_index("urn:dem-cosim:plc:psm")
+        node = lambda name: client.get_node(ua.NodeId(name, ns))  # noqa: E731
+        seq = int(node("rl.action_seq").read_value())
+        node("rl.command").write_value(ua.Variant(2, ua.VariantType.Int32))
+        t0 = time.perf_counter()
+        node("rl.action_seq").write_value(ua.Variant(seq + 1, ua.VariantType.Int32))
+        while node("rl.state_seq").read_value() != seq + 1:
+            assert time.perf_counter() - t0 < 1.0, "the PLC did not answer the reset"
+            time.sleep(0.002)
+        assert time.perf_counter() - t0 <= JITTER_S
+        assert node("rl.done").read_value() is False and node("rl.state_len").read_value() == 8
+    finally:
+        client.disconnect()

@@ -106,3 +106,20 @@ def test_real_time_paces_to_the_wall_clock_while_the_plc_runs_free() -> None:
     assert scans >= 200  # about 400 scans of 1 ms ran on their own in 0.4 s
     assert plc.cycles == 0  # the participant did not advance anything
     assert plc.get_outputs()["x"] > 0.5  # and the axis moved on the PLC's clock
+
+
+def test_inputs_without_a_value_keep_the_plc_s_own() -> None:
+    spec = _spec(emulator=True)
+    spec.options["inputs"] = {"sp": "unit1.slide_sp", "tilt": "unit1.tilt_sp", "lift": "unit1.lift_sp"}
+    spec.options["outputs"] = {"lift_cmd": "unit1.lift_cmd"}
+    plc = PlcParticipant.from_spec(spec, Path("."))
+    plc.setup(0.0, {})
+    try:
+        plc.set_inputs({"sp": 0.6})  # one write covers all three setpoints (DB10.DBD0..DBD8)
+        for i in range(20):
+            plc.step(i * 0.01, 0.01)
+        assert plc._emulator.runtime.image["unit1.lift_sp"] == pytest.approx(0.1)  # not zeroed
+        assert plc.get_outputs()["lift_cmd"] == pytest.approx(0.1)
+        assert plc._emulator.runtime.image["unit1.slide_sp"] == pytest.approx(0.6)
+    finally:
+        plc.terminate()
