@@ -30,6 +30,7 @@ import numpy as np
 from dem.errors import DemError, DemWarning
 from dem.geometry.base import Geometry
 from dem.geometry.stl_shapes import read_stl, write_stl
+from dem.materials import P_MUR
 
 if TYPE_CHECKING:
     from dem.simulation import Simulation
@@ -176,6 +177,10 @@ class TriangleMesh(Geometry):
         self._hist = np.zeros((2, 0, SLOTS, 6))
         self._parity = 0
         self.overflow_count = 0
+        self._table: np.ndarray | None = None
+        self._rolling = False
+        self._sums = np.zeros((0, 7))
+        self._overflow = np.zeros(0, dtype=np.uint8)
         if isinstance(motion, Motion):
             self.set_motion(motion.velocity, motion.angular_velocity, motion.origin)
         elif callable(motion):
@@ -325,40 +330,51 @@ class TriangleMesh(Geometry):
         hh = np.zeros((2, cap, SLOTS, 6))
         hn[:, :have], ht[:, :have], hh[:, :have] = self._hist_n, self._hist_tri, self._hist
         self._hist_n, self._hist_tri, self._hist = hn, ht, hh
+        self._overflow = np.zeros(cap, dtype=np.uint8)
 
     def add_forces(self, sim: Simulation) -> None:
         """Add the contact forces of this mesh to the particles; sets ``force`` and ``torque``."""
-        from dem.kernels.mesh_contact import CHUNK, mesh_forces
+        from dem.kernels.mesh_contact import CHUNK, mesh_forces, mesh_forces_serial
+        from dem.simulation import PARALLEL_MIN
 
         st = sim.state
         n = st.n
-        dt = float(sim.dt)
         if self._function is not None and not self._fn_ready:
-            self._apply_function(float(sim.time), dt)
+            self._apply_function(float(sim.time), float(sim.dt))
+        # The simulation's setup pass (before its first step, or on compute_forces) evaluates
+        # forces with dt = 0 so that histories do not advance; do the same here.
+        dt = float(sim.dt) if getattr(sim, "_forces_ready", True) else 0.0
         self.force, self.torque = np.zeros(3), np.zeros(3)
         if n == 0:
             return
         self._ensure_grid(float(st.radius.max()))
         self._ensure_history(n)
         table = sim.materials.pair_table()
-        if not 0 <= self.material_type < table.shape[0]:
-            raise DemError(f"mesh '{self.name}': material_type {self.material_type} does not exist "
-                           f"({table.shape[0]} types); add it with Materials.add_type")
+        if table is not self._table:  # a new table: check the type once, note whether rolling is on
+            if not 0 <= self.material_type < table.shape[0]:
+                raise DemError(f"mesh '{self.name}': material_type {self.material_type} does not exist "
+                               f"({table.shape[0]} types); add it with Materials.add_type")
+            self._table, self._rolling = table, bool(np.any(table[:, :, P_MUR] > 0))
         lo, h, dims, start, tris = self._grid  # type: ignore[misc]
         pose = np.concatenate([self._origin, self.rotation.ravel()])
         motion = np.concatenate([self._vel, self._omega])
         p, q = self._parity, 1 - self._parity
-        sums = np.zeros(((n + CHUNK - 1) // CHUNK, 6))
-        overflow = np.zeros(n, dtype=np.uint8)
-        mesh_forces(n, st.x, st.v, st.omega, st.radius, st.mass, st.mtype, st.force, st.torque,
-                    self._verts_b, self.faces, self.tri_edges, self.edge_verts, self._normals_b,
-                    lo, h, dims, start, tris, pose, motion, self.material_type, table, dt,
-                    bool(sim.materials.rolling_on()), self._hist_n[p], self._hist_tri[p], self._hist[p],
-                    self._hist_n[q], self._hist_tri[q], self._hist[q], sums, overflow)
+        nch = (n + CHUNK - 1) // CHUNK
+        if self._sums.shape[0] < nch:
+            self._sums = np.zeros((nch, 7))
+        sums = self._sums[:nch]
+        overflow = self._overflow[:n]
+        parallel = sim.parallel if getattr(sim, "parallel", None) is not None else n >= PARALLEL_MIN
+        kernel = mesh_forces if parallel else mesh_forces_serial
+        kernel(n, st.x, st.v, st.omega, st.radius, st.mass, st.mtype, st.force, st.torque,
+               self._verts_b, self.faces, self.tri_edges, self.edge_verts, self._normals_b,
+               lo, h, dims, start, tris, pose, motion, self.material_type, table, dt, self._rolling,
+               self._hist_n[p], self._hist_tri[p], self._hist[p],
+               self._hist_n[q], self._hist_tri[q], self._hist[q], sums, overflow)
         self._parity = q
         total = sums.sum(axis=0)
-        self.force, self.torque = total[:3], total[3:]
-        bad = int(np.count_nonzero(overflow))
+        self.force, self.torque = total[:3], total[3:6]
+        bad = int(total[6])
         if bad:
             self.overflow_count += bad
             warnings.warn(f"mesh '{self.name}': {bad} particle(s) touch more triangles than the kernel "
@@ -427,9 +443,10 @@ class TriangleMesh(Geometry):
         if margin > 0:
             self._ensure_grid(margin)
         n = len(state["hist_n"])
-        self._hist_n = np.zeros((2, n), dtype=np.int32)
-        self._hist_tri = np.full((2, n, SLOTS), -1, dtype=np.int32)
-        self._hist = np.zeros((2, n, SLOTS, 6))
+        self._hist_n = np.zeros((2, 0), dtype=np.int32)
+        self._hist_tri = np.zeros((2, 0, SLOTS), dtype=np.int32)
+        self._hist = np.zeros((2, 0, SLOTS, 6))
+        self._ensure_history(n)
         self._parity = 0
         self._hist_n[0], self._hist_tri[0], self._hist[0] = state["hist_n"], state["hist_tri"], state["hist"]
 

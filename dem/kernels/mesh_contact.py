@@ -29,6 +29,7 @@ import numpy as np
 
 from dem.kernels.contact_law import contact_law
 from dem.kernels.mesh_geom import EDGE_AB, FACE, VERTEX_C, closest_point_triangle
+from dem.kernels.variants import serial_copy
 from dem.materials import P_BETA, P_CED, P_ESTAR, P_GSTAR, P_MU, P_MUR
 
 CHUNK = 256  # particles per parallel task (fixed: the mesh force sum does not depend on threads)
@@ -160,7 +161,8 @@ def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
     """Add the mesh contact forces of particles 0..n-1 into force/torque; see the module docstring.
 
     pose: origin (3) then R (9, row-major, body to world); motion: v (3), omega (3) of the mesh.
-    chunk_sums (n_chunks, 6): per chunk, force (N) and torque about the origin (N m) on the mesh.
+    chunk_sums (n_chunks, 7): per chunk, force (N) and torque about the origin (N m) on the mesh,
+    and the number of particles with an overflow (flags in ``overflow``).
     """
     n_chunks = (n + CHUNK - 1) // CHUNK
     kslots = prev_tri.shape[1]
@@ -173,6 +175,7 @@ def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
         slot_of = np.empty(MAX_CANDIDATES, dtype=np.int32)
         claimed = np.empty(kslots, dtype=np.bool_)
         sfx = sfy = sfz = stx = sty = stz = 0.0
+        nover = 0
         o0, o1, o2 = pose[0], pose[1], pose[2]
         for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
             new_n[i] = 0
@@ -216,11 +219,11 @@ def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
                 nx = pose[3] * nbx + pose[4] * nby + pose[5] * nbz
                 ny = pose[6] * nbx + pose[7] * nby + pose[8] * nbz
                 nz = pose[9] * nbx + pose[10] * nby + pose[11] * nbz
-                qx, qy, qz = cand_q[k, 0], cand_q[k, 1], cand_q[k, 2]
-                # contact point relative to the origin, R q; the wall's velocity there
-                cx = pose[3] * qx + pose[4] * qy + pose[5] * qz
-                cy = pose[6] * qx + pose[7] * qy + pose[8] * qz
-                cz = pose[9] * qx + pose[10] * qy + pose[11] * qz
+                # contact point c = x - r n (as the analytic walls), relative to the origin;
+                # the wall's velocity there
+                cx = x[i, 0] - ri * nx - o0
+                cy = x[i, 1] - ri * ny - o1
+                cz = x[i, 2] - ri * nz - o2
                 wvx = motion[0] + motion[4] * cz - motion[5] * cy
                 wvy = motion[1] + motion[5] * cx - motion[3] * cz
                 wvz = motion[2] + motion[3] * cy - motion[4] * cx
@@ -267,8 +270,11 @@ def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
                 stx -= cy * fz - cz * fy + mrx
                 sty -= cz * fx - cx * fz + mry
                 stz -= cx * fy - cy * fx + mrz
+            if overflow[i]:
+                nover += 1
         chunk_sums[ch, 0], chunk_sums[ch, 1], chunk_sums[ch, 2] = sfx, sfy, sfz
         chunk_sums[ch, 3], chunk_sums[ch, 4], chunk_sums[ch, 5] = stx, sty, stz
+        chunk_sums[ch, 6] = nover
 
 
 @nb.njit(cache=True, nogil=True)
@@ -295,3 +301,7 @@ def kept_contacts(n, x, radius, verts_b, faces, tri_edges, edge_verts, pose, gri
                 out[rows, 2] = cand_reg[k]
                 rows += 1
     return rows
+
+
+# Below ~1000 particles waking the worker threads costs more than the work (dem.simulation).
+mesh_forces_serial = serial_copy(mesh_forces)
