@@ -52,7 +52,7 @@ def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_t
         write_run_json(run_dir, path, None, "invalid", str(exc))
         raise
     for warning in sim.warnings:
-        typer.secho(f"warning: {warning}", err=True, fg=typer.colors.YELLOW)
+        typer.secho(str(warning), err=True, fg=typer.colors.YELLOW)  # says "warning:" itself
     rtf = real_time_factor or (1.0 if real_time else None)
     status, error = "ok", None
     try:

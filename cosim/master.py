@@ -446,7 +446,8 @@ class Cosimulation:
                     on_step(self)
                 if bar.n % 50 == 0:
                     wall = _time.perf_counter() - wall0
-                    bar.set_postfix(rtf=f"{(self.time - self.scenario.start_time) / max(wall, 1e-9):.3g}")
+                    bar.set_postfix(rtf=f"{(self.time - self.scenario.start_time) / max(wall, 1e-9):.3g}",
+                                    refresh=False)
         except CosimError as exc:
             status, error = "failed", str(exc)
             raise

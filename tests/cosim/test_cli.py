@@ -112,3 +112,39 @@ def test_inspect_and_plot(tmp_path, lag_fmu_path, msd_fmus):
 def test_bad_scenario_file_is_a_clear_error_for_run(tmp_path):
     proc = cosim("run", tmp_path / "nope.yaml", "--results", tmp_path / "r", cache=tmp_path / "c")
     assert proc.returncode == 1 and "nope.yaml: (file): no such file" in proc.stderr
+
+
+def _on_a_terminal(args: list[str], cache: Path) -> str:
+    """Run `cosim` with stderr on a pseudo-terminal; return what the terminal showed."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    leader, follower = pty.openpty()
+    fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))  # rows, columns
+    env = {**os.environ, "COSIM_CACHE_DIR": str(cache), "COLUMNS": "120"}
+    proc = subprocess.Popen([*COSIM, *args], stdout=subprocess.DEVNULL, stderr=follower, cwd=REPO, env=env)
+    os.close(follower)
+    chunks = []
+    while True:
+        try:
+            data = os.read(leader, 4096)
+        except OSError:  # the terminal closed with the process
+            break
+        if not data:
+            break
+        chunks.append(data)
+    proc.wait(timeout=120)
+    os.close(leader)
+    assert proc.returncode == 0
+    return b"".join(chunks).decode(errors="replace")
+
+
+def test_progress_bar_on_a_terminal_only(tmp_path):
+    args = ["run", "scenarios/msd_jacobi.yaml", "--stop-time", "2", "--results", str(tmp_path / "r")]
+    shown = _on_a_terminal(args, tmp_path / "c")
+    assert "200/200" in shown and "step/s" in shown  # count, rate and ETA (<mm:ss) of tqdm
+    assert "<" in shown
+    quiet = _on_a_terminal([*args, "--quiet"], tmp_path / "c")
+    assert "200/200" not in quiet
