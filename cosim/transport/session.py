@@ -67,7 +67,8 @@ def session_config(*, listen: list[str] | None = None, connect: list[str] | None
         "mode": "peer",
         "listen": {"endpoints": list(listen or [])},
         "connect": {"endpoints": list(connect or []), "retry": _CONNECT_RETRY},
-        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        # delay 0: without it, opening waits up to 500 ms for scouting that is switched off anyway.
+        "scouting": {"delay": 0, "multicast": {"enabled": False}, "gossip": {"enabled": False}},
     }
     return zenoh_call(lambda: zenoh.Config.from_json5(json.dumps(config)), what="building the zenoh config")
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import logging
 import time as _time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -242,7 +242,8 @@ class OutputsWatcher:
     zenoh thread. Publishing never waits for watchers: a slow one misses samples.
     """
 
-    def __init__(self, endpoint: str, on_outputs: Any, *, run: str = "*", participant: str = "*"):
+    def __init__(self, endpoint: str, on_outputs: Callable[[str, float, dict[str, Value]], None], *,
+                 run: str = "*", participant: str = "*"):
         self._session = open_session(connect=[endpoint])
         session = self._session
         key_expr = key(run, participant, protocol.OUTPUTS_OP)

@@ -38,6 +38,7 @@ class PyLag(Participant):
             Variable("n_steps", "output", "Integer", start=0),
             Variable("K", "parameter", start=self.K),
             Variable("T", "parameter", unit="s", start=self.T),
+            Variable("y0", "parameter", start=0.0),
         ]
 
     def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:

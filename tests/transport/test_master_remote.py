@@ -100,3 +100,34 @@ def _lag_fmu_path(tmp_path: Path) -> Path:
     from resources.lag_fmu import build_lag_fmu
 
     return build_lag_fmu(tmp_path / "fmus")
+
+
+def test_reset_reruns_a_remote_participant_from_scratch(tmp_path, endpoint):
+    """The RL environments reset the same Cosimulation again and again: each reset sets the
+    served participant up afresh and the episode repeats exactly."""
+    from transport.lag_participant import PyLag
+
+    from cosim.transport.zenoh_server import ParticipantServer
+
+    scenario = write_yaml(tmp_path / "reset.yaml", {
+        "name": "reset", "start_time": 0.0, "stop_time": 1.0, "step_size": 0.1, "algorithm": "jacobi",
+        "participants": [{"name": "lag", "kind": "python", "source": f"{LAG_PARTICIPANT}:make_lag",
+                          "parameters": {"y0": 1.0},
+                          "transport": {"kind": "zenoh", "endpoint": endpoint, "timeout_s": 10.0}}],
+        "connections": [],
+    })
+    built: list[PyLag] = []
+
+    def factory(run_id: str) -> PyLag:
+        built.append(PyLag("lag", T=0.2))
+        return built[-1]
+
+    with ParticipantServer(factory, "lag", endpoint=endpoint):
+        sim = Cosimulation.from_file(scenario)
+        episodes = []
+        for _ in range(3):
+            sim.reset()
+            episodes.append(sim.advance(0.5)["lag.y"])
+        sim.close()
+    assert episodes[0] == episodes[1] == episodes[2] == pytest.approx(np.exp(-0.5 / 0.2), rel=1e-12)
+    assert len(built) == 3 and all(p.terminated for p in built)

@@ -55,7 +55,8 @@ def test_remote_equals_local_bit_for_bit(served_lag, endpoint):
     remote = RemoteParticipant.at("lag", endpoint, run_id="r1", timeout_s=5.0)
     try:
         names = {v.name: v.causality for v in remote.variables()}
-        assert names == {"u": "input", "y": "output", "n_steps": "output", "K": "parameter", "T": "parameter"}
+        assert names == {"u": "input", "y": "output", "n_steps": "output", "K": "parameter", "T": "parameter",
+                         "y0": "parameter"}
         assert remote.can_save_state
         u = lambda t: math.sin(7.0 * t) + 0.3  # noqa: E731
         got = _drive(remote, 40, 0.01, u)
