@@ -76,17 +76,15 @@ def _write_polydata(path: str | Path, points: np.ndarray, *, verts: bool, polys:
         _data_array(cd, k, np.asarray(v), binary)
     _data_array(ET.SubElement(piece, "Points"), "Points", np.asarray(points, dtype=np.float64).reshape(n, 3),
                 binary)
-    for tag in ("Verts", "Lines", "Strips", "Polys"):
-        el = ET.SubElement(piece, tag)
-        if tag == "Verts" and verts:
-            conn, offs = np.arange(n, dtype=np.int64), np.arange(1, n + 1, dtype=np.int64)
-        elif tag == "Polys" and polys is not None:
-            conn = np.asarray(polys, dtype=np.int64).ravel()
-            offs = 3 * np.arange(1, n_polys + 1, dtype=np.int64)
-        else:
-            conn = offs = np.zeros(0, dtype=np.int64)
-        _data_array(el, "connectivity", conn, binary)
-        _data_array(el, "offsets", offs, binary)
+    # only the cell sections in use (VTK's reader takes absent sections as empty)
+    if verts:
+        el = ET.SubElement(piece, "Verts")
+        _data_array(el, "connectivity", np.arange(n, dtype=np.int64), binary)
+        _data_array(el, "offsets", np.arange(1, n + 1, dtype=np.int64), binary)
+    if polys is not None:
+        el = ET.SubElement(piece, "Polys")
+        _data_array(el, "connectivity", np.asarray(polys, dtype=np.int64).ravel(), binary)
+        _data_array(el, "offsets", 3 * np.arange(1, n_polys + 1, dtype=np.int64), binary)
     path.parent.mkdir(parents=True, exist_ok=True)
     ET.ElementTree(root).write(path, encoding="utf-8", xml_declaration=True)
     return path
