@@ -83,7 +83,9 @@ def box_sphere_forces(x, v, omega, radius, mass, mtype, flags, bpos, bquat, bvel
                 continue
             ncontact += 1
             reff = rs if rc == math.inf else rs * rc / (rs + rc)
-            meff = bmass[b] if flags[a] & 1 else mass[a] * bmass[b] / (mass[a] + bmass[b])
+            # m* from the sphere's own mass even when it is frozen: a body rests on many spheres at
+            # once, and m* = body mass per contact would over-damp it by the number of contacts
+            meff = mass[a] * bmass[b] / (mass[a] + bmass[b])
             lever = rs - 0.5 * delta
             rx = x[a, 0] - lever * nx - X
             ry = x[a, 1] - lever * ny - Y

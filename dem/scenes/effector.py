@@ -20,8 +20,8 @@ from dem.errors import DemError
 class EffectorShape:
     """Ellipsoid of the wheels' radius of action, centred at the effector's reference point."""
 
-    semi_axes_m: tuple[float, float, float] = (0.10, 0.15, 0.05)
-    """Semi-axes along X (travel), Y (across) and Z (m): two wheels of ~100 mm radius side by side."""
+    semi_axes_m: tuple[float, float, float] = (0.10, 0.15, 0.10)
+    """Semi-axes along X (travel), Y (across) and Z (m): two wheels of 100 mm radius side by side."""
     n_longitude: int = 16
     """Segments around Z."""
     n_latitude: int = 8

@@ -147,3 +147,31 @@ def test_at_most_five_bonds_and_clear_errors():
         BondSet(np.array([[0, k] for k in range(1, 7)]), np.ones(6), MODEL)
     with pytest.raises(DemError, match="youngs_modulus_pa"):
         BondSet(np.array([[0, 1]]), np.ones(1), BondModel(youngs_modulus_pa=0.0))
+
+
+def test_kernel_matches_slow_twin():
+    from naive import naive_bond_forces
+
+    from dem.kernels.bonds import bond_forces
+
+    rng = np.random.default_rng(11)
+    n = 12
+    g = np.arange(4) * 2 * R
+    x = np.array(np.meshgrid(g, g[:3], [0.0], indexing="ij")).reshape(3, -1).T
+    model = BondModel(damping=0.4)
+    b = BondSet.between_neighbours(x, np.full(n, R), model, max_bonds=4)
+    x = x + rng.normal(0, 1e-4, x.shape)
+    v = rng.normal(0, 0.05, (n, 3))
+    w = rng.normal(0, 5.0, (n, 3))
+    mass = np.full(n, RHO * 4 / 3 * np.pi * R**3) * rng.uniform(0.5, 2.0, n)
+    inertia = 0.4 * mass * R**2
+    b.hist[:] = rng.normal(0, 1e-4, b.hist.shape)
+    hist0 = b.hist.copy()
+    dt = 1e-5
+    f, t = np.zeros((n, 3)), np.zeros((n, 3))
+    bond_forces(x, v, w, b.pairs, b.rest, b.coefficients(mass, inertia), b.hist, b.broken, b.params, dt, f, t)
+    f2, t2, h2 = naive_bond_forces(x, v, w, mass, inertia, b.pairs, b.rest, hist0, MODEL.radius_m,
+                                   MODEL.youngs_modulus_pa, MODEL.shear_modulus_pa, 0.4, dt)
+    assert np.allclose(f, f2, rtol=1e-10, atol=1e-12 * np.abs(f2).max())
+    assert np.allclose(t, t2, rtol=1e-10, atol=1e-12 * np.abs(t2).max())
+    assert np.allclose(b.hist[:, :7], h2[:, :7], rtol=1e-10, atol=1e-15)
