@@ -178,3 +178,102 @@ def mesh_contacts_naive(x, radius, vertices, faces):
             kept.add((kind, what))
         out.append(kept)
     return out
+
+
+# --- psm: bonds, rounded boxes, convex meshes (slow twins of dem/kernels/bonds.py, rigid.py) ---
+
+def naive_bond_forces(x, v, omega, mass, inertia, pairs, rest, hist, rb, youngs, shear, beta, dt):
+    """Parallel bonds (eqs 3.49-3.58) with numpy vectors, one bond at a time; returns
+    (force, torque, new_hist) without touching the inputs."""
+    x, v, omega = (np.asarray(a, float) for a in (x, v, omega))
+    force, torque, hist = np.zeros_like(x), np.zeros_like(x), np.array(hist, float)
+    area, ib = np.pi * rb**2, np.pi * rb**4 / 4
+    for b, (i, j) in enumerate(pairs):
+        lb = rest[b]
+        kn, kt = youngs / lb, shear / lb
+        d = x[j] - x[i]
+        dist = np.linalg.norm(d)
+        n = d / dist
+        h = dist / 2
+        vrel = (v[j] + np.cross(omega[j], -h * n)) - (v[i] + np.cross(omega[i], h * n))
+        vn = vrel @ n * n
+        vt = vrel - vn
+        w = omega[j] - omega[i]
+        wn = w @ n * n
+        wt = w - wn
+
+        def onto(vec, n=n):
+            t = vec - (vec @ n) * n
+            nt = np.linalg.norm(t)
+            return t * (np.linalg.norm(vec) / nt) if nt > 0 else t
+
+        ft = onto(hist[b, 0:3]) + kt * area * vt * dt
+        mt = onto(hist[b, 3:6]) + kn * ib * wt * dt
+        mn = hist[b, 6] + kt * 2 * ib * (w @ n) * dt
+        me = mass[i] * mass[j] / (mass[i] + mass[j])
+        js = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
+        damp_f = 2 * beta * np.sqrt(me * kn * area) * vn + 2 * beta * np.sqrt(me * kt * area) * vt
+        damp_m = 2 * beta * np.sqrt(js * kt * 2 * ib) * wn + 2 * beta * np.sqrt(js * kn * ib) * wt
+        f = kn * area * (dist - lb) * n + ft + damp_f
+        ftan = f - (f @ n) * n
+        tq = np.cross(h * n, ftan)
+        m = mt + mn * n + damp_m
+        force[i] += f
+        force[j] -= f
+        torque[i] += tq + m
+        torque[j] += tq - m
+        hist[b, 0:3], hist[b, 3:6], hist[b, 6] = ft, mt, mn
+    return force, torque, hist
+
+
+def _quat_matrix(q):
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def rounded_box_contact_naive(p, rs, centre, quat, half, rr):
+    """(overlap, normal) of a sphere and a rounded box from the box's signed distance function
+    (the normal by central differences of it)."""
+    rot = _quat_matrix(np.asarray(quat, float))
+
+    def sdf(point):
+        local = rot.T @ (np.asarray(point, float) - centre)
+        q = np.abs(local) - half
+        return np.linalg.norm(np.maximum(q, 0)) + min(q.max(), 0.0) - rr
+
+    h = 1e-7
+    grad = np.array([(sdf(p + h * e) - sdf(p - h * e)) / (2 * h) for e in np.eye(3)])
+    return (rs - sdf(p), *(grad / np.linalg.norm(grad)))
+
+
+def closest_point_convex_mesh_naive(p, rs, tri):
+    """(overlap, normal) of a sphere and a closed convex mesh: the closest point over every
+    triangle (projection inside, else the nearest point of the three edges); a centre inside
+    leaves through the nearest face plane."""
+    p = np.asarray(p, float)
+    best, q_best = np.inf, None
+    inside = True
+    depth, out_normal = np.inf, None
+    for a, b, c in tri:
+        nrm = np.cross(b - a, c - a)
+        nrm /= np.linalg.norm(nrm)
+        if (p - a) @ nrm > 0:
+            inside = False
+        if -((p - a) @ nrm) < depth:
+            depth, out_normal = -((p - a) @ nrm), nrm
+        proj = p - ((p - a) @ nrm) * nrm
+        m = np.array([b - a, c - a]).T
+        uv = np.linalg.lstsq(m, proj - a, rcond=None)[0]
+        cands = [proj] if uv.min() >= 0 and uv.sum() <= 1 else []
+        for s0, s1 in ((a, b), (b, c), (c, a)):
+            t = np.clip((p - s0) @ (s1 - s0) / ((s1 - s0) @ (s1 - s0)), 0, 1)
+            cands.append(s0 + t * (s1 - s0))
+        for q in cands:
+            d = np.linalg.norm(p - q)
+            if d < best:
+                best, q_best = d, q
+    if inside:  # the way out is through the nearest face plane
+        return (rs + depth, *out_normal)
+    return (rs - best, *((p - q_best) / best))
