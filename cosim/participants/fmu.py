@@ -8,8 +8,10 @@ through ``FmuParticipant._call``, the one place that turns a failed status into 
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import ctypes
+import logging
 import shutil
 import tempfile
 from collections.abc import Callable, Mapping
@@ -28,6 +30,8 @@ _TYPE = {
     "Int64": "Integer", "UInt64": "Integer", "Boolean": "Boolean", "String": "String",
 }
 _CAST: dict[str, Callable[[Any], Value]] = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+_LOG_KEPT = 8  # FMU messages (warning and worse) kept to explain the next failed call
+_logger = logging.getLogger(__name__)
 
 
 def _status(exc: Exception) -> int:
@@ -63,8 +67,30 @@ class _Fmi2:
         self.setters = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
                         "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}
 
-    def instantiate(self) -> None:
-        self.fmu.instantiate()
+    def instantiate(self, log: Callable[[int, str], None]) -> None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+
+        def logger(_env: Any, _name: bytes, status: int, _category: bytes, message: bytes) -> None:
+            log(status, message.decode("utf-8", "replace") if message else "")
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:  # fmpy's C proxy formats the printf-style arguments of the FMU's messages
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(callbacks))
+        except Exception:  # noqa: BLE001 - without the proxy messages arrive unformatted, still useful
+            pass
+        self._callbacks = callbacks  # kept alive as long as the instance
+        self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
 
     def enter_initialization(self, start_time: float) -> None:
         self.fmu.setupExperiment(startTime=start_time)
@@ -172,6 +198,12 @@ class _Fmi3(_Fmi2):
                         "Boolean": self.fmu.getBoolean, "String": self.fmu.getString}
         self.setters = {"Real": self.fmu.setFloat64, "Integer": self.fmu.setInt32,
                         "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}
+
+    def instantiate(self, log: Callable[[int, str], None]) -> None:
+        def log_message(_env: Any, status: int, _category: bytes, message: bytes) -> None:
+            log(status, message.decode("utf-8", "replace") if message else "")
+
+        self.fmu.instantiate(loggingOn=True, logMessage=log_message)
 
     def enter_initialization(self, start_time: float) -> None:
         self.fmu.enterInitializationMode(startTime=start_time)
@@ -289,6 +321,16 @@ class FmuParticipant(Participant):
         self._get_plan: list[tuple[str, Callable, list[str]]] = []
         self._set_plans: dict[tuple[str, ...], list[tuple[str, Callable, list[int]]]] = {}
         self._do_step: Callable[[float, float], int | str] | None = None
+        self._log: collections.deque[tuple[int, str]] = collections.deque(maxlen=_LOG_KEPT)
+
+    def _on_log(self, status: int, message: str) -> None:
+        """The FMU's own messages: warnings and worse are kept for the next error, and logged."""
+        if status >= 1:
+            self._log.append((status, message.strip()))
+            # errors show up in the ParticipantError of the failed call; warnings only here
+            _logger.log(logging.WARNING if status == 1 else logging.INFO, "%s: %s", self.name, message)
+        else:
+            _logger.debug("%s: %s", self.name, message)
 
     # --- the one checker -----------------------------------------------------------------------
 
@@ -304,7 +346,10 @@ class FmuParticipant(Participant):
             return ParticipantError(self.name, call, result, self._time)
         label = ["ok", "warning", "discard", "error", "fatal", "pending"]
         status = label[result] if 0 <= result < len(label) else f"illegal return code {result}"
-        return ParticipantError(self.name, call, f"status {status}", self._time)
+        said = "; ".join(message for level, message in self._log if level >= 2)
+        self._log.clear()
+        detail = f"status {status}" + (f"; the FMU logged: {said}" if said else "")
+        return ParticipantError(self.name, call, detail, self._time)
 
     def _call(self, op: str, fn: Callable[..., Any], *args: Any) -> Any:
         """Run one cold FMI call through fmpy; any failure becomes a ParticipantError."""
@@ -336,7 +381,7 @@ class FmuParticipant(Participant):
             self._api = adapter(self.md, self._unzip_dir, self.name)
         except Exception as exc:
             raise ParticipantError(self.name, "load", f"cannot load the FMU's binary: {exc}") from exc
-        self._call("instantiate", self._api.instantiate)
+        self._call("instantiate", self._api.instantiate, self._on_log)
         self._get_plan = [(kind, self._api.getter(kind, vrs), names)
                           for kind, vrs, names in self._groups(self._outputs)]
         self._set_plans = {}

@@ -118,7 +118,7 @@ def test_failed_do_step_names_participant_call_status_and_time(lag_fmu_path, tmp
     err = info.value
     assert (err.participant, err.call) == ("p", "fmi2DoStep")
     assert err.time == pytest.approx(0.5)
-    assert "status error" in str(err) or "status fatal" in str(err)
+    assert "status error; the FMU logged: doStep failed on purpose (t >= fail_at)" in str(err)
     assert sim.summary.status == "failed" and sim.summary.steps == 5
     np.testing.assert_allclose(rec.time, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5])  # the steps before are kept
 
