@@ -240,3 +240,15 @@ def test_close_terminates_every_participant_once():
     with pytest.raises(SimulationError, match="cannot start"):
         sim.run()
     assert (a.terminated, b.terminated) == (1, 1)  # a was set up before b failed: it is released too
+
+
+def test_python_participant_from_an_importable_module(tmp_path, monkeypatch):
+    (tmp_path / "cosim_test_glue_mod.py").write_text(
+        "def offset(t, inputs):\n    return {'y': inputs['u'] + inputs['c']}\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    data = {"name": "mod", "stop_time": 0.3, "step_size": 0.1, "participants": [
+        {"name": "g", "kind": "python", "source": "cosim_test_glue_mod:offset", "parameters": {"c": 0.5},
+         "options": {"inputs": {"u": 1.0}, "outputs": {"y": 0.0}, "parameters": {"c": 0.0}}}],
+        "events": [{"time": 0.1, "variable": "g.u", "action": "set", "value": 2}]}
+    rec = run(data, tmp_path)
+    np.testing.assert_array_equal(rec["g.y"], [0.0, 1.5, 2.5, 2.5])
