@@ -74,7 +74,7 @@ class Dem:
         for name, value in values.items():
             setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
                       "String": self.fmu.setString, "Boolean": self.fmu.setBoolean}[self.types[name]]
-            setter([self.vr[name]], [value.encode() if isinstance(value, str) else value])
+            setter([self.vr[name]], [value])
 
     def get(self, *names: str) -> list[float]:
         return [self.fmu.getReal([self.vr[n]])[0] if self.types[n] == "Real"
@@ -109,3 +109,101 @@ class Dem:
     def close(self) -> None:
         self.fmu.terminate()
         self.fmu.freeInstance()
+
+
+# --- over the PSM scene ------------------------------------------------------------------------
+
+EFFECTOR_START = (1.0, 0.0, 1.466)  # m: the scene's default effector, stroke 0 (eq. 4.18)
+
+
+@pytest.fixture(scope="module")
+def psm(dem_fmu: Path) -> Dem:
+    dem = Dem(dem_fmu)
+    yield dem
+    dem.close()
+
+
+def test_defaults_are_the_psm_scenes_so_the_film_cache_is_shared() -> None:
+    from dem.scenes.psm import PsmParams
+    from fmu.dem_scenes import default_values
+
+    d, p = default_values(), PsmParams()
+    assert d["effector1_x0"] == p.effector_x_m[0] and d["n_effectors"] == len(p.effector_x_m)
+    assert (d["parcel_length"], d["parcel_width"], d["parcel_height"]) == p.parcel_size_m
+    assert (d["parcel_x0"], d["parcel_mass"], d["friction_film_effector"]) == (
+        p.parcel_x_m, p.parcel_mass_kg, p.film_effector_cof)
+
+
+def test_initial_outputs_show_the_settled_parcel_on_the_film(psm: Dem) -> None:
+    x, y, z, vz, qw = psm.get("parcel_x", "parcel_y", "parcel_z", "parcel_vz", "parcel_qw")
+    assert x == pytest.approx(1.3, abs=0.05) and abs(y) < 1e-6
+    assert abs(vz) < 1e-9  # settled: the initialisation ends at rest
+    assert 1.0 < z < 2.0 and 0.9 < abs(qw) <= 1.0
+    assert psm.get("n_particles")[0] > 100
+
+
+def test_substeps_follow_from_the_dem_time_step(psm: Dem) -> None:
+    from dem.scenes.psm import PsmParams
+
+    psm.step(1, EFFECTOR_START, 0.0)
+    assert psm.get("dem_substeps")[0] == round(H / PsmParams().dt_s)
+
+
+def test_reset_through_fmu_state_restores_the_settled_film(dem_fmu: Path) -> None:
+    """Same outputs after a reset as at the first start, and the same run after it, bit for bit."""
+    dem = Dem(dem_fmu)
+    try:
+        first = dem.get("parcel_x", "parcel_y", "parcel_z", "parcel_vz", "parcel_qw")
+        blob = dem.save()
+        run1 = dem.step(15, EFFECTOR_START, 0.3)  # the effector rises into the film
+        moved = dem.get("parcel_x", "parcel_y", "parcel_z", "parcel_vz", "parcel_qw")
+        assert moved != first
+        dem.load(blob)
+        assert dem.get("parcel_x", "parcel_y", "parcel_z", "parcel_vz", "parcel_qw") == first
+        dem.t = 0.0
+        run2 = dem.step(15, EFFECTOR_START, 0.3)
+        np.testing.assert_array_equal(run2, run1)
+    finally:
+        dem.close()
+    other = Dem(dem_fmu)  # a fresh instance continues from the serialised state just the same
+    try:
+        other.load(blob)
+        np.testing.assert_array_equal(other.step(15, EFFECTOR_START, 0.3), run1)
+    finally:
+        other.close()
+
+
+def test_particle_frames_reach_a_zenoh_subscriber(dem_fmu: Path, free_tcp_port: int) -> None:
+    import json
+    import threading
+    import time
+
+    import zenoh
+
+    from fmu.particle_stream import decode_frame, particles_key
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port}"
+    config = {"mode": "peer", "listen": {"endpoints": [endpoint]},
+              "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
+    frames: list[tuple[float, np.ndarray]] = []
+    got = threading.Event()
+    viewer = zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
+    sub = viewer.declare_subscriber(particles_key("t7", "dem"), lambda s: (
+        frames.append(decode_frame(bytes(s.payload.to_bytes()))), got.set()))
+    dem = None
+    try:
+        dem = Dem(dem_fmu, particles_rate_hz=25.0, zenoh_endpoint=endpoint, run_id="t7")
+        n = dem.get("n_particles")[0]
+        deadline = time.monotonic() + 30.0
+        while not got.wait(0.01) and time.monotonic() < deadline:
+            dem.step(1, EFFECTOR_START, 0.0)
+        assert got.is_set(), "no particle frame within 30 s"
+        t_frame, pos = frames[0]
+        assert pos.shape == (n, 3)
+        assert abs(t_frame / 0.04 - round(t_frame / 0.04)) < 1e-6  # on the 25 Hz grid
+        assert 1.0 < float(np.median(pos[:, 2])) < 2.0  # film heights, not garbage
+    finally:
+        if dem is not None:
+            dem.close()
+        sub.undeclare()
+        viewer.close()
