@@ -70,6 +70,19 @@ def find_series(path: Path) -> Path:
                             "results/<scenario>/<timestamp>/ or the series file")
 
 
+def _event_times(scenario_yaml: Path) -> list[tuple[float, str]]:
+    """(time in s, label) of the events of the scenario as run, if it is next to the series."""
+    if not scenario_yaml.is_file():
+        return []
+    import yaml
+
+    try:
+        events = (yaml.safe_load(scenario_yaml.read_text(encoding="utf-8")) or {}).get("events") or []
+        return [(float(e["time"]), f"{e['action']} {e['variable']}") for e in events]
+    except (yaml.YAMLError, KeyError, TypeError, ValueError):
+        return []  # a hand-edited scenario.yaml must not stop the plot
+
+
 def plot(series_path: Path, out: Path | None = None, max_panels: int = 8) -> Path:
     """Plot every recorded variable against time into a PNG (one panel per variable)."""
     import matplotlib
@@ -83,8 +96,14 @@ def plot(series_path: Path, out: Path | None = None, max_panels: int = 8) -> Pat
     out = Path(out) if out is not None else series_path.parent / "plot.png"
     fig, axes = plt.subplots(max(1, len(names)), 1, sharex=True, squeeze=False,
                              figsize=(8, 1.8 + 1.6 * max(1, len(names))))
+    events = _event_times(series_path.parent / "scenario.yaml")
     for ax, (j, name) in zip(axes[:, 0], enumerate(names, start=1), strict=False):
         ax.plot(data[:, 0], data[:, j], lw=1.2)
+        for t_s, label in events:
+            ax.axvline(t_s, color="0.5", ls="--", lw=0.8)
+            if ax is axes[0, 0]:
+                ax.annotate(label, (t_s, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
+                            color="0.4", rotation=90, ha="right", va="top")
         ax.set_ylabel(name, fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
