@@ -396,8 +396,14 @@ class Cosimulation:
     def advance(self, t: float) -> dict[str, Value]:
         """Step until the simulation time reaches ``t`` (s, rounded to the step grid); return outputs."""
         target = round((t - self.scenario.start_time) / self.dt)
+        if target > self.scenario.n_steps:
+            raise SimulationError(f"advance({t:g}) goes past stop_time = {self.scenario.stop_time:g} s; "
+                                  "raise stop_time in the scenario")
         if not self._ready:
             self.reset()
+        if target < self.step_index:
+            raise SimulationError(f"advance({t:g}) lies before the current time {self.time:g} s; the "
+                                  "co-simulation cannot step back: use reset() or restore(snapshot)")
         while self.step_index < target:
             self.step()
         return self.outputs()
