@@ -85,6 +85,10 @@ class TrainConfig(_Strict):
     env_kwargs: dict[str, Any] = Field(default_factory=dict, description="Keyword arguments of gym.make.")
     episodes: int = Field(5000, gt=0, description="Training episodes at most (a2c, acrl: per environment).")
     seed: int = Field(0, description="Seed of the networks and the first training episode.")
+    explore_episodes: int = Field(0, ge=0, description="First episodes run with explore_env_kwargs "
+                                  "(an exploration phase, as the reference's first 1000 master episodes).")
+    explore_env_kwargs: dict[str, Any] = Field(default_factory=dict, description="env_kwargs overrides "
+                                               "during exploration, e.g. {violation_ends_episode: false}.")
     stop_at_success: bool = Field(True, description="Stop when the greedy evaluation reaches target_success.")
     output_dir: str | None = Field(None, description="Where logs, curves and checkpoints go "
                                    "(default results/train/NAME).")

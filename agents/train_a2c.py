@@ -87,12 +87,15 @@ def train_a2c_run(cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> 
     notes = []
     if cfg.algo == "a2c":
         env = make_env(cfg)
+        explore_env = make_env(cfg.model_copy(update={"env_kwargs": {**cfg.env_kwargs,
+                                                                     **cfg.explore_env_kwargs}}))
         for ep in range(start, cfg.episodes):
-            log = run_episode(agent, env, seed=cfg.seed + ep)
+            log = run_episode(agent, explore_env if ep < cfg.explore_episodes else env, seed=cfg.seed + ep)
             if prog(log):
                 notes.append(f"target success reached after {ep + 1} episodes")
                 break
         env.close()
+        explore_env.close()
     else:
         from agents.algos.acrl import EnvSpec, train_acrl
 

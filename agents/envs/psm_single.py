@@ -46,6 +46,9 @@ class SingleActuationParams:
     """... within half the parcel's width (400 mm) of its centre in Y ..."""
     zone_below_m: float = 0.150
     """... and lifted to at most this far below the parcel centre (pressing into the film)."""
+    violation_ends_episode: bool = True
+    """False keeps going after a violation (still -10, the axis held at its limit): an exploration
+    phase like the reference's for the master agent (4.5.2)."""
     obs_noise_m: float = 0.0
     """Standard deviation of noise on the observed positions (0 in the simplified task)."""
     geometry: Geometry = field(default_factory=Geometry)
@@ -105,7 +108,7 @@ class PSMSingleActuationSimple(gym.Env):
         if self.parcel[0] > x_before:
             reward += 1.0
         if self.unit.flags.any:
-            reward, terminated = -10.0, True
+            reward, terminated = -10.0, p.violation_ends_episode
         elif self.parcel[0] > p.goal_x_m:
             reward, terminated, success = reward + 10.0, True, True
         elif self.steps >= p.max_steps:
