@@ -117,7 +117,8 @@ class PlcRuntime:
         self._notify()
 
     def stop(self, reason: str = "stop requested") -> None:
-        """RUN -> STOP (outputs keep their last values, as the reference's Q image would)."""
+        """RUN -> STOP. The Q image keeps its last values (a real CPU's output modules would go to
+        their substitute values; the image is left as it was so clients can inspect it)."""
         with self._scan_lock, self.image.lock:
             if self.state is CpuState.STOP:
                 return

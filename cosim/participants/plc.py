@@ -44,6 +44,7 @@ from plc_emulator.errors import PlcError
 from plc_emulator.image import TagDef, make_codec
 
 _VARTYPE = {"bool": "Boolean", "int": "Integer", "float": "Real", "time": "Real"}
+_CYCLES = "__plc_cycle_count__"  # the hidden variable read with the outputs in virtual time
 _MERGE_GAP = 32  # bytes: output tags closer than this are read in one request
 _OPTIONS = {
     "protocol",
@@ -115,20 +116,71 @@ class _S7Link:
         self.client.connect(host, rack, slot, port)
         self.system_db = system_db
 
-    def write(self, r: _Range) -> None:
-        area, db = self._area[r.key[0]], r.key[1]
-        if r.bit is not None:
-            self.client.write_area(
-                area, db, r.start * 8 + r.bit, bytearray([r.buf[0] >> r.bit & 1]), self._bit
-            )
-        else:
-            self.client.write_area(area, db, r.start, r.buf)
+    def exchange_write(self, ranges: list[_Range], advance_k: int | None) -> None:
+        """Write ``ranges`` and then, if given, k to ``sys.advance``, in ONE S7 request.
 
-    def read(self, r: _Range) -> None:
-        r.buf[:] = self.client.read_area(self._area[r.key[0]], r.key[1], r.start, r.size)
+        python-snap7 3.3's ``write_multi_vars`` sends one request per item, so the multi-item
+        PDU is built here (S7 WRITE_AREA with n items) and sent through the client's own
+        request/response exchange; the PLC applies the items in order, so the scans that the
+        advance item triggers see the inputs.
+        """
+        items = [(self._area[r.key[0]], r.key[1], r.start, r.bit, bytes(r.buf)) for r in ranges]
+        if advance_k is not None:
+            items.append((self._area["DB"], self.system_db, 0, None, struct.pack(">i", advance_k)))
+        if not items:
+            return
+        if len(items) == 1:
+            area, db, start, bit, data = items[0]
+            if bit is None:
+                self.client.write_area(area, db, start, bytearray(data))
+            else:
+                self.client.write_area(area, db, start * 8 + bit, bytearray([data[0] >> bit & 1]), self._bit)
+            return
+        response = self.client._send_receive(self._multi_write_pdu(items))
+        codes = list(response.get("raw_data", b""))
+        bad = [(i, c) for i, c in enumerate(codes) if c != 0xFF]
+        if len(codes) != len(items) or bad:
+            from snap7.s7protocol import get_return_code_description
+
+            what = ", ".join(f"item {i}: {get_return_code_description(c)} (0x{c:02x})" for i, c in bad)
+            raise RuntimeError(
+                f"multi-item write refused: {what or f'{len(codes)} codes for {len(items)} items'}"
+            )
+
+    def _multi_write_pdu(self, items: list[tuple[Any, int, int, int | None, bytes]]) -> bytes:
+        params, data = bytes((0x05, len(items))), b""
+        for i, (area, db, start, bit, payload) in enumerate(items):
+            if bit is None:  # transport BYTE, length in bits
+                params += struct.pack(">BBBBHHB", 0x12, 0x0A, 0x10, 0x02, len(payload), db, int(area))
+                params += (start * 8).to_bytes(3, "big")
+                data += struct.pack(">BBH", 0x00, 0x04, len(payload) * 8) + payload
+                odd = len(payload) % 2
+            else:  # transport BIT, one bit
+                params += struct.pack(">BBBBHHB", 0x12, 0x0A, 0x10, 0x01, 1, db, int(area))
+                params += (start * 8 + bit).to_bytes(3, "big")
+                data += struct.pack(">BBHB", 0x00, 0x03, 1, payload[0] >> bit & 1)
+                odd = 1
+            if odd and i < len(items) - 1:
+                data += b"\x00"
+        seq = self.client.protocol._next_sequence()
+        return struct.pack(">BBHHHH", 0x32, 0x01, 0, seq, len(params), len(data)) + params + data
+
+    def read(self, ranges: list[_Range]) -> None:
+        """Read ``ranges`` (one multi-item read request when there are several)."""
+        if len(ranges) == 1:
+            r = ranges[0]
+            r.buf[:] = self.client.read_area(self._area[r.key[0]], r.key[1], r.start, r.size)
+            return
+        specs = [
+            {"area": self._area[r.key[0]], "db_number": r.key[1], "start": r.start, "size": r.size}
+            for r in ranges
+        ]
+        _, results = self.client.read_multi_vars(specs)
+        for r, data in zip(ranges, results, strict=True):
+            r.buf[:] = data
 
     def advance(self, k: int) -> int:
-        self.client.db_write(self.system_db, 0, bytearray(struct.pack(">i", k)))
+        self.exchange_write([], k)
         return struct.unpack(">i", self.client.db_read(self.system_db, 8, 4))[0]
 
     def cpu_state(self) -> str:
@@ -269,7 +321,7 @@ class PlcParticipant(Participant):
         self._build_plans()
         self._in_values.update({k: v for k, v in parameters.items() if k in self.inputs})
         self._write_inputs(start_time)
-        if self.clock == "virtual":
+        if self.clock == "virtual" and self.protocol == "opcua":
             self.cycles = self._call("advance", self._advance, 0, t=start_time)
         self._read_outputs(start_time)
         self._t0_wall = time.perf_counter()
@@ -278,25 +330,27 @@ class PlcParticipant(Participant):
         self._in_values.update(values)
 
     def step(self, t: float, dt: float) -> None:
-        self._write_inputs(t)
-        if self.clock == "virtual":
-            k = max(1, round(dt / self.config.cycle_time_s))
-            before = self.cycles
-            self.cycles = self._call("advance", self._advance, k, t=t)
-            if self.cycles - before != k:
-                raise ParticipantError(
-                    self.name,
-                    "advance",
-                    f"the PLC ran {self.cycles - before} of {k} scans; "
-                    "it went to STOP (watchdog or program error: read its diagnostics, "
-                    "sys.diag_code) or another client drives it too",
-                    t,
-                )
+        k = max(1, round(dt / self.config.cycle_time_s)) if self.clock == "virtual" else None
+        before = self.cycles
+        if self.protocol == "s7":  # one write request (inputs + advance), one read request
+            self._write_inputs(t, advance_k=k)
         else:
+            self._write_inputs(t)
+            if k is not None:
+                self.cycles = self._call("advance", self._advance, k, t=t)
+        if k is None:
             delay = self._t0_wall + (t + dt - self._start_time) - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
         self._read_outputs(t + dt)
+        if k is not None and self.cycles - before != k:
+            raise ParticipantError(
+                self.name,
+                "advance",
+                f"the PLC ran {self.cycles - before} of {k} scans; it went to STOP (watchdog or "
+                "program error: read its diagnostics, sys.diag_code) or another client drives it too",
+                t,
+            )
 
     def get_outputs(self) -> dict[str, Value]:
         return dict(self._out_values)
@@ -349,8 +403,10 @@ class PlcParticipant(Participant):
         if self.protocol == "s7":
             self._write_plan = _plan(list(self.inputs.items()), for_write=True)
             self._read_plan = _plan(list(self.outputs.items()), for_write=False)
-            for r in self._write_plan:  # start from the PLC's bytes: an input without a value keeps its own
-                self._call("read", self._link.read, r, tags=[tag.name for _, tag in r.tags])
+            if self._write_plan:  # start from the PLC's bytes: an input without a value keeps its own
+                self._call("read", self._link.read, self._write_plan, tags=list(self.inputs))
+            cycles = TagDef.from_address("sys.cycle_count", f"DB{self.config.system_db}.DBD8:DINT")
+            self._cycle_range = _plan([(_CYCLES, cycles)], for_write=False)[0]
         else:
             from plc_emulator.servers.opcua import VARIANT_TYPES
 
@@ -361,19 +417,21 @@ class PlcParticipant(Participant):
     def _advance(self, k: int) -> int:
         return self._link.advance(k)
 
-    def _write_inputs(self, t: float) -> None:
-        if not self._in_values:
-            return
+    def _write_inputs(self, t: float, advance_k: int | None = None) -> None:
         if self.protocol == "s7":
+            changed = []
             for r in self._write_plan:
                 before = bytes(r.buf)
                 for var, _tag in r.tags:
                     if var in self._in_values:
                         r.codecs[var][1](self._in_values[var])
                 if r.buf != before or not r.written:  # unchanged inputs are not sent again
-                    self._call("write", self._link.write, r, t=t, tags=[tag.name for _, tag in r.tags])
-                    r.written = True
-        else:
+                    changed.append(r)
+            names = [tag.name for r in changed for _, tag in r.tags] + (["sys.advance"] if advance_k else [])
+            self._call("write", self._link.exchange_write, changed, advance_k, t=t, tags=names)
+            for r in changed:
+                r.written = True
+        elif self._in_values:
             names = [v for v in self._in_values if v in self._in_nodes]
             variants = [self._link.ua.Variant(self._in_values[v], self._vt[v]) for v in names]
             self._call(
@@ -387,10 +445,14 @@ class PlcParticipant(Participant):
 
     def _read_outputs(self, t: float) -> None:
         if self.protocol == "s7":
+            ranges = self._read_plan + ([self._cycle_range] if self.clock == "virtual" else [])
+            if ranges:
+                self._call("read", self._link.read, ranges, t=t, tags=list(self.outputs))
             for r in self._read_plan:
-                self._call("read", self._link.read, r, t=t, tags=[tag.name for _, tag in r.tags])
                 for var, _tag in r.tags:
                     self._out_values[var] = r.codecs[var][0]()
+            if self.clock == "virtual":
+                self.cycles = int(self._cycle_range.codecs[_CYCLES][0]())
         elif self._out_nodes:
             names = list(self._out_nodes)
             values = self._call(

@@ -19,8 +19,11 @@ sets ``state_seq = action_seq`` ("key file deleted"). Layout (``DB<n>``, default
 Lock-step in two round trips per agent step: ONE write of bytes 0..43 (action, command,
 ``action_seq + 1`` and ``advance = k``) makes the PLC run k scans before it acknowledges,
 then ONE read of bytes 44..127 returns ``state_seq`` (== the new action_seq when the step is
-complete), reward, done and state. Over OPC UA the same is one call of the ``Step`` method.
+complete), reward, done and state. Over OPC UA the same is one call of the ``RlStep`` method.
 In free-running (real) time the agent polls the read block until ``state_seq`` matches.
+
+A request is executed once; bumping ``action_seq`` again before ``state_seq`` has caught up
+replaces the request being executed (the PLC completes only the newest one).
 
 ``safe`` is the end-of-episode safe state: the episode is over (or none has started) and
 the plant is at rest. Policy updates are allowed only while ``safe`` is set (4.6: never

@@ -18,6 +18,10 @@ for the ctypes 1.x/2.x wrapper):
 - After a write, the image's write hooks run before the acknowledgement is sent: writing k to
   ``sys.advance`` (or the RL block's ``advance``) in virtual time runs k scans first, so one S7
   write carries an action and the step, and the next read sees its result.
+- Multi-item writes (one PDU, several address items, as HMIs and ``writeMultiVars`` send them)
+  were parsed for their first item only; here every item is written, with a return code each,
+  and the hooks run after the last item. (python-snap7's ``write_multi_vars`` itself sends one
+  request per item.)
 - The CPU state follows the runtime: SZL 0x0424 reports RUN (0x08) or STOP (0x04) at record
   byte 3 as a real S7 does (the library had no 0x0424), and PLC STOP / hot or cold start
   requests stop and start the runtime. python-snap7's ``Client.get_cpu_state`` does not ask the
@@ -122,30 +126,62 @@ class PlcS7Server(Server):
             parsed["bit"] = int.from_bytes(addr_spec[9:12], "big") % 8
         return parsed
 
+    def _parse_data_section(self, data_section: bytes) -> dict[str, Any]:
+        parsed = super()._parse_data_section(data_section)
+        parsed["raw_section"] = bytes(data_section)  # multi-item writes need every item, not the first
+        return parsed
+
+    def _write_items(self, request: dict[str, Any]) -> list[tuple[dict[str, Any], bytes]] | None:
+        """(address spec, data) of every item of a write request; None if it cannot be parsed."""
+        raw_params = request.get("raw_parameters", b"")
+        raw_data = (request.get("data") or {}).get("raw_section", b"")
+        count = raw_params[1] if len(raw_params) >= 2 else 0
+        items, pos = [], 0
+        for i in range(count):
+            spec = self._parse_address_specification(raw_params[2 + 12 * i : 14 + 12 * i])
+            if not spec or pos + 4 > len(raw_data):
+                return None
+            transport, length = raw_data[pos + 1], struct.unpack(">H", raw_data[pos + 2 : pos + 4])[0]
+            nbytes = length if transport in (0x07, 0x09) else (length + 7) // 8  # bytes or bits on the wire
+            items.append((spec, raw_data[pos + 4 : pos + 4 + nbytes]))
+            pos += 4 + nbytes + (nbytes % 2 if i < count - 1 else 0)  # odd items are padded
+        return items if items else None
+
     def _handle_write_area(self, request: dict[str, Any], client_address: tuple[str, int]) -> bytes:
-        spec = (request.get("parameters") or {}).get("address_spec") or {}
-        data = bytes((request.get("data") or {}).get("data", b""))
-        if not spec or not data or spec.get("area") not in _WIRE_TO_KEY:
+        """Write every item (checked first, refused whole per item), then run the image's hooks.
+
+        Items are applied in order and the hooks run after the last one, so one PDU can carry
+        an action in DB100 and ``sys.advance`` in DB1: the scans see the action.
+        """
+        items = self._write_items(request)
+        if items is None:
             return super()._handle_write_area(request, client_address)
-        key: AreaKey = (
-            _WIRE_TO_KEY[spec["area"]],
-            int(spec["db_number"]) if spec["area"] == S7Area.DB else 0,
-        )
-        start = int(spec["start"])
-        is_bit = spec.get("word_len") == S7WordLen.BIT
-        nbytes = 1 if is_bit else len(data)
-        code = self._check_write(key, start, nbytes, spec.get("bit") if is_bit else None)
-        if code is not None:
-            return self._write_reply(request, code)
-        buf = self.image.external_buffer(key)
-        with self.image.lock:
-            if is_bit:
-                mask = 1 << int(spec.get("bit", 0))
-                buf[start] = (buf[start] | mask) if data[0] & 1 else (buf[start] & ~mask)
-            else:
-                buf[start : start + nbytes] = data
-        self.image.external_write_done(key, start, nbytes)
-        return self._write_reply(request, 0xFF)
+        codes, written = [], []
+        for spec, data in items:
+            if spec.get("area") not in _WIRE_TO_KEY or not data:
+                codes.append(RC_NO_OBJECT)
+                continue
+            key: AreaKey = (
+                _WIRE_TO_KEY[spec["area"]],
+                int(spec["db_number"]) if spec["area"] == S7Area.DB else 0,
+            )
+            start, is_bit = int(spec["start"]), spec.get("word_len") == S7WordLen.BIT
+            nbytes = 1 if is_bit else len(data)
+            code = self._check_write(key, start, nbytes, spec.get("bit") if is_bit else None)
+            if code is None:
+                buf = self.image.external_buffer(key)
+                with self.image.lock:
+                    if is_bit:
+                        mask = 1 << int(spec.get("bit", 0))
+                        buf[start] = (buf[start] | mask) if data[0] & 1 else (buf[start] & ~mask)
+                    else:
+                        buf[start : start + nbytes] = data
+                written.append((key, start, nbytes))
+                code = 0xFF
+            codes.append(code)
+        for key, start, nbytes in written:
+            self.image.external_write_done(key, start, nbytes)
+        return self._write_reply(request, codes)
 
     def _check_write(self, key: AreaKey, start: int, nbytes: int, bit: int | None) -> int | None:
         if key not in self.image.areas:
@@ -156,9 +192,10 @@ class PlcS7Server(Server):
             return RC_ACCESS_DENIED
         return None
 
-    def _write_reply(self, request: dict[str, Any], return_code: int) -> bytes:
-        header = struct.pack(">BBHHHHBB", 0x32, 0x03, 0, request["sequence"], 2, 1, 0, 0)
-        return header + bytes((0x05, 0x01, return_code))  # WRITE_AREA, one item, its return code
+    def _write_reply(self, request: dict[str, Any], return_codes: list[int]) -> bytes:
+        n = len(return_codes)
+        header = struct.pack(">BBHHHHBB", 0x32, 0x03, 0, request["sequence"], 2, n, 0, 0)
+        return header + bytes((0x05, n, *return_codes))  # WRITE_AREA, item count, a code per item
 
 
 def host_is_loopback(host: str) -> bool:

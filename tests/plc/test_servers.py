@@ -231,3 +231,32 @@ def test_opcua_security_refuses_anonymous_and_wrong_passwords(tmp_path: Path) ->
         assert asyncio.run(attempt("op", "s3cret")) == 0
     finally:
         server.stop()
+
+
+def _multi_write_pdu(client: snap7.Client, items: list[tuple[int, int, int, bytes]]) -> bytes:
+    """A raw S7 write request with several items (area, db, start byte, data), as HMIs send them."""
+    params = bytes((0x05, len(items)))
+    data = b""
+    for i, (area, db, start, payload) in enumerate(items):
+        params += struct.pack(">BBBBHHB", 0x12, 0x0A, 0x10, 0x02, len(payload), db, area)
+        params += (start * 8).to_bytes(3, "big")
+        data += struct.pack(">BBH", 0x00, 0x04, len(payload) * 8) + payload
+        if len(payload) % 2 and i < len(items) - 1:
+            data += b"\x00"
+    seq = client.protocol._next_sequence()
+    return struct.pack(">BBHHHH", 0x32, 0x01, 0, seq, len(params), len(data)) + params + data
+
+
+def test_s7_multi_item_write_applies_every_item_before_the_hooks(s7_pair) -> None:
+    rt, client, _, _ = s7_pair
+    rt.run()
+    items = [
+        (0x81, 0, 0, struct.pack(">f", 1.25)),  # %ID0 inp
+        (0x84, 10, 0, b"\x00\x00\x00\x05"),  # DB10.DBD0 count: read-only, refused alone
+        (0x84, 1, 0, struct.pack(">i", 4)),  # sys.advance = 4, after the input
+        (0x84, 77, 0, b"\x01"),  # no DB77
+    ]
+    response = client._send_receive(_multi_write_pdu(client, items))
+    assert list(response["raw_data"]) == [0xFF, 0x03, 0xFF, 0x0A]
+    assert rt.cycle_count == 4 and rt.image["count"] == 4  # the refused item did not land
+    assert rt.image["out"] == 2.5  # the scans saw the input written in the same PDU
