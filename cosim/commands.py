@@ -34,7 +34,7 @@ def _with_overrides(scenario, stop_time: float | None):
 
 def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_time_factor: float | None,
                  stop_time: float | None) -> int:
-    """Run a scenario into results/<name>/<timestamp>/; return the exit code (0 ok, 1 failed)."""
+    """Run a scenario into results/<name>/<timestamp>/; return the exit code (0 ok, 1 failed, 130 Ctrl-C)."""
     from cosim.master import Cosimulation
     from cosim.recorders import CsvRecorder, Hdf5Recorder
     from cosim.results import new_run_dir, plot, write_run_json
@@ -68,7 +68,7 @@ def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_t
     if status != "ok":
         typer.secho(f"error: {error}", err=True, fg=typer.colors.RED)
         typer.echo(f"results up to t={summary.sim_time_s + scenario.start_time:.9g} s in {run_dir}", err=True)
-        return 1
+        return 130 if status == "interrupted" else 1  # 130: the shell's code for Ctrl-C
     if not quiet:
         typer.echo(f"{summary.steps} steps in {summary.wall_time_s:.3g} s "
                    f"({summary.steps_per_s:.4g} steps/s, real-time factor {summary.real_time_factor:.3g})")

@@ -148,3 +148,26 @@ def test_progress_bar_on_a_terminal_only(tmp_path):
     assert "<" in shown
     quiet = _on_a_terminal([*args, "--quiet"], tmp_path / "c")
     assert "200/200" not in quiet
+
+
+def test_ctrl_c_keeps_the_results_so_far(tmp_path):
+    import signal
+    import time
+
+    env = {**os.environ, "COSIM_CACHE_DIR": str(tmp_path / "c")}
+    args = ["run", "scenarios/msd_jacobi.yaml", "--real-time", "--results", str(tmp_path / "r"), "-q"]
+    proc = subprocess.Popen([*COSIM, *args], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not list((tmp_path / "r").glob("msd_jacobi/*/timeseries.csv")) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)  # about 1 s of simulated time at real-time pace
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    (run_dir,) = (tmp_path / "r" / "msd_jacobi").iterdir()
+    info = json.loads((run_dir / "run.json").read_text())
+    assert info["status"] == "interrupted" and 0 < info["steps"] < 1000
+    _, data = read_series(run_dir / "timeseries.csv")
+    assert len(data) == info["steps"] + 1  # every step up to the interrupt, and t=0
+    assert (run_dir / "plot.png").is_file()
