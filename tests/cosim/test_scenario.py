@@ -266,3 +266,18 @@ def test_a_pythonfmu_script_that_does_not_build_names_the_source(write_scenario,
     (problem,) = problems_of(write_scenario(data))
     assert "participants[0].source (line 7)" in problem and "pythonfmu could not build" in problem
     assert "SyntaxError" in problem
+
+
+def test_connection_types_must_match(gain3_fmu, write_scenario):
+    """Boolean -> Real is refused; Integer -> Real is allowed; gain needs numbers."""
+    parts = [{"name": n, "kind": "fmu", "source": str(gain3_fmu)} for n in ("g1", "g2")]
+    data = {"name": "types", "stop_time": 1.0, "step_size": 0.5, "participants": parts,
+            "connections": [{"from": "g1.positive", "to": "g2.u"},
+                            {"from": "g2.count", "to": "g1.u"},
+                            {"from": "g1.y", "to": "g2.enable", "gain": 2.0}]}
+    problems = problems_of(write_scenario(data))
+    assert len(problems) == 2, problems
+    assert "connections[0] (line" in problems[0]
+    assert "type mismatch: 'g1.positive' is Boolean but 'g2.u' is Real" in problems[0]
+    assert "connections[2] (line" in problems[1]
+    assert "'g1.y' is Real but 'g2.enable' is Boolean" in problems[1]
