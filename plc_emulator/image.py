@@ -227,6 +227,10 @@ class ProcessImage:
         self._ext_get: dict[str, Callable[[], TagValue]] = {}
         self._ext_set: dict[str, Callable[[TagValue], None]] = {}
         self._hooks: dict[AreaKey, list[_Hook]] = {}
+        self._read_only: dict[AreaKey, list[TagDef]] = {}
+        for tag in self.tags.values():
+            if not tag.writable:
+                self._read_only.setdefault(tag.key, []).append(tag)
         for tag in self.tags.values():
             self._get[tag.name], self._set[tag.name] = make_codec(tag, self.areas[tag.key])
             ext = self.external_buffer(tag.key)
@@ -329,8 +333,8 @@ class ProcessImage:
     ) -> TagDef | None:
         """The first read-only tag a client write of ``nbytes`` at ``start`` (or one bit) would touch."""
         end = start + nbytes
-        for tag in self.tags.values():
-            if tag.key != key or tag.writable or tag.offset >= end or tag.offset + tag.size <= start:
+        for tag in self._read_only.get(key, ()):
+            if tag.offset >= end or tag.offset + tag.size <= start:
                 continue
             if bit is not None and tag.datatype == "BOOL" and tag.bit != bit:
                 continue

@@ -425,7 +425,8 @@ class PlcParticipant(Participant):
                 for var, _tag in r.tags:
                     if var in self._in_values:
                         r.codecs[var][1](self._in_values[var])
-                if r.buf != before or not r.written:  # unchanged inputs are not sent again
+                has_value = any(var in self._in_values for var, _ in r.tags)
+                if r.buf != before or (has_value and not r.written):  # unchanged inputs are not sent again
                     changed.append(r)
             names = [tag.name for r in changed for _, tag in r.tags] + (["sys.advance"] if advance_k else [])
             self._call("write", self._link.exchange_write, changed, advance_k, t=t, tags=names)

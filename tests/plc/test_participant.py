@@ -123,3 +123,36 @@ def test_inputs_without_a_value_keep_the_plc_s_own() -> None:
         assert plc._emulator.runtime.image["unit1.slide_sp"] == pytest.approx(0.6)
     finally:
         plc.terminate()
+
+
+def test_a_write_the_plc_refuses_names_the_tag(tmp_path: Path) -> None:
+    """The participant's tag table says writable, the PLC's says read-only: the PLC decides."""
+    from plc_emulator.host import ServeOptions, SoftPlc
+
+    mine = tmp_path / "psm_edited.yaml"
+    mine.write_text(
+        PSM_YAML.read_text().replace(
+            "{name: unit1.slide_pos, address: DB10.DBD16:REAL, access: read,",
+            "{name: unit1.slide_pos, address: DB10.DBD16:REAL, access: readwrite,",
+        )
+    )
+    with SoftPlc(PSM_YAML, ServeOptions(s7="127.0.0.1:0")) as soft:
+        host, port = soft.s7_address
+        spec = SimpleNamespace(
+            name="plc",
+            source=str(mine),
+            start_values={},
+            options={"address": f"{host}:{port}", "inputs": {"pos": "unit1.slide_pos"}, "outputs": {}},
+        )
+        plc = PlcParticipant.from_spec(spec, Path("."))
+        plc.setup(0.0, {})
+        try:
+            plc.set_inputs({"pos": 1.0})
+            with pytest.raises(ParticipantError) as info:
+                plc.step(0.0, 0.001)
+        finally:
+            plc.terminate()
+    text = str(info.value)
+    assert "write of tag(s) unit1.slide_pos, sys.advance failed at t=0 s" in text
+    assert "item 0: Accessing the object not allowed (0x03)" in text and "read-only in the PLC" in text
+    assert soft.runtime.image["unit1.slide_pos"] == pytest.approx(0.5)  # unchanged
