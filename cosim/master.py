@@ -125,6 +125,10 @@ class Cosimulation:
             else:
                 slot.scaled.append((dv, self._pub[sp], sv, c.gain, c.offset))
         self._order = list(self._slots.items())
+        # Jacobi starts the steps that run elsewhere (an overridden start_step) first, so local
+        # participants compute while the remote ones' requests are out
+        self._starts_first = [(n, s) for n, s in self._order if _steps_elsewhere(s.participant)]
+        self._starts_first += [(n, s) for n, s in self._order if not _steps_elsewhere(s.participant)]
         self._uniform = all(slot.multiple == 1 for slot in self._slots.values())
         self._jacobi = scenario.algorithm == "jacobi"
         self._record_names = self._recorded(scenario)
@@ -236,7 +240,8 @@ class Cosimulation:
         t, k = self.time, self.step_index
         if self._next_event_time <= t + _EPS * max(1.0, abs(t)):
             self._apply_events(t)
-        active = self._order if self._uniform else [(n, s) for n, s in self._order if k % s.multiple == 0]
+        order = self._starts_first if self._jacobi else self._order
+        active = order if self._uniform else [(n, s) for n, s in order if k % s.multiple == 0]
         if self._jacobi:
             self._step_jacobi(active, t)
         else:
@@ -486,6 +491,11 @@ class Cosimulation:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _steps_elsewhere(participant: Participant) -> bool:
+    """Whether start_step only sends a request (a remote proxy) rather than stepping here."""
+    return type(participant).start_step is not Participant.start_step
 
 
 def _scale(value: Value, gain: float, offset: float) -> Value:

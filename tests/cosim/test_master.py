@@ -257,3 +257,25 @@ def test_python_participant_from_an_importable_module(tmp_path, monkeypatch):
         "events": [{"time": 0.1, "variable": "g.u", "action": "set", "value": 2}]}
     rec = run(data, tmp_path)
     np.testing.assert_array_equal(rec["g.y"], [0.0, 1.5, 2.5, 2.5])
+
+
+def test_jacobi_sends_remote_steps_before_stepping_local_ones():
+    calls: list[str] = []
+
+    class Local(Tracked):
+        def step(self, t, dt):
+            calls.append(f"local.step@{t:g}")
+
+    class Remote(Tracked):  # start_step sends, finish_step waits: like the zenoh proxy
+        def start_step(self, t, dt):
+            calls.append(f"remote.start@{t:g}")
+
+        def finish_step(self):
+            calls.append("remote.finish")
+
+    scenario = Scenario.model_validate(
+        {"name": "order", "stop_time": 0.5, "step_size": 0.5,
+         "participants": [{"name": n, "kind": "python", "source": "x:y"} for n in ("loc", "rem")]})
+    sim = Cosimulation(scenario, {"loc": Local(), "rem": Remote()})
+    sim.run()
+    assert calls == ["remote.start@0", "local.step@0", "remote.finish"]
