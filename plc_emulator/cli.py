@@ -57,7 +57,14 @@ def serve(
     if plc.s7_address:
         typer.echo(f"  S7      {plc.s7_address[0]}:{plc.s7_address[1]} (rack 0, slot 1)")
     if plc.opcua_endpoint:
-        secured = "secured" if plc.opcua and plc.opcua.secure else "no security"
+        secured = "no security"
+        if plc.opcua and plc.opcua.secure:
+            trust = (
+                "trust list"
+                if plc.opcua.trust_list_active
+                else f"any client certificate; trust list: {plc.opcua.pki_dir}/trusted"
+            )
+            secured = f"Basic256Sha256 SignAndEncrypt, user and password, {trust}"
         typer.echo(f"  OPC UA  {plc.opcua_endpoint} ({secured})")
     try:
         done.wait(duration_s if duration_s > 0 else None)

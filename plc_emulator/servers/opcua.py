@@ -16,8 +16,10 @@ Security: on a loopback endpoint the policy is None with anonymous login; on any
 address (or with ``security="sign_encrypt"``) only Basic256Sha256 SignAndEncrypt with a user
 name and password is offered and anonymous login is refused. The server's certificate and key
 are created at first start in ``pki_dir`` (default ``~/.cache/dem-cosim/pki``, or
-``$COSIM_PKI_DIR``). Client certificates are not checked against a trust list (any client
-certificate can open the secure channel; the password is what authenticates the user).
+``$COSIM_PKI_DIR``). Client certificates placed in ``pki_dir/trusted/`` (DER or PEM) form
+the trust list: when it is not empty, only those clients can open a secure channel; when it
+is empty, any client certificate is accepted and the password alone authenticates the user
+(``trust_list_active`` says which).
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ from urllib.parse import urlparse
 from asyncua import Server, ua, uamethod
 from asyncua.crypto.cert_gen import setup_self_signed_certificate
 from asyncua.crypto.permission_rules import User, UserRole
+from asyncua.crypto.truststore import TrustStore
+from asyncua.crypto.validator import CertificateValidator, CertificateValidatorOptions
 from asyncua.server.user_managers import UserManager
 from cryptography.x509.oid import ExtendedKeyUsageOID
 
@@ -118,6 +122,8 @@ class OpcUaServer:
         self._server: Server | None = None
         self._started = threading.Event()
         self._error: BaseException | None = None
+        self.trust_list_active = False
+        """Whether client certificates are checked against ``pki_dir/trusted/``."""
 
     # -- life cycle ------------------------------------------------------------------------------
     def start(self, timeout_s: float = 30.0) -> str:
@@ -191,6 +197,16 @@ class OpcUaServer:
         )
         await server.load_certificate(cert)
         await server.load_private_key(key)
+        trusted = self.pki_dir / "trusted"
+        trusted.mkdir(exist_ok=True)
+        if any(p.suffix.lower() in (".der", ".pem") for p in trusted.iterdir()):
+            store = TrustStore([trusted], [])
+            await store.load()
+            options = CertificateValidatorOptions.TIME_RANGE | CertificateValidatorOptions.TRUSTED
+            server.set_certificate_validator(
+                CertificateValidator(options | CertificateValidatorOptions.PEER_CLIENT, store)
+            )
+            self.trust_list_active = True
 
     # -- address space ---------------------------------------------------------------------------
     async def _build_address_space(self, server: Server) -> None:

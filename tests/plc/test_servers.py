@@ -186,6 +186,17 @@ def test_opcua_beyond_loopback_needs_users() -> None:
     assert not OpcUaServer(rt, "opc.tcp://127.0.0.1:4840").secure
 
 
+async def _client_cert(key: Path, cert: Path) -> None:
+    await setup_self_signed_certificate(
+        key,
+        cert,
+        "urn:dem-cosim:test-client",
+        socket.gethostname(),
+        [ExtendedKeyUsageOID.CLIENT_AUTH],
+        {"commonName": "test client"},
+    )
+
+
 def test_opcua_security_refuses_anonymous_and_wrong_passwords(tmp_path: Path) -> None:
     rt = counter_runtime()
     rt.run()
@@ -260,3 +271,38 @@ def test_s7_multi_item_write_applies_every_item_before_the_hooks(s7_pair) -> Non
     assert list(response["raw_data"]) == [0xFF, 0x03, 0xFF, 0x0A]
     assert rt.cycle_count == 4 and rt.image["count"] == 4  # the refused item did not land
     assert rt.image["out"] == 2.5  # the scans saw the input written in the same PDU
+
+
+def test_opcua_trust_list_admits_only_listed_client_certificates(tmp_path: Path) -> None:
+    import shutil
+
+    asyncio.run(_client_cert(tmp_path / "ours.pem", tmp_path / "ours.der"))
+    asyncio.run(_client_cert(tmp_path / "other.pem", tmp_path / "other.der"))
+    (tmp_path / "server" / "trusted").mkdir(parents=True)
+    shutil.copy(tmp_path / "other.der", tmp_path / "server" / "trusted" / "other.der")
+    rt = counter_runtime()
+    server = OpcUaServer(
+        rt, "opc.tcp://127.0.0.1:0", security="sign_encrypt", users={"op": "pw"}, pki_dir=tmp_path / "server"
+    )
+    url = server.start()
+
+    async def connect(name: str) -> bool:
+        client = Client(url)
+        await client.set_security_string(
+            f"Basic256Sha256,SignAndEncrypt,{tmp_path / name}.der,{tmp_path / name}.pem"
+        )
+        client.set_user("op")
+        client.set_password("pw")
+        try:
+            await client.connect()
+        except Exception:  # BadCertificateUntrusted, or the channel closed on it
+            return False
+        await client.disconnect()
+        return True
+
+    try:
+        assert server.trust_list_active
+        assert asyncio.run(connect("ours")) is False  # right password, untrusted certificate
+        assert asyncio.run(connect("other")) is True
+    finally:
+        server.stop()
