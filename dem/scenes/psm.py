@@ -35,9 +35,9 @@ from dem.contact.bonds import BondModel, BondSet
 from dem.errors import DemError
 from dem.kernels.bonds_psm import place_meshes, psm_forces, psm_run
 from dem.materials import TABLE_4_2, Materials
-from dem.scenes.effector import EffectorShape, ellipsoid_triangles, face_normals
+from dem.scenes.effector import EffectorShape, load_convex_stl, write_effector_stl
 
-SCENE_VERSION = 1  # bump when the initialisation changes: it keys the cache
+SCENE_VERSION = 2  # bump when the initialisation changes: it keys the cache
 REFERENCE_DIAMETER_M = 5e-3  # Table 4.3
 FILM, PARCEL, EFFECTOR = 0, 1, 2  # material types
 GRAVITY = (0.0, 0.0, -9.81)
@@ -55,7 +55,7 @@ class PsmParams:
     """Film sphere diameter d (the reference: 5 mm); also the lattice spacing."""
     film_areal_density_kg_m2: float = 1.4
     """Mass per film area: 1 mm PVC (4.2.3)."""
-    film_edge_height_m: float = 2.0
+    film_edge_height_m: float = 2.05
     """Z of the frozen edges (m)."""
     slack_fraction: float = 0.005
     """How much longer the lattice is than the span before the edges are moved together."""
@@ -78,6 +78,9 @@ class PsmParams:
     effector_z_m: float = 1.466
     """Start Z of the effectors' reference point: stroke 0, no tilt (eq 4.18: 150 + 966 + 350 mm)."""
     effector: EffectorShape = field(default_factory=EffectorShape)
+    """The ellipsoid written as the effector's STL (when ``effector_stl`` is empty)."""
+    effector_stl: str = ""
+    """An STL file of a convex effector (mm, origin at its reference point) instead of the ellipsoid."""
     film_effector_cof: float = 0.05
     """The effector's wheels are free-wheeling: the film slides over them almost freely."""
     dt_s: float = 1e-4
@@ -142,6 +145,21 @@ def cache_dir() -> Path:
     return Path(os.environ.get("DEM_COSIM_CACHE", Path.home() / ".cache" / "dem-cosim")) / "psm"
 
 
+def effector_stl_path(p: PsmParams) -> Path:
+    """The effector's STL: ``p.effector_stl``, or the ellipsoid written once into the cache."""
+    if p.effector_stl:
+        return Path(p.effector_stl)
+    e = p.effector
+    path = cache_dir() / "effector_{:.0f}x{:.0f}x{:.0f}mm_{}x{}.stl".format(
+        *(1000 * a for a in e.semi_axes_m), e.n_longitude, e.n_latitude)
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        write_effector_stl(tmp, e)
+        tmp.replace(path)
+    return path
+
+
 class PsmScene:
     """A running PSM twin. Build with ``PsmScene.build(params)``."""
 
@@ -180,8 +198,7 @@ class PsmScene:
         self.parcels = RigidBodies()
         self.phist = np.zeros((0, n, 6))
         # effectors
-        self.body_tri = np.ascontiguousarray(ellipsoid_triangles(p.effector))
-        self.body_normal = np.ascontiguousarray(face_normals(self.body_tri))
+        self.body_tri, self.body_normal = load_convex_stl(effector_stl_path(p), scale=1e-3)
         m = len(p.effector_x_m)
         self.mpos = np.array([[ex, 0.0, p.effector_z_m] for ex in p.effector_x_m])
         self.mvel = np.zeros((m, 3))
@@ -216,7 +233,7 @@ class PsmScene:
         scene.initialise(progress=progress)
         if use_cache:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
             tmp.write_bytes(scene.save_state())
             tmp.replace(path)
         return scene

@@ -1,0 +1,103 @@
+"""The PSM scene: initialisation (4.2.3), its cache, the API the DEM FMU wraps, checkpoints,
+clear errors, and the VTK/PNG views."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dem.errors import DemError
+from dem.kernels.rigid import sphere_rounded_box
+from dem.scenes.psm import PsmParams, PsmScene, cache_dir
+from dem.scenes.psm_view import PsmVtkSeries, plot_png, write_vtk
+from dem.vtk import read_vtp
+
+
+def test_settled_film_and_parcel(scene07):
+    s = scene07
+    p = s.params
+    nx, ny = s.shape
+    assert s.n_film == nx * ny
+    frozen = s.flags == 1
+    # outer particles in X frozen at the span ends, Y ends open (4.2.3)
+    assert set(np.round(s.x[frozen, 0], 9)) == {0.0, p.film_length_m}
+    assert frozen.sum() == 2 * ny
+    counts = np.bincount(s.bonds.pairs.ravel(), minlength=s.n_film)
+    assert counts.max() <= 5 and counts.min() >= 2
+    # the film hangs between its frozen edges and is at rest
+    mid = s.film_height_at(0.5 * p.film_length_m)
+    assert p.film_edge_height_m - 0.8 < mid < p.film_edge_height_m - 0.1
+    assert np.abs(s.v).max() == 0.0
+    # the parcel lies on the film at x = 1300 mm, not sunk into it
+    pos, quat = s.parcel_pose()
+    assert pos[0] == pytest.approx(p.parcel_x_m, abs=0.03)
+    pb = s.parcels
+    overlap = np.array([sphere_rounded_box(*s.x[a], s.radius[a], *pb.pos[0], *pb.quat[0], *pb.core[0],
+                                           pb.rounding[0])[0] for a in range(s.n_film)])
+    assert 0.0 < overlap.max() < 2e-3  # touching, by less than 2 mm
+    assert s.counts[1] > 5  # resting on several film spheres
+
+
+def test_build_uses_the_cache_and_state_round_trips_bitwise(scene07):
+    s = scene07
+    assert (cache_dir() / f"{s.params.key()}.npz").is_file()
+    again = PsmScene.build(s.params)
+    assert np.array_equal(again.x, s.x) and np.array_equal(again.parcels.pos, s.parcels.pos)
+    a = PsmScene.build(s.params)
+    a.set_effector_pose(0, (1.0, 0.0, 1.6), (0.3, 0.0, 0.2))
+    a.advance(0.05)
+    blob = a.save_state()
+    a.advance(0.05)
+    ref = a.x.copy(), a.parcels.pos.copy(), a.effector_force(0)
+    b = PsmScene(s.params)
+    b.load_state(blob)
+    b.advance(0.05)
+    assert np.array_equal(b.x, ref[0]) and np.array_equal(b.parcels.pos, ref[1])
+    assert np.array_equal(b.effector_force(0), ref[2])
+    assert b.time == pytest.approx(a.time)
+
+
+def test_advance_carries_remainders_and_effector_moves_with_its_velocity(scene07, fresh):
+    s = fresh(scene07)
+    dt = s.params.dt_s
+    s.set_effector_pose(0, (0.9, 0.0, 1.0), (0.5, 0.0, 0.0))  # far below the film
+    for _ in range(4):
+        s.advance(0.25 * dt)
+    assert s.time == pytest.approx(dt)
+    s.advance(0.01)
+    assert s.mpos[0, 0] == pytest.approx(0.9 + 0.5 * s.time, rel=1e-9)
+    assert s.tri[0].reshape(-1, 3)[:, 0].mean() == pytest.approx(s.mpos[0, 0], abs=1e-6)
+
+
+def test_bad_parameters_are_reported_together(scene07):
+    bad = replace(PsmParams(), particle_diameter_m=-1.0, effector_x_m=(), parcel_x_m=9.0)
+    with pytest.raises(DemError) as err:
+        PsmScene(bad)
+    msg = str(err.value)
+    assert "particle_diameter_m=-1.0" in msg and "effector_x_m" in msg and "parcel_x_m=9.0" in msg
+    s = scene07
+    with pytest.raises(DemError, match="effector 3 does not exist"):
+        s.set_effector_pose(3, (0, 0, 0))
+    other = PsmScene(replace(s.params, parcel_mass_kg=1.0))
+    with pytest.raises(DemError, match="other parameters"):
+        other.load_state(s.save_state())
+
+
+def _points(path):
+    return next(iter(read_vtp(path)["Points"].values()))
+
+
+def test_vtk_and_png(scene07, tmp_path):
+    s = scene07
+    files = write_vtk(s, tmp_path)
+    assert np.allclose(_points(files[0]), s.x)
+    assert np.allclose(_points(files[1]).mean(0), s.parcels.pos[0])
+    assert np.allclose(_points(files[2]).mean(0), s.mpos[0], atol=1e-3)
+    series = PsmVtkSeries(tmp_path / "series")
+    series.write(s)
+    series.write(s)
+    assert (tmp_path / "series" / "film.pvd").read_text().count("<DataSet") == 2
+    png = plot_png(s, tmp_path / "psm.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
