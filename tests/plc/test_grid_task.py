@@ -7,6 +7,7 @@ import struct
 
 import pytest
 import snap7
+from plc.plc_support import GRID_YAML
 
 from plc_emulator.errors import PlcConfigError
 from plc_emulator.host import SoftPlc
@@ -107,3 +108,29 @@ def test_lock_step_over_s7_two_round_trips_per_step(grid_plc: SoftPlc) -> None:
         assert s1[1] == pytest.approx(d1 / d0, rel=1e-6)
     finally:
         client.disconnect()
+
+
+def test_the_plc_program_equals_the_python_task_step_for_step() -> None:
+    """The grid task on the PLC (handshake, lock-step) and in plain Python: the same trace."""
+    from plc_emulator.config import load_config
+    from plc_emulator.runtime import PlcRuntime
+
+    rt = PlcRuntime(load_config(GRID_YAML))
+    rt.run()
+    img = rt.image
+    twin = GridTask(GridConfig(delay_probability=0.05), seed=0)
+    actions = [(i * 5 + i // 7) % 6 for i in range(300)]
+    plc_trace, twin_trace = [], []
+    for i, action in enumerate(actions):
+        reset = i == 0 or twin.done
+        img.write_external("rl.command", 2 if reset else 1)
+        img.write_external("rl.action", action)
+        img.write_external("rl.action_seq", i + 1)
+        img.write_external("rl.advance", 1)
+        plc_trace.append((img["rl.reward"], img["rl.done"], tuple(img["rl.state"][:3])))
+        if reset:
+            twin_trace.append((0.0, False, tuple(float(v) for v in twin.reset())))
+        else:
+            r = twin.step(action)
+            twin_trace.append((r.reward, r.done or r.truncated, tuple(r.state)))
+    assert [(pytest.approx(r), d, s) for r, d, s in plc_trace] == twin_trace  # REAL rewards: float32

@@ -138,3 +138,27 @@ def test_auto_mode_follows_the_rl_handshake(psm: PlcRuntime) -> None:
     assert img["rl.done"] and not img["rl.safe"]  # over, but the unit still moves toward its target
     psm.advance(1500)
     assert img["rl.safe"]  # over and at rest: policy updates are allowed now
+
+
+def test_the_profile_follows_the_analytic_trajectory() -> None:
+    """A 0.4 m lift move (a = 0.5 m/s^2, v = 0.36 m/s): accelerate, cruise, brake, scan by scan."""
+    lim = DEFAULT_LIMITS["lift"]
+    d, a, v = 0.4, lim.a_max, lim.v_max
+    t1 = v / a  # end of acceleration, 0.72 s
+    t2 = d / v  # start of braking, 1.111 s
+    total = t1 + t2
+
+    def exact(t: float) -> float:
+        if t < t1:
+            return 0.5 * a * t * t
+        if t < t2:
+            return 0.5 * a * t1 * t1 + v * (t - t1)
+        tau = min(t, total) - t2
+        return 0.5 * a * t1 * t1 + v * (t2 - t1) + v * tau - 0.5 * a * tau * tau
+
+    pos, vel, worst = 0.0, 0.0, 0.0
+    for i in range(1, round(total / DT) + 20):
+        pos, vel = ramp_step(pos, vel, d, lim, DT)
+        worst = max(worst, abs(pos - exact(i * DT)))
+    assert worst <= v * DT  # within one scan of travel of the continuous profile
+    assert (pos, vel) == (d, 0.0)
