@@ -97,10 +97,26 @@ def _build_fmu(spec: ParticipantSpec, base_dir: Path) -> Participant:
     from cosim.participants.fmu import FmuParticipant
 
     path = resolve_fmu(spec, base_dir)
+    _check_platform(path)
     try:
         return FmuParticipant(spec.name, path)
     except (ValueError, OSError, zipfile.BadZipFile) as exc:
         raise BuildProblem("source", f"cannot read {path.name}: {exc}") from exc
+
+
+def _check_platform(path: Path) -> None:
+    """An FMU without a binary for this machine fails only at instantiation: say so before t=0."""
+    import fmpy
+
+    try:
+        platforms = fmpy.supported_platforms(str(path))
+    except Exception as exc:  # fmpy raises plain exceptions for broken archives
+        raise BuildProblem("source", f"cannot read {path.name}: {exc}") from exc
+    if fmpy.platform not in platforms:
+        hint = (" (it has C sources: compile them with fmpy.util.compile_platform_binary)"
+                if "c-code" in platforms else "")
+        raise BuildProblem("source", f"{path.name} has no binary for this platform ({fmpy.platform}); "
+                           f"it has: {', '.join(platforms) or 'none'}; build it for {fmpy.platform}{hint}")
 
 
 def _build_python(spec: ParticipantSpec, base_dir: Path) -> Participant:

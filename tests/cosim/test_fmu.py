@@ -31,10 +31,14 @@ def test_built_fmus_pass_fmpy_validation(msd_fmus, gain3_fmu):
         assert validate_fmu(str(path)) == []
 
 
-@pytest.mark.parametrize("which", ["lag", "mass1"])
-def test_cosim_run_equals_fmpy_simulate_fmu(which, lag_fmu_path, msd_fmus, write_scenario, tmp_path):
-    """Issue 2, test a: one FMU through `cosim run` equals fmpy.simulate_fmu to 1e-12."""
-    if which == "lag":
+@pytest.mark.parametrize("which", ["lag", "mass1", "gain3"])
+def test_cosim_run_equals_fmpy_simulate_fmu(which, lag_fmu_path, msd_fmus, gain3_fmu, write_scenario,
+                                            tmp_path):
+    """Issue 2, test a: one FMU through `cosim run` equals fmpy.simulate_fmu to 1e-12 (FMI 2 and 3)."""
+    if which == "gain3":
+        path, outputs = gain3_fmu, ["y", "z", "count"]
+        params, starts = {"gain": 3.0}, {"u": 0.25}
+    elif which == "lag":
         path, outputs = lag_fmu_path, ["y", "n_steps"]
         params, starts = {"K": 2.0, "T": 0.3, "y0": 0.5}, {"u": 1.0}
     else:

@@ -281,3 +281,18 @@ def test_connection_types_must_match(gain3_fmu, write_scenario):
     assert "type mismatch: 'g1.positive' is Boolean but 'g2.u' is Real" in problems[0]
     assert "connections[2] (line" in problems[1]
     assert "'g1.y' is Real but 'g2.enable' is Boolean" in problems[1]
+
+
+def test_fmu_without_a_binary_for_this_platform_is_refused_before_t0(lag_fmu_path, write_scenario, tmp_path):
+    import zipfile
+
+    stripped = tmp_path / "lag_sources_only.fmu"
+    with zipfile.ZipFile(lag_fmu_path) as src, zipfile.ZipFile(stripped, "w") as dst:
+        for item in src.infolist():
+            if not item.filename.startswith("binaries/"):
+                dst.writestr(item, src.read(item))
+    data = {"name": "nobin", "stop_time": 1.0, "step_size": 0.5,
+            "participants": [{"name": "lag", "kind": "fmu", "source": str(stripped)}]}
+    (problem,) = problems_of(write_scenario(data))
+    assert "participants[0].source (line" in problem
+    assert "lag_sources_only.fmu has no binary for this platform (linux64); it has: c-code" in problem
