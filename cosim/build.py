@@ -132,9 +132,16 @@ def _build_from_module(module: str, cls: str, spec: ParticipantSpec, base_dir: P
     """plc and agent participants are written elsewhere; import them only when a scenario uses them."""
     try:
         factory = getattr(importlib.import_module(module), cls)
-    except (ImportError, AttributeError):
+    except ModuleNotFoundError as exc:
+        if exc.name != module:  # the module is there but something it imports is not
+            raise BuildProblem("kind", f"kind '{spec.kind}': {module} cannot be imported: {exc}") from exc
         raise BuildProblem("kind", f"kind '{spec.kind}' needs {module}.{cls}, which is not available in "
                            "this installation yet; use another kind or update dem-cosim") from None
+    except AttributeError:
+        raise BuildProblem("kind", f"kind '{spec.kind}' needs {module}.{cls}, which {module} does not "
+                           "define; update dem-cosim") from None
+    except ImportError as exc:
+        raise BuildProblem("kind", f"kind '{spec.kind}': {module} cannot be imported: {exc}") from exc
     make = getattr(factory, "from_spec", factory)
     try:
         return make(spec=spec, base_dir=base_dir)
