@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from cosim.errors import CosimError, ScenarioError
+from cosim.errors import CosimError, Problem, ScenarioError
+
+if TYPE_CHECKING:  # the CLI imports the heavy modules only inside the commands
+    from cosim.master import Cosimulation
+    from cosim.scenario import Scenario, SourceMap
 
 
 def _fail(message: str) -> None:
@@ -15,13 +19,12 @@ def _fail(message: str) -> None:
     raise typer.Exit(1)
 
 
-def _with_overrides(scenario, stop_time: float | None):
+def _with_overrides(scenario: Scenario, stop_time: float | None) -> Scenario:
     """The scenario with command-line overrides, validated again like the file."""
     if stop_time is None:
         return scenario
     from pydantic import ValidationError
 
-    from cosim.errors import Problem
     from cosim.scenario import Scenario
 
     data = scenario.model_dump(by_alias=True)
@@ -76,7 +79,7 @@ def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_t
     return 0
 
 
-def _init_problem(sim, source, exc: Exception):
+def _init_problem(sim: Cosimulation, source: SourceMap, exc: Exception) -> Problem:
     """Where an initialisation failure belongs: the failing participant's entry, if named."""
     from cosim.errors import ParticipantError
 

@@ -24,7 +24,9 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.errors import CosimError, ScenarioError, SimulationError
+from tqdm import tqdm
+
+from cosim.errors import CosimError, Problem, ScenarioError, SimulationError
 from cosim.participant import Participant, Value
 from cosim.recorders import Recorder
 from cosim.scenario import Event, Scenario, SourceMap, load_scenario
@@ -96,7 +98,7 @@ class Cosimulation:
     """A scenario's participants stepped together; also the library API the RL environments use."""
 
     def __init__(self, scenario: Scenario, participants: Mapping[str, Participant],
-                 recorders: Iterable[Recorder] = (), warnings: Iterable = ()):
+                 recorders: Iterable[Recorder] = (), warnings: Iterable[Problem] = ()):
         self.scenario = scenario
         self.dt = scenario.step_size  # s, communication step
         self.recorders = list(recorders)
@@ -504,11 +506,9 @@ def _scale(value: Value, gain: float, offset: float) -> Value:
     return gain * value + offset
 
 
-def _progress(total: int, enabled: bool):
+def _progress(total: int, enabled: bool) -> tqdm:
     """A tqdm bar with ETA, or a silent stand-in when disabled or not on a terminal."""
     import sys
-
-    from tqdm import tqdm
 
     return tqdm(total=total, disable=not (enabled and sys.stderr.isatty()), unit="step",
                 desc="cosim", dynamic_ncols=True, mininterval=0.5)
