@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import signal
 import sys
 from pathlib import Path
@@ -42,6 +43,7 @@ def serve_file(path: Path, *, endpoint: str | None = None, run: str | None = Non
     from cosim.transport.session import DEFAULT_ENDPOINT, check_endpoint, is_loopback
     from cosim.transport.zenoh_server import ParticipantServer
 
+    _log_to_stderr()
     path = Path(path)
     if not path.is_file():
         raise ScenarioError([_problem(path, "file not found: give the participant's YAML file")])
@@ -76,6 +78,17 @@ def serve_file(path: Path, *, endpoint: str | None = None, run: str | None = Non
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     typer.echo(f"cosim serve: stopped participant={spec.name}")
+
+
+def _log_to_stderr() -> None:
+    """The server's own messages (runs set up and terminated, failed calls) on stderr; other
+    libraries' logging is left as it is (asyncua, for one, is chatty at INFO)."""
+    logger = logging.getLogger("cosim.transport")
+    if not logger.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("cosim serve: %(message)s"))
+        logger.addHandler(handler)
+        logger.setLevel(logging.INFO)
 
 
 def _problem(path: Path, message: str, field: str = "(file)"):

@@ -67,6 +67,8 @@ class ParticipantServer:
         self._participant: Participant | None = None
         self._set_up = False
         self._time: float | None = None
+        self._steps = 0
+        self._run_id: str | None = None
         self._lock = threading.Lock()
         self._stopped = threading.Event()
         self._session: zenoh.Session | None = None
@@ -195,7 +197,10 @@ class ParticipantServer:
         self._time = start_time
         participant.setup(start_time, {**self._defaults, **(parameters or {})})
         self._set_up = True
-        self._declare_publisher(setup_run or run)
+        self._steps = 0
+        self._run_id = setup_run or run
+        self._declare_publisher(self._run_id)
+        log.info("run %s: participant '%s' set up at t=%g s", self._run_id, self.name, start_time)
         return participant.get_outputs()
 
     def _declare_publisher(self, run: str) -> None:
@@ -222,6 +227,7 @@ class ParticipantServer:
             participant.set_inputs(inputs)
         participant.step(t, dt)
         self._time = t + dt
+        self._steps += 1
         return participant.get_outputs()
 
     def _save_state(self, _run: str, _payload: bytes) -> bytes:
@@ -233,6 +239,8 @@ class ParticipantServer:
         return participant.get_outputs()
 
     def _terminate(self, _run: str, _payload: bytes) -> None:
+        log.info("run %s: participant '%s' terminated after %d steps, at t=%g s",
+                 self._run_id, self.name, self._steps, self._time or 0.0)
         participant, self._participant, self._set_up = self._participant, None, False
         if participant is not None:
             participant.terminate()  # its failure goes back to the master
