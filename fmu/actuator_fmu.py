@@ -13,7 +13,11 @@ Command modes (parameter ``command_mode``), inputs all SI:
    clipped to the unit's range of eq. 4.24 (unit 1) or 4.25 (unit 2);
 2. effector setpoint ``set_P_x``, ``set_P_y``, ``set_P_z`` (m): tracked time-optimally
    within the limits (what a PLC drives);
-3. axis setpoint ``set_slide`` (m), ``set_tilt`` (rad), ``set_stroke`` (m).
+3. axis setpoint ``set_slide`` (m), ``set_tilt`` (rad), ``set_stroke`` (m), positioned
+   time-optimally to rest (a drive in positioning mode);
+4. the same inputs followed step by step (a drive in cyclic synchronous position mode behind
+   a PLC's profile generator): each axis reaches the setpoint at the end of the step, its
+   velocity limited by Table 4.1 and changing by at most a_max h per step.
 
 The flags ``limit_flag`` and ``velocity_flag`` report violations since the last command (in
 mode 0 every step is a command, so they are per step). The whole unit state is carried in
@@ -32,14 +36,14 @@ from pythonfmu.default_experiment import DefaultExperiment
 from fmu.actuator import ActuatorUnit, Geometry, Limits
 from fmu.fmu_vars import Var, register_fmi2
 
-MODES = {0: "acceleration", 1: "relative", 2: "setpoint", 3: "axes_setpoint"}
+MODES = {0: "acceleration", 1: "relative", 2: "setpoint", 3: "axes_setpoint", 4: "axes_follow"}
 _G = Geometry()
 _L = Limits()
 
 ACTUATOR_VARIABLES: tuple[Var, ...] = (
     Var("unit", "parameter", "Integer", None, "actuator-unit index: 1 (eq. 4.24 ranges) or 2 (eq. 4.25)"),
     Var("command_mode", "parameter", "Integer", None,
-        "0 accelerations, 1 relative moves, 2 effector setpoint, 3 axis setpoint"),
+        "0 accelerations, 1 relative moves, 2 effector setpoint, 3 axis setpoint, 4 axis follow"),
     Var("slide_acc_max", "parameter", "Real", "m/s2", "slide acceleration limit (Table 4.1)"),
     Var("tilt_acc_max", "parameter", "Real", "rad/s2", "tilt acceleration limit (Table 4.1)"),
     Var("lift_acc_max", "parameter", "Real", "m/s2", "lift acceleration limit (Table 4.1)"),
@@ -67,9 +71,9 @@ ACTUATOR_VARIABLES: tuple[Var, ...] = (
     Var("set_P_x", "input", "Real", "m", "effector x setpoint (mode 2)"),
     Var("set_P_y", "input", "Real", "m", "effector y setpoint (mode 2)"),
     Var("set_P_z", "input", "Real", "m", "effector z setpoint (mode 2)"),
-    Var("set_slide", "input", "Real", "m", "slide setpoint (mode 3)"),
-    Var("set_tilt", "input", "Real", "rad", "tilt setpoint (mode 3)"),
-    Var("set_stroke", "input", "Real", "m", "stroke setpoint (mode 3)"),
+    Var("set_slide", "input", "Real", "m", "slide setpoint (modes 3, 4)"),
+    Var("set_tilt", "input", "Real", "rad", "tilt setpoint (modes 3, 4)"),
+    Var("set_stroke", "input", "Real", "m", "stroke setpoint (modes 3, 4)"),
     Var("P_x", "output", "Real", "m", "effector x (eq. 4.15)"),
     Var("P_y", "output", "Real", "m", "effector y (eq. 4.17)"),
     Var("P_z", "output", "Real", "m", "effector z (eq. 4.18)"),
@@ -175,6 +179,10 @@ class ActuatorLogic:
                 self.command_clipped = any(abs(f) > 1.0 + 1e-9 for f in frac)
                 unit.command_relative([min(max(f, -1.0), 1.0) for f in frac])
                 self._next_relative_t += unit.limits.relative_duration_s
+        elif mode == 4:
+            self._follow(unit, (self.set_slide, self.set_tilt, self.set_stroke), h)
+            self._update_outputs()
+            return
         else:
             target = ((self.set_P_x, self.set_P_y, self.set_P_z) if mode == 2
                       else (self.set_slide, self.set_tilt, self.set_stroke))
@@ -187,6 +195,27 @@ class ActuatorLogic:
                 self.command_clipped = unit.flags.limit
         unit.step(h)
         self._update_outputs()
+
+    @staticmethod
+    def _follow(unit: ActuatorUnit, target: tuple[float, float, float], h: float) -> None:
+        """Mode 4: reach ``target`` at the end of the step within the limits (velocity held over it)."""
+        lo, hi = unit.geometry.lower(), unit.geometry.upper()
+        amax, vmax = unit.limits.acc(), unit.limits.vel()
+        unit.stop()  # no pending move: the unit is driven here, axis by axis
+        for i, name in enumerate(("slide", "tilt", "lift")):
+            goal = min(max(target[i], lo[i]), hi[i])
+            if goal != target[i]:
+                unit.flags.limit = True
+                unit.flags.axes.add(name)
+            v_des = (goal - unit.pos[i]) / h
+            v = min(max(v_des, unit.vel[i] - amax[i] * h), unit.vel[i] + amax[i] * h)
+            if abs(v) > vmax[i]:
+                v = math.copysign(vmax[i], v)
+                unit.flags.velocity = True
+                unit.flags.axes.add(name)
+            unit.pos[i] = goal if v == v_des else min(max(unit.pos[i] + v * h, lo[i]), hi[i])
+            unit.vel[i] = v
+        unit.time_s += h
 
     def _update_outputs(self) -> None:
         unit = self._unit

@@ -8,8 +8,10 @@
 #   plc --unit<u>.*_cmd--> actuator1, actuator2 (FMUs, axis setpoints) --P, v, tilt--> dem (FMU)
 #   dem --parcel_x, parcel_y--> plc (camera tags parcel_x, parcel_y)
 #
-# The PLC's units start where its drive setpoints are initialised (0.5 m and 2.5 m, lift 0.1 m);
-# the actuators and the DEM's effectors start there too.
+# The actuator FMUs run in command mode 4 (cyclic synchronous position: they follow the PLC's
+# profile step by step, as servo drives behind a PLC's interpolator do). The PLC's units start
+# where its drive setpoints are initialised (0.5 m and 2.5 m, lift 0.1 m); so do the actuators
+# and the DEM's effectors.
 name: psm_virtual_commissioning
 description: The PSM PLC program drives both actuator FMUs over S7; the DEM parcel is its camera input
 start_time: 0.0      # s
@@ -55,11 +57,11 @@ participants:
   - name: actuator1
     kind: fmu
     source: ../fmu/actuator_fmu.py
-    parameters: {unit: 1, command_mode: 3, initial_slide: 0.5, initial_tilt: 0.0, initial_stroke: 0.1}
+    parameters: {unit: 1, command_mode: 4, initial_slide: 0.5, initial_tilt: 0.0, initial_stroke: 0.1}
   - name: actuator2
     kind: fmu
     source: ../fmu/actuator_fmu.py
-    parameters: {unit: 2, command_mode: 3, initial_slide: 2.5, initial_tilt: 0.0, initial_stroke: 0.1}
+    parameters: {unit: 2, command_mode: 4, initial_slide: 2.5, initial_tilt: 0.0, initial_stroke: 0.1}
   - name: dem
     kind: fmu
     source: ../fmu/dem_fmu.py

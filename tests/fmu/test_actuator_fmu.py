@@ -176,3 +176,42 @@ def test_bad_parameter_fails_initialisation_naming_it(fmu_dir: Path) -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert "FAILED fmi2ExitInitializationMode" in proc.stdout
     assert "parameter 'unit' = 3: must be 1 or 2" in proc.stdout
+
+
+def test_follow_mode_tracks_a_drive_profile_one_step_behind(fmu_dir: Path) -> None:
+    """Mode 4: a ramp within Table 4.1's limits is reached at the end of each step, exactly."""
+    fmu, vr, _ = _open_with(fmu_dir / "actuator.fmu", command_mode=4)
+    try:
+        h, got, want = 0.02, [], []
+        for k in range(100):
+            t = k * h
+            target = X0 + 0.5 * min(t, 0.3) ** 2 + 0.3 * max(t - 0.3, 0.0)  # 1 m/s^2 up to 0.3 m/s
+            fmu.setReal([vr["set_slide"], vr["set_stroke"]], [target, 0.1])
+            fmu.doStep(t, h)
+            got.append(fmu.getReal([vr["s_slide"], vr["v_slide"]]))
+            want.append(target)
+        got = np.array(got)
+        np.testing.assert_allclose(got[:, 0], want, atol=1e-12)
+        assert got[-1, 1] == pytest.approx(0.3, abs=1e-12)  # the axis runs at the profile's speed
+        assert not fmu.getBoolean([vr["velocity_flag"], vr["limit_flag"]])[0]
+        fmu.setReal([vr["set_slide"]], [9.0])  # beyond the slide's 3.5 m end: clamped and flagged
+        fmu.doStep(2.0, h)
+        assert fmu.getBoolean([vr["limit_flag"]]) == [True]
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+def _open_with(path: Path, **parameters: int) -> tuple[FMU2Slave, dict[str, int], str]:
+    md = fmpy.read_model_description(str(path))
+    unzip = fmpy.extract(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="act")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    for name, value in parameters.items():
+        fmu.setInteger([vr[name]], [value])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu, vr, unzip
