@@ -21,7 +21,7 @@ from __future__ import annotations
 import difflib
 import struct
 import threading
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -396,7 +396,3 @@ class ProcessImage:
                     if m:
                         buf[i] = data[i]
         return problems
-
-    def tags_of(self, names: Sequence[str]) -> list[TagDef]:
-        """Tag definitions for ``names`` (each must exist)."""
-        return [self.tags[self._known(n)] for n in names]

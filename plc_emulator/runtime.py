@@ -74,11 +74,9 @@ class PlcRuntime:
         self._scan_lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._halt = threading.Event()
-        sysdb = config.system_db
         self._sys = {
             n.split(".", 1)[1]: self.image.setter(n) for n in self.image.tags if n.startswith("sys.")
         }
-        self._sys_db = sysdb
         self._restore_retain()
         self._publish_status()
         self._sys["cycle_time"](self.cycle_time_s)

@@ -422,9 +422,9 @@ class PlcParticipant(Participant):
             changed = []
             for r in self._write_plan:
                 before = bytes(r.buf)
-                for var, _tag in r.tags:
+                for var, tag in r.tags:
                     if var in self._in_values:
-                        r.codecs[var][1](self._in_values[var])
+                        self._encode(r, var, tag, t)
                 has_value = any(var in self._in_values for var, _ in r.tags)
                 if r.buf != before or (has_value and not r.written):  # unchanged inputs are not sent again
                     changed.append(r)
@@ -443,6 +443,18 @@ class PlcParticipant(Participant):
                 t=t,
                 tags=[self.inputs[v].name for v in names],
             )
+
+    def _encode(self, r: _Range, var: str, tag: TagDef, t: float) -> None:
+        value = self._in_values[var]
+        try:
+            r.codecs[var][1](value)
+        except (struct.error, TypeError, ValueError) as exc:
+            raise ParticipantError(
+                self.name,
+                f"set_inputs {var}",
+                f"{value!r} does not fit tag '{tag.name}' ({tag.address}, {tag.datatype}): {exc}",
+                t,
+            ) from exc
 
     def _read_outputs(self, t: float) -> None:
         if self.protocol == "s7":

@@ -156,3 +156,18 @@ def test_a_write_the_plc_refuses_names_the_tag(tmp_path: Path) -> None:
     assert "write of tag(s) unit1.slide_pos, sys.advance failed at t=0 s" in text
     assert "item 0: Accessing the object not allowed (0x03)" in text and "read-only in the PLC" in text
     assert soft.runtime.image["unit1.slide_pos"] == pytest.approx(0.5)  # unchanged
+
+
+def test_a_value_that_does_not_fit_its_tag_is_named() -> None:
+    spec = _spec(emulator=True)
+    spec.options["inputs"] = {"status_in": "unit1.enable", "recipe_count": "rl.seed"}
+    plc = PlcParticipant.from_spec(spec, Path("."))
+    plc.setup(0.0, {})
+    try:
+        plc.set_inputs({"recipe_count": 2**40})
+        with pytest.raises(
+            ParticipantError, match=r"1099511627776 does not fit tag 'rl.seed' \(DB100.DBD12:DINT"
+        ):
+            plc.step(0.0, 0.001)
+    finally:
+        plc.terminate()
