@@ -94,7 +94,8 @@ def _find_cell(xb, yb, zb, grid_lo, h, dims):
 @nb.njit(cache=True, nogil=True)
 def _gather(i, x, radius, verts_b, faces, pose, grid_lo, h, dims, cell_start, cell_tris,
             cand_tri, cand_reg, cand_q, cand_d):
-    """Candidates of particle i (body frame closest points); returns (count, overflowed)."""
+    """Candidates of particle i: triangle, region, body-frame vector from the closest point to the
+    centre (cand_q) and distance; returns (count, overflowed)."""
     o0, o1, o2 = pose[0], pose[1], pose[2]
     dx, dy, dz = x[i, 0] - o0, x[i, 1] - o1, x[i, 2] - o2
     # body frame: xb = R^T (x - o), R row-major in pose[3:12]
@@ -121,9 +122,9 @@ def _gather(i, x, radius, verts_b, faces, pose, grid_lo, h, dims, cell_start, ce
                 break
             cand_tri[count] = t
             cand_reg[count] = reg
-            cand_q[count, 0] = qx
-            cand_q[count, 1] = qy
-            cand_q[count, 2] = qz
+            cand_q[count, 0] = ddx  # body frame, from the closest point to the centre
+            cand_q[count, 1] = ddy
+            cand_q[count, 2] = ddz
             cand_d[count] = math.sqrt(d2)
             count += 1
     return count, over
@@ -152,6 +153,71 @@ def _history_slot(i, t, faces, prev_n, prev_tri, claimed, exact):
     return -1
 
 
+@nb.njit(cache=True, nogil=True)
+def _match_histories(i, count, keep, cand_tri, faces, prev_n, prev_tri, claimed, slot_of):
+    """slot_of[k]: the previous-step history slot each kept candidate continues (-1: a new contact)."""
+    for s in range(claimed.shape[0]):
+        claimed[s] = False
+    # exact continuations first, then transfers from adjacent triangles
+    for exact in (True, False):
+        for k in range(count):
+            if exact:
+                slot_of[k] = -1
+            if keep[k] and slot_of[k] < 0:
+                slot_of[k] = _history_slot(i, cand_tri[k], faces, prev_n, prev_tri, claimed, exact)
+                if slot_of[k] >= 0:
+                    claimed[slot_of[k]] = True
+
+
+@nb.njit(inline="always", cache=True, nogil=True)
+def _one_contact(i, k, x, v, omega, radius, mass, cand_tri, cand_q, cand_d, normals_b, pose, motion,
+                 par, dt, rolling, hist):
+    """Force and torque on particle i of kept candidate k, the torque on the mesh, new history.
+
+    Returns (fx, fy, fz, tx, ty, tz, mx, my, mz, h0..h5): force (N) and torque (N m) on the
+    particle, torque on the mesh about its origin (N m), the history after this step.
+    """
+    ri = radius[i]
+    d = cand_d[k]
+    if d > 1e-14 * ri:  # normal from the wall to the particle, body frame
+        nbx, nby, nbz = cand_q[k, 0] / d, cand_q[k, 1] / d, cand_q[k, 2] / d
+    else:  # centre on the triangle: take the face normal
+        t = cand_tri[k]
+        nbx, nby, nbz = normals_b[t, 0], normals_b[t, 1], normals_b[t, 2]
+    nx = pose[3] * nbx + pose[4] * nby + pose[5] * nbz
+    ny = pose[6] * nbx + pose[7] * nby + pose[8] * nbz
+    nz = pose[9] * nbx + pose[10] * nby + pose[11] * nbz
+    # contact point c = x - r n (as the analytic walls) relative to the origin, and the wall's
+    # velocity there: v_mesh + omega_mesh x c
+    cx = x[i, 0] - ri * nx - pose[0]
+    cy = x[i, 1] - ri * ny - pose[1]
+    cz = x[i, 2] - ri * nz - pose[2]
+    wvx = motion[0] + motion[4] * cz - motion[5] * cy
+    wvy = motion[1] + motion[5] * cx - motion[3] * cz
+    wvz = motion[2] + motion[3] * cy - motion[4] * cx
+    # particle surface velocity at the contact, v + omega x (-r n), relative to the wall
+    wix, wiy, wiz = omega[i, 0], omega[i, 1], omega[i, 2]
+    rvx = v[i, 0] - ri * (wiy * nz - wiz * ny) - wvx
+    rvy = v[i, 1] - ri * (wiz * nx - wix * nz) - wvy
+    rvz = v[i, 2] - ri * (wix * ny - wiy * nx) - wvz
+    delta = ri - d
+    area = math.pi * (2.0 * ri * delta - delta * delta)
+    fn, ftx, fty, ftz, mrx, mry, mrz, h0, h1, h2, h3, h4, h5 = contact_law(
+        nx, ny, nz, delta, rvx, rvy, rvz, wix - motion[3], wiy - motion[4], wiz - motion[5],
+        ri, mass[i], par[P_ESTAR], par[P_GSTAR], par[P_BETA], par[P_MU], par[P_MUR], par[P_CED],
+        area, hist[0], hist[1], hist[2], hist[3], hist[4], hist[5], dt, rolling)
+    fx, fy, fz = fn * nx + ftx, fn * ny + fty, fn * nz + ftz
+    # on the particle: lever-arm torque -r n x F_t plus the rolling torque
+    tx = -ri * (ny * ftz - nz * fty) + mrx
+    ty = -ri * (nz * ftx - nx * ftz) + mry
+    tz = -ri * (nx * fty - ny * ftx) + mrz
+    # on the mesh: -F at c and -M_r
+    mx = -(cy * fz - cz * fy + mrx)
+    my = -(cz * fx - cx * fz + mry)
+    mz = -(cx * fy - cy * fx + mrz)
+    return fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5
+
+
 @nb.njit(parallel=True, cache=True, nogil=True)
 def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
                 verts_b, faces, tri_edges, edge_verts, normals_b,
@@ -166,6 +232,7 @@ def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
     """
     n_chunks = (n + CHUNK - 1) // CHUNK
     kslots = prev_tri.shape[1]
+    zero = np.zeros(NHIST)
     for ch in nb.prange(n_chunks):
         cand_tri = np.empty(MAX_CANDIDATES, dtype=np.int32)
         cand_reg = np.empty(MAX_CANDIDATES, dtype=np.int32)
@@ -174,9 +241,7 @@ def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
         keep = np.empty(MAX_CANDIDATES, dtype=np.bool_)
         slot_of = np.empty(MAX_CANDIDATES, dtype=np.int32)
         claimed = np.empty(kslots, dtype=np.bool_)
-        sfx = sfy = sfz = stx = sty = stz = 0.0
-        nover = 0
-        o0, o1, o2 = pose[0], pose[1], pose[2]
+        sums = np.zeros(7)
         for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
             new_n[i] = 0
             overflow[i] = 0
@@ -184,97 +249,32 @@ def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
                                   cell_tris, cand_tri, cand_reg, cand_q, cand_d)
             if over:
                 overflow[i] |= OVER_CANDIDATES
-            if count == 0:
-                continue
             dedupe(cand_tri, cand_reg, count, faces, tri_edges, edge_verts, keep)
-            for s in range(kslots):
-                claimed[s] = False
-            # exact continuations first, then transfers from adjacent triangles
-            for k in range(count):
-                slot_of[k] = -1
-                if keep[k]:
-                    slot_of[k] = _history_slot(i, cand_tri[k], faces, prev_n, prev_tri, claimed, True)
-                    if slot_of[k] >= 0:
-                        claimed[slot_of[k]] = True
-            for k in range(count):
-                if keep[k] and slot_of[k] < 0:
-                    slot_of[k] = _history_slot(i, cand_tri[k], faces, prev_n, prev_tri, claimed, False)
-                    if slot_of[k] >= 0:
-                        claimed[slot_of[k]] = True
-            ri, mi = radius[i], mass[i]
+            _match_histories(i, count, keep, cand_tri, faces, prev_n, prev_tri, claimed, slot_of)
             par = table[mtype[i], wall_type]
             for k in range(count):
                 if not keep[k]:
                     continue
-                t = cand_tri[k]
-                # world normal (from the wall to the particle) and contact point
-                d = cand_d[k]
-                if d > 1e-14 * ri:
-                    bx = (x[i, 0] - o0) * pose[3] + (x[i, 1] - o1) * pose[6] + (x[i, 2] - o2) * pose[9]
-                    by = (x[i, 0] - o0) * pose[4] + (x[i, 1] - o1) * pose[7] + (x[i, 2] - o2) * pose[10]
-                    bz = (x[i, 0] - o0) * pose[5] + (x[i, 1] - o1) * pose[8] + (x[i, 2] - o2) * pose[11]
-                    nbx, nby, nbz = (bx - cand_q[k, 0]) / d, (by - cand_q[k, 1]) / d, (bz - cand_q[k, 2]) / d
-                else:  # centre on the triangle: take the face normal
-                    nbx, nby, nbz = normals_b[t, 0], normals_b[t, 1], normals_b[t, 2]
-                nx = pose[3] * nbx + pose[4] * nby + pose[5] * nbz
-                ny = pose[6] * nbx + pose[7] * nby + pose[8] * nbz
-                nz = pose[9] * nbx + pose[10] * nby + pose[11] * nbz
-                # contact point c = x - r n (as the analytic walls), relative to the origin;
-                # the wall's velocity there
-                cx = x[i, 0] - ri * nx - o0
-                cy = x[i, 1] - ri * ny - o1
-                cz = x[i, 2] - ri * nz - o2
-                wvx = motion[0] + motion[4] * cz - motion[5] * cy
-                wvy = motion[1] + motion[5] * cx - motion[3] * cz
-                wvz = motion[2] + motion[3] * cy - motion[4] * cx
-                # particle surface velocity at the contact: v + omega x (-r n)
-                wix, wiy, wiz = omega[i, 0], omega[i, 1], omega[i, 2]
-                rvx = v[i, 0] - ri * (wiy * nz - wiz * ny) - wvx
-                rvy = v[i, 1] - ri * (wiz * nx - wix * nz) - wvy
-                rvz = v[i, 2] - ri * (wix * ny - wiy * nx) - wvz
-                delta = ri - d
-                area = math.pi * (2.0 * ri * delta - delta * delta)
-                s = slot_of[k]
-                if s >= 0:
-                    h0, h1, h2 = prev_hist[i, s, 0], prev_hist[i, s, 1], prev_hist[i, s, 2]
-                    h3, h4, h5 = prev_hist[i, s, 3], prev_hist[i, s, 4], prev_hist[i, s, 5]
-                else:
-                    h0 = h1 = h2 = h3 = h4 = h5 = 0.0
-                fn, ftx, fty, ftz, mrx, mry, mrz, h0, h1, h2, h3, h4, h5 = contact_law(
-                    nx, ny, nz, delta, rvx, rvy, rvz, wix - motion[3], wiy - motion[4], wiz - motion[5],
-                    ri, mi, par[P_ESTAR], par[P_GSTAR], par[P_BETA], par[P_MU], par[P_MUR], par[P_CED],
-                    area, h0, h1, h2, h3, h4, h5, dt, rolling)
+                hist = prev_hist[i, slot_of[k]] if slot_of[k] >= 0 else zero
+                out = _one_contact(i, k, x, v, omega, radius, mass, cand_tri, cand_q, cand_d, normals_b,
+                                   pose, motion, par, dt, rolling, hist)
                 m = new_n[i]
                 if m < kslots:
-                    new_tri[i, m] = t
-                    new_hist[i, m, 0], new_hist[i, m, 1], new_hist[i, m, 2] = h0, h1, h2
-                    new_hist[i, m, 3], new_hist[i, m, 4], new_hist[i, m, 5] = h3, h4, h5
+                    new_tri[i, m] = cand_tri[k]
+                    for e in range(NHIST):
+                        new_hist[i, m, e] = out[9 + e]
                     new_n[i] = m + 1
                 else:
                     overflow[i] |= OVER_SLOTS
-                fx, fy, fz = fn * nx + ftx, fn * ny + fty, fn * nz + ftz
-                force[i, 0] += fx
-                force[i, 1] += fy
-                force[i, 2] += fz
-                # lever-arm torque -r n x F_t plus the rolling torque
-                tx = -ri * (ny * ftz - nz * fty) + mrx
-                ty = -ri * (nz * ftx - nx * ftz) + mry
-                tz = -ri * (nx * fty - ny * ftx) + mrz
-                torque[i, 0] += tx
-                torque[i, 1] += ty
-                torque[i, 2] += tz
-                # reaction on the mesh: -F at c, -M_r
-                sfx -= fx
-                sfy -= fy
-                sfz -= fz
-                stx -= cy * fz - cz * fy + mrx
-                sty -= cz * fx - cx * fz + mry
-                stz -= cx * fy - cy * fx + mrz
+                for e in range(3):
+                    force[i, e] += out[e]
+                    torque[i, e] += out[3 + e]
+                    sums[e] -= out[e]  # reaction on the mesh
+                    sums[3 + e] += out[6 + e]
             if overflow[i]:
-                nover += 1
-        chunk_sums[ch, 0], chunk_sums[ch, 1], chunk_sums[ch, 2] = sfx, sfy, sfz
-        chunk_sums[ch, 3], chunk_sums[ch, 4], chunk_sums[ch, 5] = stx, sty, stz
-        chunk_sums[ch, 6] = nover
+                sums[6] += 1.0
+        for e in range(7):
+            chunk_sums[ch, e] = sums[e]
 
 
 @nb.njit(cache=True, nogil=True)

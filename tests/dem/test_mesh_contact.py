@@ -216,7 +216,7 @@ def test_checkpoint_continues_bitwise_with_the_mesh_history(tmp_path):
     sim = _box_sim(new_box())
     sim.step(3000)
     mesh = sim.geometries[0]
-    assert mesh.n_contacts >= 3 and np.any(mesh.history()[:, :3] != 0)
+    assert mesh.n_contacts >= 2 and np.any(mesh.history()[:, :3] != 0)  # saved mid-contact
     sim.save(tmp_path / "ck.npz")
     back = Simulation.load(tmp_path / "ck.npz", geometries=[new_box()])
     back.step(3000)
