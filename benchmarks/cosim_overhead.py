@@ -133,7 +133,8 @@ def serve(folder: Path, fmu: Path, name: str, endpoint: str) -> subprocess.Popen
     spec = folder / f"serve_{name}.yaml"
     spec.write_text(yaml.safe_dump({"name": name, "kind": "fmu", "source": str(fmu)}))
     cmd = [sys.executable, "-m", "cosim.cli", "serve", str(spec), "--endpoint", endpoint]
-    return _wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True), READY_PREFIX)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return _wait_ready(proc, READY_PREFIX)
 
 
 def _wait_ready(proc: subprocess.Popen, prefix: str, timeout_s: float = 120.0) -> subprocess.Popen:

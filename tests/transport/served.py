@@ -43,7 +43,7 @@ def serve_command(yaml_path: Path, endpoint: str, *extra: str) -> list[str]:
 def start_server(yaml_path: Path, endpoint: str, *extra: str, ready_timeout_s: float = 60.0) -> Served:
     """Start `cosim serve` and return once it printed its ready line (or fail with its stderr)."""
     proc = subprocess.Popen(serve_command(yaml_path, endpoint, *extra), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     served = Served(proc, endpoint)
     deadline = time.monotonic() + ready_timeout_s
     while time.monotonic() < deadline:
@@ -57,8 +57,8 @@ def start_server(yaml_path: Path, endpoint: str, *extra: str, ready_timeout_s: f
         if proc.poll() is not None:
             break
     proc.kill()
-    _, err = proc.communicate(timeout=10)
-    raise AssertionError(f"cosim serve did not get ready: {served.lines} {err}")
+    out, _ = proc.communicate(timeout=10)
+    raise AssertionError(f"cosim serve did not get ready: {served.lines} {out}")
 
 
 def write_yaml(path: Path, data: dict) -> Path:

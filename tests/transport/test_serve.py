@@ -79,7 +79,11 @@ def test_serve_once_exits_after_the_run_terminates(tmp_path, serve, endpoint):
     remote.setup(0.0, {})
     remote.step(0.0, 0.1)
     remote.terminate()
-    assert served.proc.wait(timeout=20) == 0
+    assert served.proc.wait(timeout=20) == 0  # exited by itself, no signal
+    served.stop()  # collects the rest of its output
+    log = "\n".join(served.lines)
+    assert "run default: participant 'lag' set up at t=0 s" in log
+    assert "terminated after 1 steps, at t=0.1 s" in log
 
 
 def test_server_killed_mid_run_is_named_at_once(tmp_path, serve, endpoint):
