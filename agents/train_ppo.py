@@ -30,6 +30,18 @@ class _LogCallback(BaseCallback):
         self.last_ckpt = 0
         self.reached = False
         self.last_eval: EvalResult | None = None
+        self.exploring = False
+
+    def _on_training_start(self) -> None:
+        self._set_exploration(self.ep_logger.count < self.cfg.explore_episodes)
+
+    def _set_exploration(self, on: bool) -> None:
+        """Apply explore_env_kwargs to every training env (or restore env_kwargs/defaults)."""
+        self.exploring = on
+        for env in self.training_env.envs:
+            base = env.unwrapped
+            for key, value in self.cfg.explore_env_kwargs.items():
+                setattr(base, key, value if on else self.cfg.env_kwargs.get(key, getattr(base.params, key)))
 
     def _on_step(self) -> bool:
         self.bar.update(self.training_env.num_envs)
@@ -37,6 +49,9 @@ class _LogCallback(BaseCallback):
             ep = info.get("episode")
             if ep is not None:
                 self.ep_logger.log(float(ep["r"]), int(ep["l"]), bool(info.get("success", False)))
+        if self.exploring and self.ep_logger.count >= self.cfg.explore_episodes:
+            self._set_exploration(False)
+            self.bar.write(f"exploration phase over after {self.ep_logger.count} episodes")
         self.bar.set_postfix(self.ep_logger.postfix())
         if self.num_timesteps - self.last_ckpt >= CHECKPOINT_STEPS:
             self.save_checkpoint()

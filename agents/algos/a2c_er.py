@@ -43,8 +43,8 @@ class A2CConfig:
     """Adam learning rate of the critic."""
     entropy_coef: float = 0.0
     """Weight of an entropy bonus on the actor (0 in the reference)."""
-    max_grad_norm: float = 10.0
-    """Gradient norm clip per update."""
+    max_grad_norm: float | None = None
+    """Gradient norm clip per update (None: no clipping, as the reference)."""
     seed: int = 0
     """Seed of torch, the replay sampling and the action sampling."""
 
@@ -96,11 +96,13 @@ class A2CERAgent:
         self.cfg = config if config is not None else A2CConfig()
         torch.manual_seed(self.cfg.seed)
         self.rng = random.Random(self.cfg.seed)
-        self.obs_dim, self.n_actions = obs_dim, n_actions
+        self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
         self.actor = mlp(obs_dim, self.cfg.actor_hidden, n_actions)
         self.critic = mlp(obs_dim, self.cfg.critic_hidden, 1)
-        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=self.cfg.lr_actor)
-        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=self.cfg.lr_critic)
+        # one Adam with a parameter group each: the same as two optimisers, at half the overhead
+        self.opt = torch.optim.Adam([{"params": self.actor.parameters(), "lr": self.cfg.lr_actor},
+                                     {"params": self.critic.parameters(), "lr": self.cfg.lr_critic}],
+                                    foreach=True)
         self.buffer = ReplayBuffer(self.cfg.buffer_size, obs_dim)
         self.updates = 0
 
@@ -126,17 +128,18 @@ class A2CERAgent:
             target = rew + self.cfg.gamma * (1.0 - term) * self.critic(nxt).squeeze(-1)
         advantage = target - value
         critic_loss = advantage.pow(2).mean()
-        self.opt_critic.zero_grad()
-        critic_loss.backward()
-        nn.utils.clip_grad_norm_(self.critic.parameters(), self.cfg.max_grad_norm)
-        self.opt_critic.step()
-        dist = torch.distributions.Categorical(logits=self.actor(obs))
-        actor_loss = -(dist.log_prob(act) * advantage.detach()).mean()
-        actor_loss = actor_loss - self.cfg.entropy_coef * dist.entropy().mean()
-        self.opt_actor.zero_grad()
-        actor_loss.backward()
-        nn.utils.clip_grad_norm_(self.actor.parameters(), self.cfg.max_grad_norm)
-        self.opt_actor.step()
+        logp = torch.log_softmax(self.actor(obs), dim=-1)
+        actor_loss = -(logp.gather(1, act.unsqueeze(1)).squeeze(1) * advantage.detach()).mean()
+        if self.cfg.entropy_coef:
+            actor_loss = actor_loss + self.cfg.entropy_coef * (logp.exp() * logp).sum(-1).mean()
+        # the actor's loss does not reach the critic (detached advantage) and vice versa, so one
+        # backward pass of the sum gives each network its own gradient
+        self.opt.zero_grad()
+        (critic_loss + actor_loss).backward()
+        if self.cfg.max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(self.actor.parameters(), self.cfg.max_grad_norm)
+            nn.utils.clip_grad_norm_(self.critic.parameters(), self.cfg.max_grad_norm)
+        self.opt.step()
         self.updates += 1
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item()}
 
@@ -145,7 +148,7 @@ class A2CERAgent:
         """Everything to resume training: networks, optimisers, replay buffer, RNG states."""
         return {"config": asdict(self.cfg), "obs_dim": self.obs_dim, "n_actions": self.n_actions,
                 "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-                "opt_actor": self.opt_actor.state_dict(), "opt_critic": self.opt_critic.state_dict(),
+                "opt": self.opt.state_dict(),
                 "buffer": self.buffer.state_dict(), "updates": self.updates, "rng": self.rng.getstate(),
                 "torch_rng": torch.get_rng_state()}
 
@@ -153,8 +156,7 @@ class A2CERAgent:
         """Restore a ``state_dict``."""
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
-        self.opt_actor.load_state_dict(state["opt_actor"])
-        self.opt_critic.load_state_dict(state["opt_critic"])
+        self.opt.load_state_dict(state["opt"])
         self.buffer.load_state_dict(state["buffer"])
         self.updates = state["updates"]
         self.rng.setstate(state["rng"])

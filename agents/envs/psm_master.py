@@ -74,6 +74,8 @@ class PSMMasterSimple(gym.Env):
         self.parcel = np.zeros(3)
         self.steps = 0
         self.reversed = False
+        self.collision_ends_episode = self.params.collision_ends_episode
+        """Mutable copy of the parameter, so that a trainer can end an exploration phase."""
 
     def _target(self) -> np.ndarray:
         return self.parcel + np.array([self.params.target_offset_x_m, 0.0, 0.0])
@@ -131,7 +133,7 @@ class PSMMasterSimple(gym.Env):
             reward = 1.0
         else:
             reward = -2.0
-        terminated = success or (collided and p.collision_ends_episode)
+        terminated = success or (collided and self.collision_ends_episode)
         truncated = not terminated and self.steps >= p.max_steps
         info = {"success": success and not collided, "collision": collided, "option": option.name,
                 "parcel_x_m": float(self.parcel[0])}

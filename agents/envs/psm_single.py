@@ -85,6 +85,8 @@ class PSMSingleActuationSimple(gym.Env):
         self.unit: ActuatorUnit | None = None
         self.parcel = np.zeros(3)
         self.steps = 0
+        self.violation_ends_episode = p.violation_ends_episode
+        """Mutable copy of the parameter, so that a trainer can end an exploration phase."""
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -108,7 +110,7 @@ class PSMSingleActuationSimple(gym.Env):
         if self.parcel[0] > x_before:
             reward += 1.0
         if self.unit.flags.any:
-            reward, terminated = -10.0, p.violation_ends_episode
+            reward, terminated = -10.0, self.violation_ends_episode
         elif self.parcel[0] > p.goal_x_m:
             reward, terminated, success = reward + 10.0, True, True
         elif self.steps >= p.max_steps:

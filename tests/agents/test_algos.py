@@ -55,9 +55,9 @@ def test_a2c_reference_defaults():
 
 
 def test_a2c_learns_the_better_arm():
-    agent = A2CERAgent(2, 2, A2CConfig(lr_actor=1e-2, lr_critic=1e-2, seed=0))
+    agent = A2CERAgent(2, 2, A2CConfig(lr_actor=2e-2, lr_critic=2e-2, seed=0))
     env = TwoArmed()
-    for _ in range(300):
+    for _ in range(150):
         obs, _ = env.reset()
         a = agent.act(obs)
         nxt, r, term, _, _ = env.step(a)
@@ -69,10 +69,10 @@ def test_a2c_learns_the_better_arm():
 
 def test_a2c_critic_learns_a_discounted_chain():
     """Three states in a row, reward 1 at the end: V = gamma^2, gamma, 1 (the TD target of eq. 3.29)."""
-    cfg = A2CConfig(lr_actor=1e-3, lr_critic=3e-3, gamma=0.9, buffer_size=30, batch_size=30, seed=1)
+    cfg = A2CConfig(lr_actor=1e-3, lr_critic=1e-2, gamma=0.9, buffer_size=30, batch_size=30, seed=1)
     agent = A2CERAgent(3, 1, cfg)
     eye = np.eye(3, dtype=np.float32)
-    for _ in range(600):
+    for _ in range(250):
         for s in range(3):
             nxt = eye[s + 1] if s < 2 else eye[s]
             agent.observe(eye[s], 0, 1.0 if s == 2 else 0.0, nxt, s == 2)
@@ -114,15 +114,16 @@ def test_acrl_serves_every_environment_and_updates_after_every_step():
 
 def test_acrl_stops_when_asked():
     agent = A2CERAgent(9, 27)
-    stats = train_acrl(agent, EnvSpec("PSMSingleActuationSimple-v0", {"max_steps": 5}), k=2,
+    stats = train_acrl(agent, EnvSpec("PSMSingleActuationSimple-v0", {"max_steps": 5}), k=1,
                        episodes_per_env=50, on_episode=lambda log: True)
-    assert 1 <= len(stats.episodes) <= 3
+    assert len(stats.episodes) == 1
 
 
 def test_ppo_presets_reference_networks():
     sub, master = PRESETS["reference_sub_agent"], PRESETS["reference_master"]
     assert sub.actor_hidden == [512, 1024, 512] and sub.critic_hidden == [256, 256]
-    assert (sub.gamma, sub.learning_rate, sub.clip_range, sub.n_epochs, sub.n_steps) == (0.9, 1e-5, 0.2, 7, 500)
+    hyper = (sub.gamma, sub.learning_rate, sub.clip_range, sub.n_epochs, sub.n_steps)
+    assert hyper == (0.9, 1e-5, 0.2, 7, 500)
     assert master.actor_hidden == [512, 1024, 1024] and master.critic_hidden == [128, 128]
     assert master.batch_size == 64
     with pytest.raises(ValueError, match="unknown; choose one of"):
