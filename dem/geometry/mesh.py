@@ -134,7 +134,7 @@ class TriangleMesh(Geometry):
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, *, material_type: int = 0,
                  name: str = "mesh", origin: tuple[float, float, float] | None = None,
-                 motion: Motion | MotionFunction | None = None):
+                 motion: Motion | dict | MotionFunction | None = None):
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64)
         problems = []
@@ -181,6 +181,12 @@ class TriangleMesh(Geometry):
         self._rolling = False
         self._sums = np.zeros((0, 7))
         self._overflow = np.zeros(0, dtype=np.uint8)
+        if isinstance(motion, dict):  # from a scenario file: the fields of Motion
+            unknown = set(motion) - {"velocity", "angular_velocity", "origin"}
+            if unknown:
+                raise DemError(f"mesh '{name}': motion has unknown keys {sorted(unknown)} "
+                               "(allowed: velocity, angular_velocity, origin)")
+            motion = Motion(**motion)
         if isinstance(motion, Motion):
             self.set_motion(motion.velocity, motion.angular_velocity, motion.origin)
         elif callable(motion):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from dem import materials
+from dem.errors import DemError
 from dem.geometry import stl_shapes
 from dem.geometry.mesh import TriangleMesh, add_mesh, rotation_matrix
 from dem.simulation import Simulation
@@ -244,3 +245,25 @@ def test_add_mesh_from_an_stl_in_millimetres(tmp_path):
     assert push > 0  # the particle pushed back up on the effector
     # hit by a wall at -0.2 m/s with e = 0.5: it leaves at -(1 + e) 0.2 = -0.3 m/s
     assert sim.state.v[0, 2] == pytest.approx(-0.3, rel=0.02)
+
+
+def test_compute_forces_does_not_advance_the_mesh_history():
+    r = 0.005
+    probe = _pair("plane", x=(0, 0, 0))[0]
+    z0 = r - _rest_overlap(probe, r)
+    # a plate creeping under the sphere loads its friction spring step by step (it sticks)
+    sim, mesh = _pair("mesh", x=(0.01, 0.0, z0), mat=_mat(cof=0.9, cor=0.3),
+                      mesh_motion={"velocity": (1e-4, 0, 0)})
+    sim.step(100)
+    before = mesh.history().copy()
+    assert np.linalg.norm(before[0, :3]) > 1e-9  # a tangential spring is loaded
+    for _ in range(3):
+        sim.compute_forces()  # the setup pass: dt = 0
+    tol = 1e-12 * np.linalg.norm(before)
+    assert np.max(np.abs(mesh.history() - before)) <= tol
+    sim.step(1)  # a real step does move the spring
+    assert np.max(np.abs(mesh.history() - before)) > 1e3 * tol
+    with pytest.raises(DemError, match="motion has unknown keys \\['speed'\\]"):
+        TriangleMesh(*stl_shapes.rectangle((0, 0, 0), (1, 1)), motion={"speed": 1.0})
+    moving = TriangleMesh(*stl_shapes.rectangle((0, 0, 0), (1, 1)), motion={"velocity": (0, 0, 1.0)})
+    assert np.array_equal(moving.velocity, [0, 0, 1.0])
