@@ -77,6 +77,7 @@ class RemoteParticipant(Participant):
         self._pending: Any = None
         self._time: float | None = None
         self._set_up = False
+        self._silent = False  # the last call got no reply: the server is dead or hung
 
     @classmethod
     def at(cls, name: str, endpoint: str = DEFAULT_ENDPOINT, run_id: str = "default",
@@ -100,6 +101,7 @@ class RemoteParticipant(Participant):
 
     def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:
         self._time = start_time
+        self._inputs, self._pending, self._silent = {}, None, False
         self._outputs = self._query("setup", protocol.pack([start_time, dict(parameters), self.run_id]))
         self._set_up = True
 
@@ -144,15 +146,16 @@ class RemoteParticipant(Participant):
     def terminate(self) -> None:
         """Terminate the served participant (the server keeps running) and close the session."""
         try:
-            if self._set_up and self._session is not None:
+            if self._set_up and self._session is not None and not self._silent:
                 self._set_up = False
                 self._pending = None  # a step still in flight (its failure ended the run): drop it
                 self._query("terminate")
         except ParticipantError as exc:
-            if "no reply" not in exc.detail:
+            if not self._silent:
                 raise
             log.warning("%s", exc)  # the server is gone: nothing left to release there
         finally:
+            self._set_up = False
             self.close()
 
     def close(self) -> None:
@@ -211,14 +214,17 @@ class RemoteParticipant(Participant):
 
     def _collect(self, op: str, replies: Any) -> Any:
         # zenoh closes the channel without a reply when no queryable answers (the server is gone).
+        self._silent = True  # until a reply proves otherwise
         reply = zenoh_call(replies.recv, what=f"reply to {op}", participant=self.name, call=op,
                            time=self._time, detail=f"no reply from the server at {self.endpoint}: it "
                            "stopped or died (is `cosim serve` still running there?)")
         sample = reply.ok
         if sample is not None:
+            self._silent = False
             return protocol.unpack(sample.payload.to_bytes())
         err = protocol.error_from_payload(reply.err.payload.to_bytes())
-        if err["type"] == "zenoh" and err["detail"].lower() == "timeout":
+        self._silent = err["type"] == "zenoh" and err["detail"].lower() == "timeout"
+        if self._silent:
             raise ParticipantError(
                 self.name, op,
                 f"no reply from the server at {self.endpoint} within timeout_s={self.timeout_s:g} s: "

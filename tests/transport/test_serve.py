@@ -10,6 +10,7 @@ import math
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -106,7 +107,7 @@ def test_server_killed_mid_run_is_named_at_once(tmp_path, serve, endpoint):
 
 def test_a_silent_server_times_out_with_the_participant_named(tmp_path, serve, endpoint):
     served = serve(lag_python_yaml(tmp_path), endpoint)
-    remote = RemoteParticipant.at("lag", endpoint, run_id="stop", timeout_s=0.5)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="stop", timeout_s=1.5)
     remote.setup(0.0, {})
     served.proc.send_signal(signal.SIGSTOP)
     try:
@@ -115,8 +116,10 @@ def test_a_silent_server_times_out_with_the_participant_named(tmp_path, serve, e
     finally:
         served.proc.send_signal(signal.SIGCONT)
     assert info.value.participant == "lag"
-    assert "within timeout_s=0.5 s" in info.value.detail
-    remote.terminate()
+    assert "within timeout_s=1.5 s" in info.value.detail
+    started = time.monotonic()
+    remote.terminate()  # does not wait another timeout_s for the silent server
+    assert time.monotonic() - started < 0.75
 
 
 def _serve_fails(*args: str) -> subprocess.CompletedProcess:
