@@ -6,11 +6,12 @@ access level follows the tag table (a read-only tag answers writes with BadUserA
 Values are not copied: a read calls back into the image and a write lands in it (under the
 image lock), so an S7 client and an OPC UA client see the same memory.
 
-Methods on ``PLC``: ``Advance(k) -> cycle_count`` (virtual-time lock-step), ``Run()``,
-``Stop()``, and, when the program has the RL handshake block, ``RlStep(command, seed,
-action, action_vec, k) -> (state_seq, reward, done, safe, state)``: one call writes the
-action, bumps ``action_seq``, runs k scans and returns the result. Writing k to ``sys.advance``
-works too, as over S7.
+Subscriptions work: changes made by the scan or by S7 clients are pushed to monitored items
+every ``publish_interval_s`` (50 ms). Methods on ``PLC``: ``Advance(k) -> cycle_count``
+(virtual-time lock-step), ``Run()``, ``Stop()``, and, when the program has the RL handshake
+block, ``RlStep(command, seed, action, action_vec, k) -> (state_seq, reward, done, safe,
+state)``: one call writes the action, bumps ``action_seq``, runs k scans and returns the
+result. Writing k to ``sys.advance`` works too, as over S7.
 
 Security: on a loopback endpoint the policy is None with anonymous login; on any other
 address (or with ``security="sign_encrypt"``) only Basic256Sha256 SignAndEncrypt with a user
@@ -30,6 +31,7 @@ import os
 import socket
 import threading
 from collections.abc import Mapping
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
 from urllib.parse import urlparse
@@ -123,6 +125,9 @@ class OpcUaServer:
         self._started = threading.Event()
         self._error: BaseException | None = None
         self.trust_list_active = False
+        self.publish_interval_s = 0.05
+        """How often tags changed outside OPC UA are pushed to subscriptions (s)."""
+        self._publisher: asyncio.Task | None = None
         """Whether client certificates are checked against ``pki_dir/trusted/``."""
 
     # -- life cycle ------------------------------------------------------------------------------
@@ -142,6 +147,8 @@ class OpcUaServer:
         """Stop listening and end the thread."""
         loop, server = self._loop, self._server
         if loop is not None and server is not None and loop.is_running():
+            if self._publisher is not None:
+                loop.call_soon_threadsafe(self._publisher.cancel)
             asyncio.run_coroutine_threadsafe(server.stop(), loop).result(timeout=10)
             loop.call_soon_threadsafe(loop.stop)
         if self._thread is not None:
@@ -179,6 +186,39 @@ class OpcUaServer:
         await self._build_address_space(server)
         await server.start()
         self._server = server
+        self._publisher = asyncio.get_running_loop().create_task(self._publish_changes(server))
+
+    async def _publish_changes(self, server: Server) -> None:
+        """Notify subscriptions of tags the scan (or an S7 client) changed, every ``publish_interval_s``.
+
+        Reads go through value callbacks, which asyncua does not watch, so changes made outside
+        OPC UA would never reach a subscription; this task compares each subscribed tag with the
+        value it last sent and feeds the monitored items' own data-change callbacks.
+        """
+        value_attr = ua.AttributeIds.Value
+        watched = [
+            (
+                tag.name,
+                VARIANT_TYPES[tag.datatype],
+                server.iserver.aspace._nodes[ua.NodeId(tag.name, self.ns)].attributes[value_attr],
+            )
+            for tag in self.image.tags.values()
+        ]
+        last: dict[str, Any] = {}
+        while True:
+            await asyncio.sleep(self.publish_interval_s)
+            for name, vtype, attval in watched:
+                if not attval.datachange_callbacks:
+                    last.pop(name, None)
+                    continue
+                value = self.image.read_external(name)
+                if last.get(name) == value:
+                    continue
+                last[name] = value
+                now = datetime.now(UTC)
+                dv = ua.DataValue(ua.Variant(value, vtype), SourceTimestamp=now, ServerTimestamp=now)
+                for handle, callback in list(attval.datachange_callbacks.items()):
+                    await callback(handle, dv)
 
     async def _load_certificates(self, server: Server) -> None:
         self.pki_dir.mkdir(parents=True, exist_ok=True)

@@ -306,3 +306,38 @@ def test_opcua_trust_list_admits_only_listed_client_certificates(tmp_path: Path)
         assert asyncio.run(connect("other")) is True
     finally:
         server.stop()
+
+
+def test_opcua_subscriptions_see_changes_made_over_s7(grid_plc: SoftPlc) -> None:
+    host, port = grid_plc.s7_address
+    s7 = snap7.Client()
+    s7.connect(host, 0, 1, port)
+
+    class Handler:
+        def __init__(self) -> None:
+            self.values: list[int] = []
+
+        def datachange_notification(self, node, value, data) -> None:  # asyncua's handler protocol
+            self.values.append(value)
+
+    async def check() -> list[int]:
+        async with Client(grid_plc.opcua_endpoint) as client:
+            ns = await client.get_namespace_index(f"urn:dem-cosim:plc:{grid_plc.runtime.config.name}")
+            handler = Handler()
+            sub = await client.create_subscription(20, handler)
+            await sub.subscribe_data_change(client.get_node(ua.NodeId("sys.cycle_count", ns)))
+            await asyncio.sleep(0.3)
+            first = struct.unpack(">i", s7.db_read(1, 8, 4))[0]
+            s7.db_write(1, 0, bytearray(struct.pack(">i", 9)))  # 9 scans over S7
+            for _ in range(100):
+                await asyncio.sleep(0.02)
+                if handler.values and handler.values[-1] == first + 9:
+                    break
+            await sub.delete()
+            return [first, *handler.values]
+
+    try:
+        first, *seen = _opcua(check)
+    finally:
+        s7.disconnect()
+    assert seen[0] == first and seen[-1] == first + 9
