@@ -78,6 +78,57 @@ def serve(
         )
 
 
+@plc_app.command("status")
+def status(
+    config: Annotated[
+        Path, typer.Argument(help="the PLC's YAML (its tag table), e.g. plc_emulator/programs/psm.yaml")
+    ],
+    s7: Annotated[
+        str, typer.Option("--s7", help="HOST:PORT of the PLC (real or emulated)")
+    ] = "127.0.0.1:1102",
+    tag: Annotated[list[str] | None, typer.Option("--tag", help="a tag to read (repeatable)")] = None,
+) -> None:
+    """Read a PLC's CPU state over S7 (SZL 0x0424) and, by name, some of its tags."""
+    import snap7
+
+    from plc_emulator.config import load_config
+    from plc_emulator.errors import PlcError
+    from plc_emulator.host import split_host_port
+    from plc_emulator.image import TagDef, make_codec
+    from plc_emulator.servers.s7 import cpu_state_from_szl
+
+    try:
+        tags = {t.name: t for t in load_config(config).tags}
+        host, port = split_host_port(s7)
+        unknown = [n for n in tag or [] if n not in tags]
+        if unknown:
+            raise PlcError(f"{config}: no tag(s) {', '.join(unknown)} in the tag table")
+    except PlcError as exc:
+        typer.secho(f"error: {exc}", err=True, fg=typer.colors.RED)
+        raise typer.Exit(1) from exc
+    client = snap7.Client()
+    try:
+        client.connect(host, 0, 1, port)
+    except Exception as exc:  # snap7 raises several kinds; all mean "nobody answers there"
+        typer.secho(f"error: no S7 PLC answers on {host}:{port} ({exc})", err=True, fg=typer.colors.RED)
+        raise typer.Exit(1) from exc
+    areas = {
+        "I": snap7.type.Area.PE,
+        "Q": snap7.type.Area.PA,
+        "M": snap7.type.Area.MK,
+        "DB": snap7.type.Area.DB,
+    }
+    try:
+        typer.echo(f"{host}:{port}  CPU {cpu_state_from_szl(bytes(client.read_szl(0x0424, 0).Data))}")
+        for name in tag or []:
+            t = tags[name]
+            buf = client.read_area(areas[t.area], t.db, t.offset, t.size)
+            value = make_codec(TagDef(**{**t.__dict__, "offset": 0}), buf)[0]()
+            typer.echo(f"  {name:24s} {t.address:22s} {value}{' ' + t.unit if t.unit else ''}")
+    finally:
+        client.disconnect()
+
+
 def register(app: typer.Typer) -> None:
     """Add ``cosim plc ...`` to the ``cosim`` app."""
     app.add_typer(plc_app, name="plc")

@@ -59,3 +59,41 @@ def test_bad_file_exits_1_naming_it(tmp_path: Path) -> None:
     )
     assert result.returncode == 1
     assert f"{bad}: tags[0] ('a').address" in result.stderr
+
+
+def test_status_reads_cpu_state_and_tags() -> None:
+    from plc.plc_support import PSM_YAML
+
+    from plc_emulator.host import ServeOptions, SoftPlc
+
+    with SoftPlc(PSM_YAML, ServeOptions(s7="127.0.0.1:0")) as plc:
+        host, port = plc.s7_address
+        plc.runtime.advance(3)
+        result = subprocess.run(
+            [
+                *COSIM,
+                "plc",
+                "status",
+                str(PSM_YAML),
+                "--s7",
+                f"{host}:{port}",
+                "--tag",
+                "sys.cycle_count",
+                "--tag",
+                "unit2.slide_cmd",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        plc.runtime.stop()
+        stopped = subprocess.run(
+            [*COSIM, "plc", "status", str(PSM_YAML), "--s7", f"{host}:{port}"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    assert result.returncode == 0, result.stderr
+    assert "CPU RUN" in result.stdout and "CPU STOP" in stopped.stdout
+    assert "sys.cycle_count" in result.stdout and " 3\n" in result.stdout
+    assert "unit2.slide_cmd" in result.stdout and "2.5 m" in result.stdout
