@@ -41,9 +41,10 @@ def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_t
     from cosim.master import Cosimulation
     from cosim.recorders import CsvRecorder, Hdf5Recorder
     from cosim.results import new_run_dir, plot, write_run_json
-    from cosim.scenario import load_scenario, scenario_to_yaml
+    from cosim.salvage import load_or_explain
+    from cosim.scenario import scenario_to_yaml
 
-    scenario, source = load_scenario(path)
+    scenario, source = load_or_explain(path)
     scenario = _with_overrides(scenario, stop_time)
     run_dir = new_run_dir(results, scenario.name)
     (run_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario), encoding="utf-8")
@@ -92,10 +93,10 @@ def _init_problem(sim: Cosimulation, source: SourceMap, exc: Exception) -> Probl
 def validate_scenario(path: Path, initialise: bool = True) -> int:
     """Everything `cosim run` does up to t=0; print every problem; return the exit code."""
     from cosim.master import Cosimulation
-    from cosim.scenario import load_scenario
+    from cosim.salvage import load_or_explain
 
     try:
-        scenario, source = load_scenario(path)
+        scenario, source = load_or_explain(path)
         sim = Cosimulation.from_scenario(scenario, path.parent, source)
         if initialise:
             try:

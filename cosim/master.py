@@ -29,7 +29,7 @@ from tqdm import tqdm
 from cosim.errors import CosimError, Problem, ScenarioError, SimulationError
 from cosim.participant import Participant, Value
 from cosim.recorders import Recorder
-from cosim.scenario import Event, Scenario, SourceMap, load_scenario
+from cosim.scenario import Event, Scenario, SourceMap
 
 _EPS = 1e-9  # relative tolerance on the step grid
 
@@ -150,8 +150,10 @@ class Cosimulation:
     def from_file(cls, path: str | Path, recorders: Iterable[Recorder] = (), run_id: str | None = None,
                   overrides: Callable[[Scenario], Scenario] | None = None) -> Cosimulation:
         """Load, build and check a scenario; raise ScenarioError with every problem found."""
+        from cosim.salvage import load_or_explain
+
         path = Path(path)
-        scenario, source = load_scenario(path)
+        scenario, source = load_or_explain(path)
         if overrides is not None:
             scenario = overrides(scenario)
         return cls.from_scenario(scenario, path.parent, source, recorders, run_id)

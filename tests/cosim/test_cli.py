@@ -75,7 +75,10 @@ def test_validate_lists_problems_and_exits_one(tmp_path):
     bad.write_text(yaml.safe_dump(data, sort_keys=False))
     proc = cosim("validate", bad, cache=tmp_path / "c")
     assert proc.returncode == 1
-    assert "stop_time (line" in proc.stdout and "1 error(s)" in proc.stdout
+    # a schema problem does not hide the problems found by building the rest: all at once
+    assert "stop_time (line 5): Input should be a valid number" in proc.stdout
+    assert "connections[0].to (line 33): no input 'xx' on participant 'mass2'" in proc.stdout
+    assert "2 error(s)" in proc.stdout
     ok = cosim("validate", "scenarios/msd_gauss_seidel.yaml", cache=tmp_path / "c")
     assert ok.returncode == 0, ok.stdout + ok.stderr
     assert "ok (2 participants, 3 connections, 1 events, 1000 steps of 0.01 s, gauss-seidel" in ok.stdout

@@ -92,6 +92,10 @@ def test_bad_scenario_names_the_field(kind, msd_scenario, write_scenario):
     path = write_scenario(mutate(msd_scenario(), edit))
     problems = problems_of(path)
     errors = [p for p in problems if ": warning:" not in p]
+    if kind == "duplicate name":  # mass2 is gone from the file, so everything naming it dangles
+        errors, dangling = errors[:1], errors[1:]
+        assert len(dangling) == 3 and all("no participant 'mass2' (participants: mass1)" in p
+                                          for p in dangling), dangling
     assert len(errors) == 1, problems
     assert errors[0].startswith(f"{path}: {field} (line "), errors[0]
     assert message in errors[0], errors[0]
@@ -296,3 +300,20 @@ def test_fmu_without_a_binary_for_this_platform_is_refused_before_t0(lag_fmu_pat
     (problem,) = problems_of(write_scenario(data))
     assert "participants[0].source (line" in problem
     assert "lag_sources_only.fmu has no binary for this platform (linux64); it has: c-code" in problem
+
+
+def test_schema_problems_do_not_hide_the_others(msd_scenario, write_scenario):
+    """A broken participant is left out, the rest is built and checked: one report for everything."""
+    def edit(d):
+        d["algorithm"] = "newton"                      # schema: a setting
+        d["participants"][1]["step_multiple"] = 0      # schema: inside a participant
+        d["connections"].append({"from": "mass1.x1", "to": "mass1.F_c", "gain": "two"})  # schema
+        d["connections"][2]["from"] = "mass1.v9"       # found by building mass1
+        d["events"] = [{"time": 1.0, "variable": "mass2.x1", "action": "set", "value": 0.0}]  # on mass2
+        d["recording"]["variables"].append("mass1.q")  # found by building mass1
+
+    problems = problems_of(write_scenario(mutate(msd_scenario(), edit)))
+    fields = [p.split(": ")[1].split(" (line")[0] for p in problems]
+    assert fields == ["algorithm", "participants[1].step_multiple", "connections[3].gain",
+                      "connections[2].from", "recording.variables[5]"], problems
+    assert "no output 'v9' on participant 'mass1' (outputs: x1, v1)" in problems[3]
