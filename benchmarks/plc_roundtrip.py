@@ -191,7 +191,7 @@ def lockstep_cosim(s7_port: int, steps: int) -> tuple[float, float]:
         scenario, source = load_scenario(path)
         sim = Cosimulation.from_scenario(scenario, path.parent, source, [])
         t0 = time.perf_counter()
-        sim.run(progress=True)
+        sim.run(progress=False)
         wall = time.perf_counter() - t0
         slide = sim.outputs().get("actuator.s_slide", float("nan"))
     return steps / wall, float(slide)
@@ -239,11 +239,13 @@ def rl_handshake(port: int, steps: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-n", type=int, default=2000, help="round trips per figure")
-    parser.add_argument("--steps", type=int, default=5000, help="co-simulation steps (1 ms each)")
+    parser.add_argument("--steps", type=int, default=3000, help="co-simulation steps (1 ms each) per repeat")
+    parser.add_argument("--repeats", type=int, default=3, help="throughput figures are the best of this many")
     args = parser.parse_args()
     py, cosim = sys.executable, [sys.executable, "-m", "cosim.cli"]
     s7_port, ua_port, bare_s7, bare_ua, grid_port = (free_port() for _ in range(5))
     figures: dict[str, float] = {}
+    print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machine)")
     print(f"{'':28s} {'median us':>10s} {'p99 us':>10s}")
     with (
         subprocess_server(
@@ -280,17 +282,19 @@ def main() -> None:
                 figures[f"{proto}_{kind}_us"] = m[0]
                 figures[f"{proto}_{kind}_p99_us"] = m[1]
                 figures[f"{proto}_{kind}_ratio"] = m[0] / b[0]
-        figures["psm_alone_steps_per_s"] = psm_alone(s7_port, args.steps)
+        figures["psm_alone_steps_per_s"] = max(psm_alone(s7_port, args.steps) for _ in range(args.repeats))
         alone = figures["psm_alone_steps_per_s"]
         print(f"lock-step, PSM program alone (advance 1 scan + read Q): {alone:.0f} steps/s")
-        rate, slide = lockstep_cosim(s7_port, args.steps)
+        rate, slide = max(lockstep_cosim(s7_port, args.steps) for _ in range(args.repeats))
         figures["lockstep_steps_per_s"] = rate
         print(
             f"lock-step co-simulation (master + PLC over S7 + actuator FMU), {args.steps} steps of 1 ms: "
             f"{rate:.0f} steps/s, real-time factor {rate / 1000:.2f}; slide at {slide:.4f} m"
         )
     with subprocess_server([*cosim, "plc", "serve", str(GRID_YAML), "--s7", f"127.0.0.1:{grid_port}"], "S7"):
-        figures["rl_agent_steps_per_s"] = rl_handshake(grid_port, args.steps)
+        figures["rl_agent_steps_per_s"] = max(
+            rl_handshake(grid_port, args.steps) for _ in range(args.repeats)
+        )
         print(
             f"RL handshake, grid task, lock-step over S7: {figures['rl_agent_steps_per_s']:.0f} agent steps/s"
         )
