@@ -1,0 +1,107 @@
+"""The transport check (4.4.4, Fig. 4.7): the physics acceptance of the PSM twin.
+
+    stroke  ___/‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾    effector: under the film behind the parcel (x = 0.95 m),
+    slide   ‾‾‾‾‾\\_______  3.35 m   lifted to the transport height, then slid forward
+            0   1.5 s
+
+The short variants run in ``make test``; the full 8 s runs are ``slow``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dem.bodies import _matrix
+from dem.scenes.psm import PsmParams, PsmScene
+from dem.scenes.psm_wave import ScriptedWave, run_wave
+
+WAVE = ScriptedWave()  # 0.95 m start, 0.55 m stroke at 0.36 m/s, slide at 0.5 m/s
+
+
+def parcel_lowest_z(s: PsmScene) -> float:
+    """Z of the parcel's lowest corner (m)."""
+    half = s.parcels.core[0] + s.parcels.rounding[0]
+    corners = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) * half
+    return float((corners @ _matrix(s.parcels.quat[0]).T + s.parcels.pos[0])[:, 2].min())
+
+
+class Track:
+    """Records parcel x, effector x and the parcel's tilt after every command step."""
+
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.parcel_x: list[float] = []
+        self.effector_x: list[float] = []
+        self.tilt: list[float] = []
+
+    def __call__(self, t: float, s: PsmScene) -> None:
+        self.t.append(t)
+        self.parcel_x.append(float(s.parcels.pos[0, 0]))
+        self.effector_x.append(float(s.mpos[0, 0]))
+        up = _matrix(s.parcels.quat[0])[:, 2]
+        self.tilt.append(float(np.degrees(np.arccos(np.clip(up[2], -1, 1)))))
+
+    def time_past(self, x_m: float) -> float | None:
+        for t, x in zip(self.t, self.parcel_x, strict=True):
+            if x > x_m:
+                return t
+        return None
+
+
+def test_no_wave_parcel_drifts_less_than_5_mm_in_5_s(scene07, fresh):
+    s = fresh(scene07)
+    p0 = s.parcels.pos[0].copy()
+    for _ in range(50):
+        s.advance(0.1)
+    drift = np.linalg.norm(s.parcels.pos[0] - p0)
+    assert drift < 5e-3
+    assert np.abs(s.parcels.vel[0]).max() < 1e-3
+    assert s.time == pytest.approx(5.0)
+
+
+def test_heavier_parcel_sinks_deeper(scene07, scene3kg):
+    """Fig. 4.7: the 3 kg parcel presses the film deeper than the 0.7 kg one."""
+    edge = scene07.params.film_edge_height_m
+    sink07 = edge - parcel_lowest_z(scene07)
+    sink3 = edge - parcel_lowest_z(scene3kg)
+    assert sink3 > sink07 + 0.05
+    # the film under it carries the weight: the contact force balances gravity at rest
+    for s in (scene07, scene3kg):
+        s.prime()
+        support = s.parcels.force[0, 2] - s.parcels.mass[0] * s.gravity[2]
+        assert support == pytest.approx(s.parcels.mass[0] * 9.81, rel=0.02)
+
+
+def test_wave_carries_the_parcel_forward_short(scene07, fresh):
+    """The first 3.5 s of the scripted wave: lifted behind the parcel, the wave pushes it ahead."""
+    s = fresh(scene07)
+    track = Track()
+    run_wave(s, WAVE, 3.5, observe=track)
+    px, ex = np.array(track.parcel_x), np.array(track.effector_x)
+    assert px[-1] - px[0] > 0.5  # carried at least half a metre
+    assert np.all(px > ex)  # always ahead of the wave, never overtaken
+    assert max(track.tilt) < 45.0  # surfing, not tumbling
+
+
+@pytest.mark.slow
+def test_wave_carries_the_parcel_past_3000_mm_in_5_to_8_s(scene07, fresh):
+    s = fresh(scene07)
+    track = Track()
+    run_wave(s, WAVE, 8.0, observe=track)
+    t_past = track.time_past(3.0)
+    assert t_past is not None and 5.0 <= t_past <= 8.0
+    assert np.all(np.array(track.parcel_x) > np.array(track.effector_x))
+
+
+@pytest.mark.slow
+def test_coarser_film_keeps_the_behaviour():
+    """The same wave on a film of 25 mm spheres (2.6x as many) carries the parcel past 3000 mm
+    within the same 5-8 s window as the default 40 mm film."""
+    fine = PsmScene.build(replace(PsmParams(), particle_diameter_m=0.025))
+    track = Track()
+    run_wave(fine, WAVE, 8.0, observe=track)
+    t_past = track.time_past(3.0)
+    assert t_past is not None and 5.0 <= t_past <= 8.0
