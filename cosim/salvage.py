@@ -20,10 +20,10 @@ from cosim.errors import Problem, ScenarioError
 from cosim.scenario import (
     Scenario,
     SourceMap,
-    _duplicate_names,
-    _problems_from,
-    _read_yaml,
-    _step_grid,
+    duplicate_names,
+    problems_from,
+    read_yaml,
+    step_grid_problems,
 )
 
 _LISTS = ("participants", "connections", "events")
@@ -104,7 +104,7 @@ def problems_of_file(path: str | Path) -> list[Problem]:
 
     path = Path(path)
     try:
-        data, source = _read_yaml(path)
+        data, source = read_yaml(path)
     except ScenarioError as exc:
         return exc.problems
     if not isinstance(data, dict):
@@ -115,15 +115,15 @@ def problems_of_file(path: str | Path) -> list[Problem]:
         Scenario.model_validate(data)
     except ValidationError as exc:
         errors = exc.errors()
-        problems = _problems_from(exc, source)
+        problems = problems_from(exc, source)
     repaired, maps, times_replaced = repair(data, errors)
     try:
         scenario = Scenario.model_validate(repaired)
     except ValidationError:
         return problems  # nothing buildable is left
     remapped = RemappedSource(source, maps)
-    duplicates = _duplicate_names(scenario, remapped)
-    problems += duplicates + ([] if times_replaced else _step_grid(scenario, remapped))
+    duplicates = duplicate_names(scenario, remapped)
+    problems += duplicates + ([] if times_replaced else step_grid_problems(scenario, remapped))
     if duplicates:  # build only the first of each name
         seen: set[str] = set()
         dup = {i for i, p in enumerate(scenario.participants) if p.name in seen or seen.add(p.name)}

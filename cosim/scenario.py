@@ -212,7 +212,8 @@ class SourceMap:
         return Problem(self.file, self.where(path), message, severity)
 
 
-def _read_yaml(path: Path) -> tuple[Any, SourceMap]:
+def read_yaml(path: Path) -> tuple[Any, SourceMap]:
+    """The YAML document of a file and the line of each of its fields; ScenarioError if not YAML."""
     shown = str(path)
     if not path.is_file():
         raise ScenarioError([Problem(shown, "(file)", "no such file; check the path")])
@@ -241,7 +242,8 @@ def _fix_hint(err: dict) -> str:
     return f"{err['msg']} (got {err.get('input')!r})"
 
 
-def _problems_from(exc: ValidationError, source: SourceMap, prefix: tuple = ()) -> list[Problem]:
+def problems_from(exc: ValidationError, source: SourceMap, prefix: tuple = ()) -> list[Problem]:
+    """pydantic's errors as Problems naming field, line and fix."""
     problems = []
     for err in exc.errors():
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
@@ -250,7 +252,8 @@ def _problems_from(exc: ValidationError, source: SourceMap, prefix: tuple = ()) 
     return problems
 
 
-def _duplicate_names(scenario: Scenario, source: SourceMap) -> list[Problem]:
+def duplicate_names(scenario: Scenario, source: SourceMap) -> list[Problem]:
+    """A problem for each participant whose name an earlier one already has."""
     seen: dict[str, int] = {}
     problems = []
     for i, spec in enumerate(scenario.participants):
@@ -263,7 +266,8 @@ def _duplicate_names(scenario: Scenario, source: SourceMap) -> list[Problem]:
     return problems
 
 
-def _step_grid(scenario: Scenario, source: SourceMap) -> list[Problem]:
+def step_grid_problems(scenario: Scenario, source: SourceMap) -> list[Problem]:
+    """A problem if the run is not a whole number of communication steps."""
     span = (scenario.stop_time - scenario.start_time) / scenario.step_size
     if abs(span - round(span)) > 1e-9 * max(1.0, span):
         return [source.problem(("step_size",), f"stop_time - start_time = "
@@ -275,14 +279,14 @@ def _step_grid(scenario: Scenario, source: SourceMap) -> list[Problem]:
 def load_scenario(path: str | Path) -> tuple[Scenario, SourceMap]:
     """Parse and validate a scenario file; raise ``ScenarioError`` with every problem found."""
     path = Path(path)
-    data, source = _read_yaml(path)
+    data, source = read_yaml(path)
     if not isinstance(data, dict):
         raise ScenarioError([source.problem((), "a scenario is a YAML mapping (name:, stop_time:, ...)")])
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_problems_from(exc, source)) from None
-    problems = _duplicate_names(scenario, source) + _step_grid(scenario, source)
+        raise ScenarioError(problems_from(exc, source)) from None
+    problems = duplicate_names(scenario, source) + step_grid_problems(scenario, source)
     if problems:
         raise ScenarioError(problems)
     return scenario, source
@@ -291,14 +295,14 @@ def load_scenario(path: str | Path) -> tuple[Scenario, SourceMap]:
 def load_participant_spec(path: str | Path) -> ParticipantSpec:
     """Read one participant's YAML (what `cosim serve` serves); paths in it are relative to it."""
     path = Path(path)
-    data, source = _read_yaml(path)
+    data, source = read_yaml(path)
     if not isinstance(data, dict):
         raise ScenarioError([source.problem((), "a participant file is one YAML mapping (name:, kind:, ...)")
                              ])
     try:
         return ParticipantSpec.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_problems_from(exc, source)) from None
+        raise ScenarioError(problems_from(exc, source)) from None
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
