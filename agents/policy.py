@@ -4,7 +4,7 @@ A policy directory holds ``policy.json`` (what it is and which environment it wa
 and the weights it names::
 
     {"algo": "a2c" | "ppo", "env_id": "PSMSubTask1-v0", "env_kwargs": {...},
-     "weights": "model.zip" | "actor.pt", "net": {...}, "trained": {...}}
+     "weights": "model.zip" | "actor.npz", "net": {...}, "trained": {...}}
 
 ``load_policy(dir)`` returns a ``Policy`` whose ``act(obs)`` gives the greedy action.
 """
@@ -58,21 +58,19 @@ class _SB3Impl:
         return int(action) if np.ndim(action) == 0 else action
 
 
-class _TorchActorImpl:
-    def __init__(self, actor, discrete: bool):
+class _ActorImpl:
+    """A softmax actor (agents.algos.nets.MLP): argmax, or a sample from its distribution."""
+
+    def __init__(self, actor):
         self.actor = actor
-        self.discrete = discrete
+        self.rng = np.random.default_rng()
 
     def act(self, obs, deterministic):
-        import torch
-
-        with torch.no_grad():
-            logits = self.actor(torch.as_tensor(obs).unsqueeze(0))[0]
-        if not self.discrete:
-            return logits.numpy()
+        logits = self.actor.forward(obs[None])[0]
         if deterministic:
-            return int(torch.argmax(logits))
-        return int(torch.distributions.Categorical(logits=logits).sample())
+            return int(np.argmax(logits))
+        p = np.exp(logits - logits.max())
+        return int(self.rng.choice(len(p), p=p / p.sum()))
 
 
 def write_policy_meta(path: Path, meta: dict[str, Any]) -> None:
@@ -97,9 +95,6 @@ def read_policy_meta(path: str | Path) -> dict[str, Any]:
 
 def load_policy(path: str | Path) -> Policy:
     """Load the policy in directory ``path`` (see the module docstring for the layout)."""
-    import torch
-
-    torch.set_num_threads(1)
     path = Path(path)
     meta = read_policy_meta(path)
     weights = path / meta["weights"]
@@ -107,17 +102,20 @@ def load_policy(path: str | Path) -> Policy:
         raise PolicyError(f"{path / POLICY_FILE}: weights: file {weights} does not exist")
     algo = meta["algo"]
     if algo == "ppo":
+        import torch
         from stable_baselines3 import PPO
+
+        torch.set_num_threads(1)
 
         impl: Any = _SB3Impl(PPO.load(weights, device="cpu"))
     elif algo in ("a2c", "acrl"):
-        from agents.algos.nets import mlp
+        from agents.algos.nets import MLP
 
         net = meta["net"]
-        actor = mlp(net["obs_dim"], net["actor"], net["n_actions"])
-        actor.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
-        actor.eval()
-        impl = _TorchActorImpl(actor, discrete=True)
+        actor = MLP(net["obs_dim"], net["actor"], net["n_actions"], np.random.default_rng(0))
+        with np.load(weights) as arrays:
+            actor.load(arrays)
+        impl = _ActorImpl(actor)
     else:
         raise PolicyError(f"{path / POLICY_FILE}: algo: unknown kind {algo!r} (known: a2c, acrl, ppo)")
     return Policy(algo=algo, env_id=meta["env_id"], env_kwargs=dict(meta.get("env_kwargs", {})),

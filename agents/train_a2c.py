@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
-import torch
 from tqdm import tqdm
 
 from agents.algos.a2c_er import A2CConfig, A2CERAgent, EpisodeLog, run_episode
@@ -66,17 +66,18 @@ class _Progress:
 
     def checkpoint(self) -> None:
         """Agent (networks, optimisers, replay, RNG) and the episode counter."""
-        torch.save({"agent": self.agent.state_dict(), "episodes": self.logger.count},
-                   self.out / "checkpoint.pt")
+        tmp = self.out / "checkpoint.pkl.tmp"  # written aside, then renamed: never half a checkpoint
+        tmp.write_bytes(pickle.dumps({"agent": self.agent.state_dict(), "episodes": self.logger.count}))
+        tmp.replace(self.out / "checkpoint.pkl")
 
 
 def train_a2c_run(cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> TrainSummary:
     """A2C (one environment) or distributed ACRL (k processes) as the config says."""
     agent = new_agent(cfg)
     start = 0
-    ckpt = out / "checkpoint.pt"
+    ckpt = out / "checkpoint.pkl"
     if resume and ckpt.exists():
-        state = torch.load(ckpt, weights_only=False)
+        state = pickle.loads(ckpt.read_bytes())
         agent.load_state_dict(state["agent"])
         start = int(state["episodes"])
     logger = EpisodeLogger(out / "log.csv", append=resume and start > 0)

@@ -17,7 +17,6 @@ import functools
 import time
 
 import numpy as np
-import torch
 
 from agents.algos.a2c_er import A2CERAgent
 from agents.algos.acrl import EnvSpec, train_acrl
@@ -63,7 +62,6 @@ def main() -> None:
     parser.add_argument("--steps-per-env", type=int, default=150, help="env steps per environment per run")
     parser.add_argument("--repeats", type=int, default=3, help="best of N runs per k")
     args = parser.parse_args()
-    torch.set_num_threads(1)
     print(f"environment {ENV_ID} with a {DELAY_S[0] * 1e3:.0f}-{DELAY_S[1] * 1e3:.0f} ms sleep per step; "
           f"{args.steps_per_env} steps per environment, best of {args.repeats}")
     print(f"{'k':>3} {'ACRL steps/s':>13} {'lock-step steps/s':>18} {'ACRL/lock-step':>15} "

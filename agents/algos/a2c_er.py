@@ -11,16 +11,13 @@ actor and critic networks, ReLU hidden layers, he_uniform initialisation, Adam, 
 
 from __future__ import annotations
 
-import random
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
-from torch import nn
 
-from agents.algos.nets import mlp
+from agents.algos.nets import MLP, Adam, log_softmax
 
 
 @dataclass
@@ -43,10 +40,8 @@ class A2CConfig:
     """Adam learning rate of the critic."""
     entropy_coef: float = 0.0
     """Weight of an entropy bonus on the actor (0 in the reference)."""
-    max_grad_norm: float | None = None
-    """Gradient norm clip per update (None: no clipping, as the reference)."""
     seed: int = 0
-    """Seed of torch, the replay sampling and the action sampling."""
+    """Seed of the initial weights, the replay sampling and the action sampling."""
 
 
 class ReplayBuffer:
@@ -54,11 +49,11 @@ class ReplayBuffer:
 
     def __init__(self, size: int, obs_dim: int):
         self.size = size
-        self.obs = np.zeros((size, obs_dim), np.float32)
-        self.next_obs = np.zeros((size, obs_dim), np.float32)
+        self.obs = np.zeros((size, obs_dim))
+        self.next_obs = np.zeros((size, obs_dim))
         self.act = np.zeros(size, np.int64)
-        self.rew = np.zeros(size, np.float32)
-        self.term = np.zeros(size, np.float32)
+        self.rew = np.zeros(size)
+        self.term = np.zeros(size)
         self.count = 0  # transitions ever stored
 
     def __len__(self) -> int:
@@ -70,12 +65,10 @@ class ReplayBuffer:
         self.obs[i], self.act[i], self.rew[i], self.next_obs[i], self.term[i] = item
         self.count += 1
 
-    def sample(self, n: int, rng: random.Random):
-        """``n`` distinct random transitions as torch tensors."""
-        idx = np.asarray(rng.sample(range(len(self)), n))
-        return (torch.from_numpy(self.obs[idx]), torch.from_numpy(self.act[idx]),
-                torch.from_numpy(self.rew[idx]), torch.from_numpy(self.next_obs[idx]),
-                torch.from_numpy(self.term[idx]))
+    def sample(self, n: int, rng: np.random.Generator):
+        """``n`` distinct random transitions as arrays (obs, act, rew, next_obs, term)."""
+        idx = rng.choice(len(self), size=n, replace=False)
+        return self.obs[idx], self.act[idx], self.rew[idx], self.next_obs[idx], self.term[idx]
 
     def state_dict(self) -> dict:
         """Arrays and counter, for checkpoints."""
@@ -94,26 +87,30 @@ class A2CERAgent:
 
     def __init__(self, obs_dim: int, n_actions: int, config: A2CConfig | None = None):
         self.cfg = config if config is not None else A2CConfig()
-        torch.manual_seed(self.cfg.seed)
-        self.rng = random.Random(self.cfg.seed)
+        self.rng = np.random.default_rng(self.cfg.seed)
         self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
-        self.actor = mlp(obs_dim, self.cfg.actor_hidden, n_actions)
-        self.critic = mlp(obs_dim, self.cfg.critic_hidden, 1)
-        # one Adam with a parameter group each: the same as two optimisers, at half the overhead
-        self.opt = torch.optim.Adam([{"params": self.actor.parameters(), "lr": self.cfg.lr_actor},
-                                     {"params": self.critic.parameters(), "lr": self.cfg.lr_critic}],
-                                    foreach=True)
-        self.buffer = ReplayBuffer(self.cfg.buffer_size, obs_dim)
+        self.actor = MLP(self.obs_dim, self.cfg.actor_hidden, self.n_actions, self.rng)
+        self.critic = MLP(self.obs_dim, self.cfg.critic_hidden, 1, self.rng)
+        self.opt_actor = Adam(self.actor.params, self.cfg.lr_actor)
+        self.opt_critic = Adam(self.critic.params, self.cfg.lr_critic)
+        self.buffer = ReplayBuffer(self.cfg.buffer_size, self.obs_dim)
         self.updates = 0
+
+    def probs(self, obs: np.ndarray) -> np.ndarray:
+        """Softmax policy pi(.|s) for one observation."""
+        return np.exp(log_softmax(self.actor.forward(np.asarray(obs)[None]))[0])
+
+    def value(self, obs: np.ndarray) -> float:
+        """Critic's V(s) for one observation."""
+        return float(self.critic.forward(np.asarray(obs)[None])[0, 0])
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> int:
         """Sample an action from the softmax policy (or take the most probable one)."""
-        with torch.no_grad():
-            logits = self.actor(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0]
+        logits = self.actor.forward(np.asarray(obs)[None])[0]
         if deterministic:
-            return int(torch.argmax(logits))
-        probs = torch.softmax(logits, -1).numpy().astype(float)
-        return self.rng.choices(range(self.n_actions), weights=probs)[0]
+            return int(np.argmax(logits))
+        p = np.exp(log_softmax(logits[None])[0])
+        return int(np.searchsorted(np.cumsum(p), self.rng.random() * p.sum()).clip(0, self.n_actions - 1))
 
     def observe(self, obs, action: int, reward: float, next_obs, terminal: bool) -> dict[str, float]:
         """Store one transition (``terminal``: no bootstrap from ``next_obs``) and update once."""
@@ -121,46 +118,50 @@ class A2CERAgent:
         return self.update()
 
     def update(self) -> dict[str, float]:
-        """One actor and one critic step on a random batch of the replay buffer."""
+        """One actor and one critic step on a random batch of the replay buffer (eqs 3.27-3.29)."""
         obs, act, rew, nxt, term = self.buffer.sample(min(self.cfg.batch_size, len(self.buffer)), self.rng)
-        value = self.critic(obs).squeeze(-1)
-        with torch.no_grad():
-            target = rew + self.cfg.gamma * (1.0 - term) * self.critic(nxt).squeeze(-1)
-        advantage = target - value
-        critic_loss = advantage.pow(2).mean()
-        logp = torch.log_softmax(self.actor(obs), dim=-1)
-        actor_loss = -(logp.gather(1, act.unsqueeze(1)).squeeze(1) * advantage.detach()).mean()
+        n = len(act)
+        value, c_inputs = self.critic.forward_cached(obs)
+        target = rew + self.cfg.gamma * (1.0 - term) * self.critic.forward(nxt)[:, 0]
+        advantage = target - value[:, 0]  # the TD error of eq. 3.29
+        critic_loss = float(np.mean(advantage ** 2))
+        grad_v = (-2.0 / n * advantage)[:, None]  # d mean(A^2) / dV
+        self.opt_critic.step(self.critic.params, self.critic.backward(c_inputs, grad_v))
+        logits, a_inputs = self.actor.forward_cached(obs)
+        logp = log_softmax(logits)
+        p = np.exp(logp)
+        # d(-log pi(a|s) A)/dz = (pi - onehot(a)) A, the policy gradient of eq. 3.27
+        grad = p.copy()
+        grad[np.arange(n), act] -= 1.0
+        grad *= advantage[:, None] / n
+        actor_loss = float(-np.mean(logp[np.arange(n), act] * advantage))
         if self.cfg.entropy_coef:
-            actor_loss = actor_loss + self.cfg.entropy_coef * (logp.exp() * logp).sum(-1).mean()
-        # the actor's loss does not reach the critic (detached advantage) and vice versa, so one
-        # backward pass of the sum gives each network its own gradient
-        self.opt.zero_grad()
-        (critic_loss + actor_loss).backward()
-        if self.cfg.max_grad_norm is not None:
-            nn.utils.clip_grad_norm_(self.actor.parameters(), self.cfg.max_grad_norm)
-            nn.utils.clip_grad_norm_(self.critic.parameters(), self.cfg.max_grad_norm)
-        self.opt.step()
+            entropy = -(p * logp).sum(axis=1)
+            grad += self.cfg.entropy_coef / n * p * (logp + entropy[:, None])  # -c dH/dz
+            actor_loss -= self.cfg.entropy_coef * float(entropy.mean())
+        self.opt_actor.step(self.actor.params, self.actor.backward(a_inputs, grad))
         self.updates += 1
-        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item()}
+        return {"critic_loss": critic_loss, "actor_loss": actor_loss}
 
     # ----------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:
-        """Everything to resume training: networks, optimisers, replay buffer, RNG states."""
+        """Everything to resume training: networks, optimisers, replay buffer, RNG state."""
         return {"config": asdict(self.cfg), "obs_dim": self.obs_dim, "n_actions": self.n_actions,
-                "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-                "opt": self.opt.state_dict(),
-                "buffer": self.buffer.state_dict(), "updates": self.updates, "rng": self.rng.getstate(),
-                "torch_rng": torch.get_rng_state()}
+                "actor": self.actor.state(), "critic": self.critic.state(),
+                "opt_actor": self.opt_actor.state(), "opt_critic": self.opt_critic.state(),
+                "buffer": self.buffer.state_dict(), "updates": self.updates,
+                "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict) -> None:
         """Restore a ``state_dict``."""
-        self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        self.opt.load_state_dict(state["opt"])
+        self.actor.load(state["actor"])
+        self.critic.load(state["critic"])
+        # the optimisers update the networks' arrays in place: rebind them to the loaded ones
+        self.opt_actor.load(state["opt_actor"])
+        self.opt_critic.load(state["opt_critic"])
         self.buffer.load_state_dict(state["buffer"])
         self.updates = state["updates"]
-        self.rng.setstate(state["rng"])
-        torch.set_rng_state(state["torch_rng"])
+        self.rng.bit_generator.state = state["rng"]
 
     def net_meta(self) -> dict:
         """The network description written into policy.json."""
@@ -168,12 +169,12 @@ class A2CERAgent:
                 "actor": list(self.cfg.actor_hidden), "critic": list(self.cfg.critic_hidden)}
 
     def save_policy(self, path: Path, meta: dict) -> None:
-        """Write the actor as a policy directory (``agents.policy``)."""
+        """Write the actor as a policy directory (``agents.policy``): weights in actor.npz."""
         from agents.policy import write_policy_meta
 
         path.mkdir(parents=True, exist_ok=True)
-        torch.save(self.actor.state_dict(), path / "actor.pt")
-        write_policy_meta(path, {"algo": "a2c", "weights": "actor.pt", "net": self.net_meta(), **meta})
+        np.savez(path / "actor.npz", **self.actor.state())
+        write_policy_meta(path, {"algo": "a2c", "weights": "actor.npz", "net": self.net_meta(), **meta})
 
 
 @dataclass

@@ -56,9 +56,6 @@ class EnvSpec:
 
 def _worker(conn: Connection, spec: EnvSpec) -> None:
     """Environment process: obey reset/step/close messages, answer with observations."""
-    import torch
-
-    torch.set_num_threads(1)
     env = spec.make()
     conn.send(("ready", None, 0.0, False, False, {}))
     try:
@@ -96,7 +93,7 @@ def train_acrl(agent: A2CERAgent, spec: EnvSpec, k: int, episodes_per_env: int, 
                learn: bool = True, on_episode: Callable[[EpisodeLog], bool | None] | None = None,
                max_steps_total: int | None = None) -> ACRLStats:
     """Run Algorithm 4 with ``k`` environment processes; returns throughput and episode logs."""
-    ctx = mp.get_context("spawn")  # no forked torch state in the workers
+    ctx = mp.get_context("spawn")  # fresh interpreters: no forked threads or locks of the parent
     pipes, procs = [], []
     for _ in range(k):
         parent, child = ctx.Pipe()

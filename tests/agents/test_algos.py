@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import io
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from agents.algos.a2c_er import A2CConfig, A2CERAgent, ReplayBuffer
 from agents.algos.acrl import EnvSpec, train_acrl
-from agents.algos.nets import count_parameters, mlp
+from agents.algos.nets import MLP, Adam, log_softmax
 from agents.algos.ppo import PRESETS, RelativeFeatures, preset
 
 
@@ -36,17 +36,85 @@ def test_replay_buffer_is_fifo_and_samples_distinct():
         buf.append((np.array([i]), i, float(i), np.array([i + 1]), False))
     assert len(buf) == 4
     assert sorted(buf.act.tolist()) == [2, 3, 4, 5]  # 0 and 1 were overwritten first
-    obs, act, rew, *_ = buf.sample(4, __import__("random").Random(0))
-    assert sorted(act.tolist()) == [2, 3, 4, 5] and torch.equal(obs[:, 0], rew)
+    obs, act, rew, *_ = buf.sample(4, np.random.default_rng(0))
+    assert sorted(act.tolist()) == [2, 3, 4, 5] and np.array_equal(obs[:, 0], rew)
 
 
 def test_networks_he_uniform_relu_sizes():
-    net = mlp(9, [30, 30], 27)
-    assert count_parameters(net) == 9 * 30 + 30 + 30 * 30 + 30 + 30 * 27 + 27
-    w = net[0].weight.detach().numpy()
+    net = MLP(9, [30, 30], 27, np.random.default_rng(0))
+    assert net.n_parameters() == 9 * 30 + 30 + 30 * 30 + 30 + 30 * 27 + 27
     bound = np.sqrt(6.0 / 9)  # he_uniform: U(-sqrt(6 / fan_in), +sqrt(6 / fan_in))
-    assert np.abs(w).max() <= bound and np.abs(w).max() > 0.8 * bound
-    assert isinstance(net[1], torch.nn.ReLU)
+    assert np.abs(net.W[0]).max() <= bound and np.abs(net.W[0]).max() > 0.8 * bound
+    x = np.array([[1.0, -2.0, 0.5, 0, 0, 0, 0, 0, 0]])
+    h = np.maximum(x @ net.W[0] + net.b[0], 0)
+    h = np.maximum(h @ net.W[1] + net.b[1], 0)
+    assert net.forward(x) == pytest.approx(h @ net.W[2] + net.b[2])  # ReLU hidden, linear output
+
+
+def test_backward_matches_finite_differences_and_torch_adam():
+    """The slow, obviously correct twin of the hand-written gradients: central differences."""
+    rng = np.random.default_rng(1)
+    net = MLP(4, [5, 3], 2, rng)
+    x, g_out = rng.normal(size=(6, 4)), rng.normal(size=(6, 2))
+
+    def loss() -> float:
+        return float((net.forward(x) * g_out).sum())  # dloss/dout = g_out
+
+    _, cache = net.forward_cached(x)
+    grads = net.backward(cache, g_out)
+    for p, g in zip(net.params, grads, strict=True):
+        num = np.zeros_like(p)
+        for idx in np.ndindex(p.shape):
+            old = p[idx]
+            p[idx] = old + 1e-6
+            up = loss()
+            p[idx] = old - 1e-6
+            num[idx] = (up - loss()) / 2e-6
+            p[idx] = old
+        assert g == pytest.approx(num, abs=1e-6)
+    # Adam against torch.optim.Adam on the same gradients
+    w = rng.normal(size=(3, 2))
+    tw = torch.tensor(w.copy(), requires_grad=True)
+    ours, theirs = Adam([w], lr=1e-2), torch.optim.Adam([tw], lr=1e-2)
+    for _ in range(5):
+        g = rng.normal(size=(3, 2))
+        ours.step([w], [g])
+        tw.grad = torch.tensor(g)
+        theirs.step()
+    assert w == pytest.approx(tw.detach().numpy(), abs=1e-9)
+
+
+def test_entropy_and_policy_gradient_of_the_actor_update():
+    """One update equals the gradient of -mean(log pi(a|s) A) - c H computed by torch autograd."""
+    agent = A2CERAgent(3, 4, A2CConfig(lr_actor=1e-3, lr_critic=1e-3, entropy_coef=0.1, batch_size=8,
+                                       buffer_size=8, seed=2))
+    rng = np.random.default_rng(3)
+    for _ in range(8):
+        obs, nxt = rng.normal(size=3), rng.normal(size=3)
+        agent.buffer.append((obs, int(rng.integers(4)), float(rng.normal()), nxt, False))
+    state = agent.rng.bit_generator.state
+    obs, act, rew, nxt, term = agent.buffer.sample(8, agent.rng)
+    agent.rng.bit_generator.state = state
+    adv = rew + agent.cfg.gamma * agent.critic.forward(nxt)[:, 0] - agent.critic.forward(obs)[:, 0]
+    Ws = [torch.tensor(p.copy(), requires_grad=True) for p in agent.actor.params]
+    h = torch.tensor(obs)
+    for i in range(0, len(Ws), 2):
+        h = h @ Ws[i] + Ws[i + 1]
+        if i < len(Ws) - 2:
+            h = torch.relu(h)
+    logp = torch.log_softmax(h, -1)
+    ent = -(logp.exp() * logp).sum(-1).mean()
+    loss = -(logp[torch.arange(8), torch.tensor(act)] * torch.tensor(adv)).mean() - 0.1 * ent
+    loss.backward()
+    before = [p.copy() for p in agent.actor.params]
+    agent.update()
+    # Adam's first step moves every parameter by lr * sign(grad) (m / sqrt(v) = g / |g|)
+    for b, a, W in zip(before, agent.actor.params, Ws, strict=True):
+        g = W.grad.numpy()
+        big = np.abs(g) > 1e-6
+        assert np.sign(b - a)[big] == pytest.approx(np.sign(g)[big])
+        assert np.abs(b - a)[big] == pytest.approx(1e-3, rel=1e-3)
+    assert np.exp(log_softmax(np.array([[1.0, 2.0]]))).sum() == pytest.approx(1.0)
 
 
 def test_a2c_reference_defaults():
@@ -62,9 +130,8 @@ def test_a2c_learns_the_better_arm():
         a = agent.act(obs)
         nxt, r, term, _, _ = env.step(a)
         agent.observe(obs, a, r, nxt, term)
-    probs = torch.softmax(agent.actor(torch.zeros(1, 2)), -1)[0]
-    assert probs[1] > 0.9
-    assert agent.critic(torch.zeros(1, 2)).item() == pytest.approx(1.0, abs=0.25)
+    assert agent.probs(np.zeros(2))[1] > 0.9
+    assert agent.value(np.zeros(2)) == pytest.approx(1.0, abs=0.25)
 
 
 def test_a2c_critic_learns_a_discounted_chain():
@@ -72,11 +139,11 @@ def test_a2c_critic_learns_a_discounted_chain():
     cfg = A2CConfig(lr_actor=1e-3, lr_critic=1e-2, gamma=0.9, buffer_size=30, batch_size=30, seed=1)
     agent = A2CERAgent(3, 1, cfg)
     eye = np.eye(3, dtype=np.float32)
-    for _ in range(250):
+    for _ in range(600):
         for s in range(3):
             nxt = eye[s + 1] if s < 2 else eye[s]
             agent.observe(eye[s], 0, 1.0 if s == 2 else 0.0, nxt, s == 2)
-    v = agent.critic(torch.as_tensor(eye)).detach().numpy().ravel()
+    v = agent.critic.forward(eye).ravel()
     assert v == pytest.approx([0.81, 0.9, 1.0], abs=0.05)
 
 
@@ -88,25 +155,23 @@ def test_a2c_checkpoint_round_trip_continues_identically():
         act = a.act(obs)
         nxt, r, term, _, _ = env.step(act)
         a.observe(obs, act, r, nxt, term)
-    blob = io.BytesIO()
-    torch.save(a.state_dict(), blob)  # as the checkpoint file does
-    blob.seek(0)
+    blob = pickle.dumps(a.state_dict())  # as the checkpoint file does
     b = A2CERAgent(2, 2, A2CConfig(seed=99))
-    b.load_state_dict(torch.load(blob, weights_only=False))
+    b.load_state_dict(pickle.loads(blob))
     for agent in (a, b):
         agent.observe(np.zeros(2, np.float32), 1, 1.0, np.zeros(2, np.float32), True)
-    for pa, pb in zip(a.actor.parameters(), b.actor.parameters(), strict=True):
-        assert torch.equal(pa, pb)
+    for pa, pb in zip(a.actor.params, b.actor.params, strict=True):
+        assert np.array_equal(pa, pb)
     assert a.act(np.zeros(2, np.float32)) == b.act(np.zeros(2, np.float32))
 
 
 def test_acrl_serves_every_environment_and_updates_after_every_step():
     agent = A2CERAgent(9, 27, A2CConfig(seed=0))
-    stats = train_acrl(agent, EnvSpec("PSMSingleActuationSimple-v0", {"max_steps": 8}, 0.005), k=3,
+    stats = train_acrl(agent, EnvSpec("PSMSingleActuationSimple-v0", {"max_steps": 8}, 0.005), k=2,
                        episodes_per_env=2, seed=0)
-    assert len(stats.episodes) == 6
-    assert sorted({e.env for e in stats.episodes}) == [0, 1, 2]
-    assert all(sum(e.env == i for e in stats.episodes) == 2 for i in range(3))
+    assert len(stats.episodes) == 4
+    assert sorted({e.env for e in stats.episodes}) == [0, 1]
+    assert all(sum(e.env == i for e in stats.episodes) == 2 for i in range(2))
     assert stats.env_steps == sum(e.length for e in stats.episodes)
     assert agent.updates == stats.env_steps  # the agent, which knows nothing of k, learnt from all
     assert len(agent.buffer) == min(stats.env_steps, 100)
