@@ -358,6 +358,10 @@ class Cosimulation:
         pname, _, var = name.partition(".")
         if pname not in self._slots:
             raise SimulationError(f"no participant '{pname}' (participants: {', '.join(self._slots)})")
+        names = [v.name for v in self._slots[pname].participant.variables()]
+        if var not in names:
+            raise SimulationError(f"no variable '{var}' on participant '{pname}' "
+                                  f"(variables: {', '.join(names)})")
         self.manipulate(pname, var, "set", value)
 
     # --- snapshots (fast resets for RL, what-if branches) ----------------------------------------

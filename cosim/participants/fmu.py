@@ -405,6 +405,11 @@ class FmuParticipant(Participant):
         self._call("exit_initialization", self._api.exit_initialization)
 
     def _set_plan(self, key: tuple[str, ...]) -> list[tuple[str, Callable, list[int]]]:
+        unknown = [name for name in key if name not in self._kind]
+        if unknown:
+            settable = ", ".join(v.name for v in self._variables if v.causality != "output")
+            raise ParticipantError(self.name, "set", f"no variable {', '.join(map(repr, unknown))} "
+                                   f"(inputs and parameters: {settable})", self._time)
         position = {name: i for i, name in enumerate(key)}
         plan = [(kind, self._api.setter(kind, vrs), [position[n] for n in names])
                 for kind, vrs, names in self._groups(list(key))]

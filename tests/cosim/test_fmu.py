@@ -133,3 +133,11 @@ def test_unknown_parameter_fails_before_t0_not_in_fmi(msd_fmus, tmp_path):
     scenario = Scenario.model_validate(one_fmu(msd_fmus["mass1"], ["x1"], 0.1, 1.0, {"k9": 1.0}))
     with pytest.raises(ScenarioError, match=r"participants\[0\]\.parameters\.k9.*no parameter 'k9'.*k1"):
         Cosimulation.from_scenario(scenario, tmp_path)
+
+
+def test_setting_an_unknown_variable_names_what_can_be_set(msd_fmus):
+    p = FmuParticipant("m", msd_fmus["mass1"])
+    with pytest.raises(ParticipantError, match=r"'m': set failed at t=0 s: no variable 'zz' "
+                                               r"\(inputs and parameters: m1, k1, c1, n_sub, F_c\)"):
+        p.setup(0.0, {"zz": 1.0})
+    p.terminate()

@@ -100,6 +100,8 @@ def test_library_api_reset_advance_outputs(msd_scenario, write_scenario):
     assert sim.value("mass1.F_c") == 5.0
     with pytest.raises(SimulationError, match="no participant 'ghost'"):
         sim.set_value("ghost.u", 1.0)
+    with pytest.raises(SimulationError, match=r"no variable 'Fc' on participant 'mass1' \(variables: m1, k1"):
+        sim.set_value("mass1.Fc", 1.0)
     with pytest.raises(SimulationError, match="cannot step back: use reset"):
         sim.advance(0.3)
     with pytest.raises(SimulationError, match=r"goes past stop_time = 2 s; raise stop_time"):
