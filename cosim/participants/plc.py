@@ -183,6 +183,10 @@ class _S7Link:
         self.exchange_write([], k)
         return struct.unpack(">i", self.client.db_read(self.system_db, 8, 4))[0]
 
+    def has_virtual_clock(self) -> bool:
+        """Whether the PLC offers lock-step (a soft-PLC's system block says so; a real CPU has none)."""
+        return bool(self.client.db_read(self.system_db, 7, 1)[0] & 1)
+
     def cpu_state(self) -> str:
         from plc_emulator.servers.s7 import cpu_state_from_szl
 
@@ -222,6 +226,10 @@ class _OpcUaLink:
                 self.ua.NodeId("Advance", self.ns), self.ua.Variant(k, self.ua.VariantType.UInt32)
             )
         )
+
+    def has_virtual_clock(self) -> bool:
+        """Whether the PLC offers lock-step."""
+        return bool(self.node("sys.virtual_clock").read_value())
 
     def cpu_state(self) -> str:
         return "RUN" if int(self.node("sys.cpu_state").read_value()) == 1 else "STOP"
@@ -318,6 +326,8 @@ class PlcParticipant(Participant):
                 "(RUN switch, plc_hot_start, or sys.command = 1) before the run",
                 start_time,
             )
+        if self.clock == "virtual":
+            self._check_virtual_clock(start_time)
         self._build_plans()
         self._in_values.update({k: v for k, v in parameters.items() if k in self.inputs})
         self._write_inputs(start_time)
@@ -398,6 +408,28 @@ class PlcParticipant(Participant):
             self.options.get("password"),
             float(self.options.get("timeout_s", 4.0)),
         )
+
+    def _check_virtual_clock(self, t: float) -> None:
+        try:
+            virtual = self._link.has_virtual_clock()
+        except Exception as exc:  # no system block: a real CPU, or a PLC without virtual time
+            raise ParticipantError(
+                self.name,
+                "setup",
+                f"the PLC at {self.address} has no virtual-time "
+                f"block (DB{self.config.system_db}: {exc}); a real CPU runs on its own "
+                "clock: set options.clock: realtime",
+                t,
+            ) from exc
+        if not virtual:
+            raise ParticipantError(
+                self.name,
+                "setup",
+                f"the PLC at {self.address} runs on the wall clock "
+                "(clock: realtime); set options.clock: realtime, or serve it with "
+                "--clock virtual for lock-step",
+                t,
+            )
 
     def _build_plans(self) -> None:
         if self.protocol == "s7":

@@ -171,3 +171,14 @@ def test_a_value_that_does_not_fit_its_tag_is_named() -> None:
             plc.step(0.0, 0.001)
     finally:
         plc.terminate()
+
+
+def test_lock_step_against_a_wall_clock_plc_says_what_to_set() -> None:
+    from plc_emulator.host import ServeOptions, SoftPlc
+
+    with SoftPlc(PSM_YAML, ServeOptions(s7="127.0.0.1:0", clock="realtime")) as soft:
+        host, port = soft.s7_address
+        plc = PlcParticipant.from_spec(_spec(address=f"{host}:{port}", clock="virtual"), Path("."))
+        with pytest.raises(ParticipantError, match=r"runs on the wall clock.*set options.clock: realtime"):
+            plc.setup(0.0, {})
+        plc.terminate()
