@@ -108,9 +108,7 @@ def test_variables_and_actions_match_the_policy():
 
 def test_discrete_policy_outputs_the_index_and_decoded_accelerations(tmp_path):
     a2c = A2CERAgent(9, 27)
-    with __import__("torch").no_grad():  # make action 26 = (+1, +1, +1) the greedy one
-        a2c.actor[-1].bias[:] = 0.0
-        a2c.actor[-1].bias[26] = 100.0
+    a2c.actor.b[-1][26] = 100.0  # make action 26 = (+1, +1, +1) the greedy one
     a2c.save_policy(tmp_path / "pol", {"env_id": "PSMSingleActuationSimple-v0", "env_kwargs": {}})
     agent = AgentParticipant("agent", tmp_path / "pol")
     agent.setup(0.0, {})
