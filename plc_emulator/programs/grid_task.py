@@ -132,7 +132,12 @@ class GridTask:
 
 
 class GridTaskProgram(Program):
-    """OB1: serve the grid task over the RL handshake block (one action per request, in one scan)."""
+    """OB1: serve the grid task over the RL handshake block.
+
+    A step's result is reported ``move_time_s`` of PLC time after the request (0: in the scan
+    that sees it), as a unit that needs time to move would; the agent's lock-step write then
+    advances ``ceil(move_time_s / cycle_time_s)`` scans (or more) before it reads the state.
+    """
 
     required_tags = tuple(t.name for t in handshake_tags())
 
@@ -141,20 +146,32 @@ class GridTaskProgram(Program):
         params = dict(parameters)
         self.handshake_db = int(params.pop("handshake_db", 100))
         seed = int(params.pop("seed", 0))
+        self.move_time_s = float(params.pop("move_time_s", 0.0))
         params.setdefault("delay_probability", 0.05)
         self.grid = GridConfig.from_parameters(params)
         check_handshake_layout(image, self.handshake_db)
         self.task = GridTask(self.grid, seed)
         self.seed0 = seed
         self.hs = Handshake(image)
+        self._pending: StepResult | None = None
+        self._remaining_s = 0.0
 
     def startup(self) -> None:
         """OB100: no episode yet; the plant is safe."""
         self.task = GridTask(self.grid, self.seed0)
         self.hs = Handshake(self.image)
         self.hs.set_safe(True)
+        self._pending: StepResult | None = None
+        self._remaining_s = 0.0
 
     def cycle(self, t_s: float, dt_s: float) -> None:
+        if self._pending is not None:  # a move in progress: report once its time has passed
+            self._remaining_s -= dt_s
+            if self._remaining_s <= 1e-12:
+                result, self._pending = self._pending, None
+                self.hs.publish(result)
+                self.hs.set_safe(self.task.done)
+            return
         request = self.hs.poll()
         if request is None:
             return
@@ -165,7 +182,13 @@ class GridTaskProgram(Program):
             state = self.task.reset()
             self.hs.publish(StepResult(state, 0.0, False), new_episode=True)
         elif command == CMD_STEP and not self.task.done and 0 <= action < len(MOVES):
-            self.hs.publish(self.task.step(action))
+            result = self.task.step(action)
+            if self.move_time_s > 0.0:
+                self._pending, self._remaining_s = result, self.move_time_s - dt_s
+                if self._remaining_s > 1e-12:
+                    return
+                self._pending = None
+            self.hs.publish(result)
         else:  # a step after the end, an unknown command or action: report, change nothing
             self.hs.publish(StepResult([float(v) for v in self.task.pos], 0.0, True))
         self.hs.set_safe(self.task.done)

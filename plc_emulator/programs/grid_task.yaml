@@ -16,6 +16,7 @@ parameters:
   max_steps: 1000
   delay_probability: 0.05  # executed action = previous one with this chance (communication delay)
   seed: 0                  # noise and start positions; a reset with rl.seed != 0 reseeds
+  move_time_s: 0.0         # PLC time before a step's result is reported (s); 0: in the same scan
   handshake_db: 100
 tags:
   # agent -> PLC: one S7 write of DB100 bytes 0..43

@@ -134,3 +134,24 @@ def test_the_plc_program_equals_the_python_task_step_for_step() -> None:
             r = twin.step(action)
             twin_trace.append((r.reward, r.done or r.truncated, tuple(r.state)))
     assert [(pytest.approx(r), d, s) for r, d, s in plc_trace] == twin_trace  # REAL rewards: float32
+
+
+def test_a_move_time_delays_the_report_by_whole_scans() -> None:
+    from plc_emulator.config import load_config
+    from plc_emulator.runtime import PlcRuntime
+
+    config = load_config(GRID_YAML)
+    config.parameters["move_time_s"] = 0.010  # 10 scans of 1 ms
+    rt = PlcRuntime(config)
+    rt.run()
+    img = rt.image
+    img.write_external("rl.command", 2)
+    img.write_external("rl.action_seq", 1)
+    img.write_external("rl.advance", 1)
+    assert img["rl.state_seq"] == 1  # a reset is answered at once
+    img.write_external("rl.command", 1)
+    img.write_external("rl.action_seq", 2)
+    img.write_external("rl.advance", 9)
+    assert img["rl.state_seq"] == 1 and img["rl.step"] == 0  # 9 ms: still moving
+    img.write_external("rl.advance", 1)
+    assert img["rl.state_seq"] == 2 and img["rl.step"] == 1
