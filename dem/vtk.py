@@ -149,6 +149,9 @@ class PvdSeries:
 class VtkWriter:
     """Frames of a Simulation for ParaView: particles.pvd plus one .pvd per triangle mesh.
 
+    Particle point data: radius (m), velocity (m/s), angular_velocity (rad/s), type, flags
+    (1 frozen, 2 rigid-body member). Mesh cell data: the triangle normal.
+
     ``writer.write(sim)`` writes ``particles_000012.vtp`` and ``<mesh name>_000012.vtp`` into
     ``directory`` and appends them to the collections at the simulation's time.
     """
@@ -170,7 +173,8 @@ class VtkWriter:
 
         st, t, k = sim.state, float(sim.time), self.frame
         out = [write_particles(self.directory / f"particles_{k:06d}.vtp", st.x, st.radius, v=st.v,
-                               omega=st.omega, mtype=st.mtype, binary=self.binary)]
+                               omega=st.omega, mtype=st.mtype, extra={"flags": st.flags.astype(np.int32)},
+                               binary=self.binary)]
         self._add("particles", t, out[-1])
         if meshes is None:
             meshes = [g for g in getattr(sim, "geometries", []) if isinstance(g, TriangleMesh)]

@@ -91,6 +91,7 @@ def test_pvd_series_lists_frames_and_survives_each_write(tmp_path):
 def test_writer_frames_of_a_simulation_with_a_moving_mesh(tmp_path):
     sim = Simulation(dt=1e-5, materials=materials.single(youngs_modulus_pa=5e7), gravity=(0, 0, -9.81))
     sim.add_particles([[0.0, 0.0, 0.02], [0.01, 0.0, 0.03]], 0.004)
+    sim.freeze([0])
     plate = TriangleMesh(*stl_shapes.rectangle((0, 0, 0), (0.1, 0.1), nx=2, ny=2), material_type=1,
                          name="plate")
     plate.set_motion(velocity=(0.0, 0.0, 0.5))
@@ -106,6 +107,7 @@ def test_writer_frames_of_a_simulation_with_a_moving_mesh(tmp_path):
     assert np.allclose(last["Points"]["Points"][:, 2], 0.5 * sim.time, rtol=1e-12)
     frame = read_vtp(tmp_path / "vtk" / "particles_000002.vtp")
     assert np.array_equal(frame["Points"]["Points"], sim.state.x)
+    assert np.array_equal(frame["PointData"]["flags"], [1, 0])  # the frozen one is marked
     sets = ET.parse(tmp_path / "vtk" / "plate.pvd").getroot().iter("DataSet")
     times = [float(s.get("timestep")) for s in sets]
     assert times == pytest.approx([1e-3, 2e-3, 3e-3], rel=1e-12)
