@@ -236,6 +236,27 @@ def rl_handshake(port: int, steps: int) -> float:
         client.disconnect()
 
 
+def realtime_scans(port: int, seconds: float) -> tuple[float, float]:
+    """Scans per second and overruns (late scans, each dropping one or more periods) per second."""
+    import snap7
+
+    client = snap7.Client()
+    client.connect("127.0.0.1", 0, 1, port)
+    try:
+
+        def read() -> tuple[int, int]:
+            count = struct.unpack(">i", client.db_read(1, 8, 4))[0]  # sys.cycle_count
+            return count, struct.unpack(">i", client.db_read(1, 24, 4))[0]  # sys.overruns
+
+        (c0, o0), t0 = read(), time.perf_counter()
+        time.sleep(seconds)
+        (c1, o1), t1 = read(), time.perf_counter()
+    finally:
+        client.disconnect()
+    scans, missed = c1 - c0, o1 - o0
+    return scans / (t1 - t0), missed / (t1 - t0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-n", type=int, default=2000, help="round trips per figure")
@@ -298,6 +319,25 @@ def main() -> None:
         print(
             f"RL handshake, grid task, lock-step over S7: {figures['rl_agent_steps_per_s']:.0f} agent steps/s"
         )
+    rt_port = free_port()
+    realtime_args = [
+        *cosim,
+        "plc",
+        "serve",
+        str(PSM_YAML),
+        "--s7",
+        f"127.0.0.1:{rt_port}",
+        "--clock",
+        "realtime",
+    ]
+    with subprocess_server(realtime_args, "S7"):
+        time.sleep(0.5)
+        rate_rt, missed = realtime_scans(rt_port, 3.0)
+    figures["realtime_scans_per_s"], figures["realtime_missed_pct"] = rate_rt, 100 * missed
+    print(
+        f"wall clock, 1 ms cycle, PSM program: {rate_rt:.0f} scans/s, {100 * missed:.1f} % of periods missed"
+    )
+    print(f"load average after: {os.getloadavg()[0]:.1f}; throughputs are the best of {args.repeats} runs")
     keys = [
         "s7_read_us",
         "s7_write_us",
@@ -312,6 +352,8 @@ def main() -> None:
         "opcua_write_p99_us",
         "s7_read_ratio",
         "opcua_read_ratio",
+        "realtime_scans_per_s",
+        "realtime_overruns_per_s",
     ]
     print(
         "BENCH "
