@@ -124,8 +124,12 @@ def _build_python(spec: ParticipantSpec, base_dir: Path) -> Participant:
 
     try:
         return build_python(spec.name, spec.source, spec.options, base_dir)
-    except (ValueError, TypeError, ImportError, SyntaxError) as exc:
+    except CosimError:
+        raise
+    except (ValueError, ImportError) as exc:  # ours: the message says it all
         raise BuildProblem("source", str(exc)) from exc
+    except Exception as exc:  # user code: whatever it raises is a problem of this participant
+        raise BuildProblem("source", f"'{spec.source}' raised {type(exc).__name__}: {exc}") from exc
 
 
 def _build_from_module(module: str, cls: str, spec: ParticipantSpec, base_dir: Path) -> Participant:

@@ -69,3 +69,8 @@ class NeedsInput(Participant):
 
     def get_outputs(self):
         return {"y": self.u}
+
+
+def exploding_factory(**options):
+    """A factory whose own code fails."""
+    raise RuntimeError(f"cannot open {options.get('port', 'the port')}")

@@ -201,8 +201,10 @@ def test_python_source_errors_name_the_source(write_scenario):
     data = {"name": "py", "stop_time": 1.0, "step_size": 0.5, "participants": [
         {"name": "a", "kind": "python", "source": f"{PYPARTS}:nothing_here"},
         {"name": "b", "kind": "python", "source": f"{PYPARTS}:not_a_participant"},
-        {"name": "c", "kind": "python", "source": "no_such_package.mod:f"}]}
+        {"name": "c", "kind": "python", "source": "no_such_package.mod:f"},
+        {"name": "d", "kind": "python", "source": f"{PYPARTS}:exploding_factory", "options": {"port": 102}}]}
     text = "\n".join(problems_of(write_scenario(data)))
+    assert "participants[3].source" in text and "raised RuntimeError: cannot open 102" in text
     assert "participants[0].source" in text and "has no attribute 'nothing_here'" in text
     assert "participants[1].source" in text and "returned int, not a Participant" in text
     assert "participants[2].source" in text and "cannot import module 'no_such_package.mod'" in text
