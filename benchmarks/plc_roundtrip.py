@@ -333,10 +333,8 @@ def main() -> None:
     with subprocess_server(realtime_args, "S7"):
         time.sleep(0.5)
         rate_rt, missed = realtime_scans(rt_port, 3.0)
-    figures["realtime_scans_per_s"], figures["realtime_missed_pct"] = rate_rt, 100 * missed
-    print(
-        f"wall clock, 1 ms cycle, PSM program: {rate_rt:.0f} scans/s, {100 * missed:.1f} % of periods missed"
-    )
+    figures["realtime_scans_per_s"], figures["realtime_overruns_per_s"] = rate_rt, missed
+    print(f"wall clock, 1 ms cycle, PSM program: {rate_rt:.0f} scans/s of 1000, {missed:.0f} overruns/s")
     print(f"load average after: {os.getloadavg()[0]:.1f}; throughputs are the best of {args.repeats} runs")
     keys = [
         "s7_read_us",
