@@ -192,3 +192,36 @@ def test_clump_in_engine_falls_flat_and_stays_rigid():
     assert np.linalg.norm(clumps.bodies.vel[0]) < 1e-2
     assert np.all(sim.state.flags[members] == 2)
     assert len(set(sim.state.body_id[members])) == 1
+
+
+def test_parcels_in_the_engine_rest_on_a_plane_on_each_other_and_carry_a_sphere():
+    """Two parcels dropped on the floor, one onto the other, and a ball onto the top one:
+    they come to rest at the heights of the stacked boxes (within the small Hertz overlaps)."""
+    from dem.bodies_parcels import ParcelSet
+    from dem.simulation import Simulation
+
+    mat = Materials(default_cof=0.3, default_cor=0.3)
+    mat.add_type("parcel", 5e6, 0.3, 1000.0)
+    mat.add_type("ball", 5e6, 0.3, 1000.0)
+    mat.add_type("floor", 5e6, 0.3, 1000.0)
+    sim = Simulation(dt=5e-5, materials=mat, gravity=(0.0, 0.0, -9.81))
+    sim.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), "floor")
+    parcels = ParcelSet()
+    shape = RoundedBox((0.2, 0.1, 0.05), 0.7, 0.005)
+    parcels.add(sim, shape, (0.0, 0.0, 0.03), "parcel")
+    parcels.add(sim, shape, (0.01, 0.005, 0.09), "parcel")
+    sim.add_particles(np.array([[0.0, 0.0, 0.14]]), 0.01, "ball")
+    sim.add_interaction(parcels)
+    sim.step(12000)  # 0.6 s
+    z = parcels.bodies.pos[:, 2]
+    # the bottom parcel stands on four corners (spheres of the rounding radius): Hertz overlap
+    weight = 9.81 * (2 * 0.7 + sim.state.mass[0])
+    estar = 5e6 / (2 * (1 - 0.3**2))
+    hertz = (weight / 4 / (4 / 3 * estar * math.sqrt(0.005))) ** (2 / 3)
+    assert z[0] == pytest.approx(0.025 - hertz, abs=0.05 * hertz)
+    assert 0.0 < z[0] + 0.05 - z[1] < 5e-4  # on the other parcel's face, sunk by less than 0.5 mm
+    assert 0.0 < z[1] + 0.035 - sim.state.x[0, 2] < 5e-4  # the ball on top
+    assert np.abs(parcels.bodies.vel).max() < 5e-3 and np.abs(sim.state.v).max() < 5e-3
+    # both lie flat: their z axes stay vertical
+    for rot in parcels.bodies.rotation_matrices():
+        assert rot[2, 2] > 0.999
