@@ -48,7 +48,10 @@ def build_fmu_from_script(script: Path, project_files: list[Path] | None = None)
     project_files = [Path(p).resolve() for p in project_files or []]
     text = script.read_bytes()
     tool = "pythonfmu3" if b"pythonfmu3" in text else "pythonfmu"
-    digest = hashlib.sha256(text + tool.encode())
+    from importlib.metadata import version
+
+    # the builder's version is part of the key: its embedded wrapper binary changes with it
+    digest = hashlib.sha256(text + f"{tool}=={version(tool)}".encode())
     for extra in project_files:
         digest.update(extra.read_bytes() if extra.is_file() else str(extra).encode())
     target = cache_dir() / f"{script.stem}-{digest.hexdigest()[:16]}.fmu"
