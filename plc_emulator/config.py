@@ -46,7 +46,13 @@ _TOP_KEYS = {
 # The runtime's own block: lock-step control and CPU status (offsets within system_db).
 SYSTEM_TAGS: tuple[tuple[str, str, str, str | None, str], ...] = (
     ("sys.advance", "DBD0:DINT", "readwrite", None, "write k > 0: run k scan cycles now (virtual clock)"),
-    ("sys.command", "DBW4:INT", "readwrite", None, "1 RUN, 2 STOP, 3 warm restart, 4 clear diagnostics"),
+    (
+        "sys.command",
+        "DBW4:INT",
+        "readwrite",
+        None,
+        "1 RUN, 2 STOP, 3 warm restart, 4 clear diagnostics, 5 save snapshot, 6 restore snapshot",
+    ),
     ("sys.cpu_state", "DBB6:BYTE", "read", None, "0 STOP, 1 RUN"),
     ("sys.virtual_clock", "DBX7.0:BOOL", "read", None, "1 when the PLC runs in virtual-time lock-step"),
     ("sys.cycle_count", "DBD8:DINT", "read", None, "scan cycles since the last start"),
@@ -56,6 +62,13 @@ SYSTEM_TAGS: tuple[tuple[str, str, str, str | None, str], ...] = (
     ("sys.last_cycle_us", "DBD28:REAL", "read", "us", "execution time of the last scan"),
     ("sys.max_cycle_us", "DBD32:REAL", "read", "us", "longest scan since start"),
     ("sys.diag_code", "DBW36:INT", "read", None, "0 none, 1 watchdog, 2 program error, 3 stop request"),
+    (
+        "sys.snapshot_slot",
+        "DBW38:INT",
+        "readwrite",
+        None,
+        "slot that commands 5 and 6 save to / restore from",
+    ),
 )
 SYSTEM_TRIGGERS = {"sys.advance": "advance", "sys.command": "command"}
 

@@ -16,15 +16,20 @@ CPU in STOP with a diagnostic, as does an exception in the program. RUN and STOP
 ``run()``/``stop()``, ``sys.command`` and the S7 PLC-control requests. A STOP -> RUN
 transition is a warm restart: non-retentive memory returns to its initial values, retentive
 tags and areas keep theirs; with ``retain_file`` they also survive the process.
+
+Snapshots (as PLCSIM Advanced's): ``sys.command = 5`` saves the whole CPU (areas, counters,
+virtual time, program state) under ``sys.snapshot_slot``, ``6`` returns to it, so a master can
+branch or reset a co-simulation that includes the PLC.
 """
 
 from __future__ import annotations
 
 import enum
 import json
+import pickle
 import threading
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable
 
 from plc_emulator.config import PlcConfig
@@ -33,6 +38,7 @@ from plc_emulator.image import ProcessImage, TagDef
 from plc_emulator.programs import Program
 
 MAX_ADVANCE = 1_000_000  # cycles in one advance request (about 17 min of PLC time at 1 ms)
+MAX_SNAPSHOTS = 256  # snapshots kept in memory per PLC
 
 
 class CpuState(enum.IntEnum):
@@ -74,6 +80,7 @@ class PlcRuntime:
         self._scan_lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._halt = threading.Event()
+        self._snapshots: OrderedDict[int, bytes] = OrderedDict()
         self._sys = {
             n.split(".", 1)[1]: self.image.setter(n) for n in self.image.tags if n.startswith("sys.")
         }
@@ -185,6 +192,63 @@ class PlcRuntime:
                 self.diag_code = DiagCode.NONE
                 self.overruns, self.max_cycle_s = 0, 0.0
                 self._publish_status()
+        elif cmd in (5, 6):
+            slot = int(self.image["sys.snapshot_slot"])
+            try:
+                self.save_snapshot(slot) if cmd == 5 else self.restore_snapshot(slot)
+            except PlcError as exc:
+                self.diagnostics.append(f"cycle {self.cycle_count}: {tag.name} = {cmd} refused: {exc}")
+
+    # -- snapshots (PLCSIM Advanced's snapshots in virtual time) -----------------------------------
+    def snapshot_bytes(self) -> bytes:
+        """The whole CPU: every area, the peripheral inputs, counters, clock and program state."""
+        with self._scan_lock, self.image.lock:
+            return pickle.dumps(
+                {
+                    "areas": {k: bytes(v) for k, v in self.image.areas.items()},
+                    "inputs": bytes(self.image.peripheral_inputs),
+                    "counters": (self.cycle_count, self.time_s, self.overruns, self.max_cycle_s),
+                    "state": int(self.state),
+                    "diag": int(self.diag_code),
+                    "program": self.program.get_state(),
+                }
+            )
+
+    def load_snapshot_bytes(self, data: bytes) -> None:
+        """Return to a ``snapshot_bytes`` of this PLC (same tag table)."""
+        snap = pickle.loads(data)  # noqa: S301 -- our own snapshots, kept in this process
+        with self._scan_lock, self.image.lock:
+            if {k: len(v) for k, v in snap["areas"].items()} != {
+                k: len(v) for k, v in self.image.areas.items()
+            }:
+                raise PlcError(
+                    "snapshot: it was taken with another tag table; restore it on the PLC that made it"
+                )
+            for key, buf in self.image.areas.items():
+                buf[:] = snap["areas"][key]
+            self.image.peripheral_inputs[:] = snap["inputs"]
+            self.cycle_count, self.time_s, self.overruns, self.max_cycle_s = snap["counters"]
+            self.state, self.diag_code = CpuState(snap["state"]), DiagCode(snap["diag"])
+            self.program.set_state(snap["program"])
+            self._publish_status()
+        self._notify()
+
+    def save_snapshot(self, slot: int) -> None:
+        """Keep a snapshot in memory under ``slot`` (the oldest of MAX_SNAPSHOTS is dropped)."""
+        self._snapshots[slot] = self.snapshot_bytes()
+        self._snapshots.move_to_end(slot)
+        while len(self._snapshots) > MAX_SNAPSHOTS:
+            self._snapshots.popitem(last=False)
+
+    def restore_snapshot(self, slot: int) -> None:
+        """Return to the snapshot saved under ``slot``."""
+        data = self._snapshots.get(slot)
+        if data is None:
+            raise PlcError(
+                f"snapshot slot {slot} is empty (saved: {sorted(self._snapshots)[:10]}); "
+                f"save one with sys.command = 5 first"
+            )
+        self.load_snapshot_bytes(data)
 
     # -- the scan --------------------------------------------------------------------------------
     def _scan(self, dt_s: float) -> float:

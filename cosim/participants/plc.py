@@ -30,6 +30,7 @@ naming the participant, the call, the tags and what to do.
 from __future__ import annotations
 
 import difflib
+import pickle
 import struct
 import time
 from collections.abc import Callable, Mapping
@@ -127,6 +128,10 @@ class _S7Link:
         items = [(self._area[r.key[0]], r.key[1], r.start, r.bit, bytes(r.buf)) for r in ranges]
         if advance_k is not None:
             items.append((self._area["DB"], self.system_db, 0, None, struct.pack(">i", advance_k)))
+        self.write_items(items)
+
+    def write_items(self, items: list[tuple[Any, int, int, int | None, bytes]]) -> None:
+        """Write (area, db, start, bit or None, data) items in one request, in order."""
         if not items:
             return
         if len(items) == 1:
@@ -183,6 +188,18 @@ class _S7Link:
         self.exchange_write([], k)
         return struct.unpack(">i", self.client.db_read(self.system_db, 8, 4))[0]
 
+    def snapshot(self, command: str, slot: int) -> int:
+        """Save (sys.command 5) or restore (6) the PLC's snapshot ``slot``; returns the cycle count after."""
+        cmd = 5 if command == "save" else 6
+        db = self._area["DB"]
+        self.write_items(
+            [
+                (db, self.system_db, 38, None, struct.pack(">h", slot)),
+                (db, self.system_db, 4, None, struct.pack(">h", cmd)),
+            ]
+        )
+        return struct.unpack(">i", self.client.db_read(self.system_db, 8, 4))[0]
+
     def has_virtual_clock(self) -> bool:
         """Whether the PLC offers lock-step (a soft-PLC's system block says so; a real CPU has none)."""
         return bool(self.client.db_read(self.system_db, 7, 1)[0] & 1)
@@ -227,6 +244,14 @@ class _OpcUaLink:
             )
         )
 
+    def snapshot(self, command: str, slot: int) -> int:
+        """Save or restore the PLC's snapshot ``slot`` (OPC UA methods); returns the cycle count after."""
+        method = "SaveSnapshot" if command == "save" else "RestoreSnapshot"
+        self.plc.call_method(
+            self.ua.NodeId(method, self.ns), self.ua.Variant(slot, self.ua.VariantType.Int16)
+        )
+        return int(self.node("sys.cycle_count").read_value())
+
     def has_virtual_clock(self) -> bool:
         """Whether the PLC offers lock-step."""
         return bool(self.node("sys.virtual_clock").read_value())
@@ -268,6 +293,7 @@ class PlcParticipant(Participant):
         self._t0_wall = 0.0
         self._start_time = 0.0
         self.cycles = 0
+        self._slot = 0
 
     @classmethod
     def from_spec(cls, spec: Any, base_dir: Path) -> PlcParticipant:
@@ -364,6 +390,47 @@ class PlcParticipant(Participant):
 
     def get_outputs(self) -> dict[str, Value]:
         return dict(self._out_values)
+
+    @property
+    def can_save_state(self) -> bool:
+        """In virtual time: the PLC keeps snapshots (sys.command 5/6); a wall clock cannot go back."""
+        return self.clock == "virtual"
+
+    def save_state(self) -> bytes:
+        """Have the PLC snapshot itself into a slot; the bytes name the slot and hold our own state."""
+        if not self.can_save_state:
+            raise NotImplementedError(
+                f"participant '{self.name}': a PLC on the wall clock cannot save its state"
+            )
+        self._slot = self._slot % 32767 + 1
+        cycles = self._call("save_state", self._link.snapshot, "save", self._slot)
+        plans = [(bytes(r.buf), r.written) for r in getattr(self, "_write_plan", [])]
+        return pickle.dumps(
+            {
+                "slot": self._slot,
+                "cycles": cycles,
+                "in": dict(self._in_values),
+                "out": dict(self._out_values),
+                "plans": plans,
+            }
+        )
+
+    def load_state(self, state: bytes) -> None:
+        """Return the PLC to the snapshot ``save_state`` made (it must still hold that slot)."""
+        saved = pickle.loads(state)  # noqa: S301 -- bytes made by save_state above
+        cycles = self._call("load_state", self._link.snapshot, "restore", saved["slot"])
+        if cycles != saved["cycles"]:
+            raise ParticipantError(
+                self.name,
+                "load_state",
+                f"the PLC did not return to snapshot slot "
+                f"{saved['slot']} (cycle {cycles}, expected {saved['cycles']}); it keeps "
+                "the newest 256 snapshots: restore a more recent one",
+            )
+        self.cycles = cycles
+        self._in_values, self._out_values = dict(saved["in"]), dict(saved["out"])
+        for r, (buf, written) in zip(getattr(self, "_write_plan", []), saved["plans"], strict=True):
+            r.buf[:], r.written = buf, written
 
     def terminate(self) -> None:
         if self._link is not None:

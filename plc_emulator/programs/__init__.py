@@ -34,3 +34,10 @@ class Program(ABC):
     @abstractmethod
     def cycle(self, t_s: float, dt_s: float) -> None:
         """OB1: one scan at PLC time ``t_s``, ``dt_s`` after the previous one."""
+
+    def get_state(self) -> object:
+        """State the program keeps outside the image (picklable), for snapshots; None if none."""
+        return None
+
+    def set_state(self, state: object) -> None:
+        """Restore what ``get_state`` returned."""

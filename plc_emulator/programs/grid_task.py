@@ -16,6 +16,7 @@ with ``delay_probability = 0``); ``GridTaskProgram`` runs it as OB1 over the RL 
 
 from __future__ import annotations
 
+import copy
 import math
 import random
 from collections.abc import Mapping
@@ -163,6 +164,13 @@ class GridTaskProgram(Program):
         self.hs.set_safe(True)
         self._pending: StepResult | None = None
         self._remaining_s = 0.0
+
+    def get_state(self) -> object:
+        """The episode (grid position, random stream), the request in progress."""
+        return copy.deepcopy((self.task, self.hs.busy_seq, self._pending, self._remaining_s))
+
+    def set_state(self, state: object) -> None:
+        self.task, self.hs.busy_seq, self._pending, self._remaining_s = copy.deepcopy(state)  # type: ignore[misc]
 
     def cycle(self, t_s: float, dt_s: float) -> None:
         if self._pending is not None:  # a move in progress: report once its time has passed

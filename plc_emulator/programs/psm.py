@@ -29,6 +29,7 @@ episode runs and every axis stands still.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -192,6 +193,29 @@ class PsmProgram(Program):
                 put[f"{axis}_pos"](pos)
                 put[f"{axis}_vel"](0.0)
         self.hs.set_safe(True)
+
+    def get_state(self) -> object:
+        """The RL request in progress and the edge memory of the reset buttons."""
+        return copy.deepcopy(
+            (
+                self.hs.busy_seq,
+                self._reset_prev,
+                self._rl_targets,
+                self._rl_remaining_s,
+                self._episode_active,
+                self._last_parcel_x,
+            )
+        )
+
+    def set_state(self, state: object) -> None:
+        (
+            self.hs.busy_seq,
+            self._reset_prev,
+            self._rl_targets,
+            self._rl_remaining_s,
+            self._episode_active,
+            self._last_parcel_x,
+        ) = copy.deepcopy(state)  # type: ignore[misc]
 
     # -- OB1 ------------------------------------------------------------------------------------
     def cycle(self, t_s: float, dt_s: float) -> None:

@@ -8,7 +8,8 @@ image lock), so an S7 client and an OPC UA client see the same memory.
 
 Subscriptions work: changes made by the scan or by S7 clients are pushed to monitored items
 every ``publish_interval_s`` (50 ms). Methods on ``PLC``: ``Advance(k) -> cycle_count``
-(virtual-time lock-step), ``Run()``, ``Stop()``, and, when the program has the RL handshake
+(virtual-time lock-step), ``Run()``, ``Stop()``, ``SaveSnapshot(slot)``,
+``RestoreSnapshot(slot)``, and, when the program has the RL handshake
 block, ``RlStep(command, seed, action, action_vec, k) -> (state_seq, reward, done, safe,
 state)``: one call writes the action, bumps ``action_seq``, runs k scans and returns the
 result. Writing k to ``sys.advance`` works too, as over S7.
@@ -269,6 +270,10 @@ class OpcUaServer:
         await plc.add_method(
             ua.NodeId("Stop", ns), ua.QualifiedName("Stop", ns), uamethod(self._stop), [], []
         )
+        for name, fn in (("SaveSnapshot", self._save_snapshot), ("RestoreSnapshot", self._restore_snapshot)):
+            await plc.add_method(
+                ua.NodeId(name, ns), ua.QualifiedName(name, ns), uamethod(fn), [ua.VariantType.Int16], []
+            )
         if "rl.action_seq" in self.image.tags:
             await plc.add_method(
                 ua.NodeId("RlStep", ns),
@@ -341,6 +346,16 @@ class OpcUaServer:
         self.runtime.run()
         if self.runtime.state is not CpuState.RUN:
             raise ua.UaStatusCodeError(ua.StatusCodes.BadInvalidState)
+
+    def _save_snapshot(self, _parent: Any, slot: int) -> None:
+        self.runtime.save_snapshot(int(slot))
+
+    def _restore_snapshot(self, _parent: Any, slot: int) -> None:
+        try:
+            self.runtime.restore_snapshot(int(slot))
+        except PlcError as exc:
+            self.runtime.diagnostics.append(f"OPC UA RestoreSnapshot({slot}) refused: {exc}")
+            raise ua.UaStatusCodeError(ua.StatusCodes.BadInvalidArgument) from exc
 
     def _stop(self, _parent: Any) -> None:
         self.runtime.stop("Stop called by an OPC UA client")

@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _scenario(tmp_path: Path, protocol: str, stop_s: float = 1.5) -> Path:
     path = tmp_path / f"lockstep_{protocol}.yaml"
-    path.write_text(textwrap.dedent(f"""
+    path.write_text(
+        textwrap.dedent(f"""
         name: plc_lockstep_{protocol}
         start_time: 0.0
         stop_time: {stop_s}
@@ -51,7 +52,8 @@ def _scenario(tmp_path: Path, protocol: str, stop_s: float = 1.5) -> Path:
           - {{from: actuator.s_slide, to: plc.camera_x}}
         recording:
           variables: [plc.slide_cmd, actuator.s_slide]
-    """))
+    """)
+    )
     return path
 
 
@@ -91,3 +93,19 @@ def test_opcua_and_s7_give_the_same_run(tmp_path: Path) -> None:
     s7 = _run(_scenario(tmp_path, "s7", 0.3))
     ua = _run(_scenario(tmp_path, "opcua", 0.3))
     assert s7 == ua  # the same REALs travel either way: equal to the bit
+
+
+@pytest.mark.parametrize("protocol", ["s7", "opcua"])
+def test_the_master_snapshots_and_restores_the_plc(tmp_path: Path, protocol: str) -> None:
+    scenario, source = load_scenario(_scenario(tmp_path, protocol, 1.0))
+    sim = Cosimulation.from_scenario(scenario, tmp_path, source, [])
+    try:
+        sim.advance(0.2)
+        snap = sim.snapshot()
+        first = [tuple(sim.advance(0.2 + 0.005 * i).values()) for i in range(1, 41)]
+        sim.restore(snap)
+        second = [tuple(sim.advance(0.2 + 0.005 * i).values()) for i in range(1, 41)]
+    finally:
+        sim.close()
+    assert first == second
+    assert first[0] != first[-1]  # the axis moved in between

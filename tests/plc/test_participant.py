@@ -182,3 +182,23 @@ def test_lock_step_against_a_wall_clock_plc_says_what_to_set() -> None:
         with pytest.raises(ParticipantError, match=r"runs on the wall clock.*set options.clock: realtime"):
             plc.setup(0.0, {})
         plc.terminate()
+
+
+def test_load_state_of_a_lost_snapshot_is_an_error() -> None:
+    import pickle
+
+    plc = PlcParticipant.from_spec(_spec(emulator=True), Path("."))
+    plc.setup(0.0, {})
+    try:
+        assert plc.can_save_state
+        plc.step(0.0, 0.003)
+        state = pickle.loads(plc.save_state())
+        assert state["cycles"] == 3
+        plc.step(0.003, 0.003)
+        state["slot"] = 999  # never saved
+        with pytest.raises(
+            ParticipantError, match=r"did not return to snapshot slot 999 \(cycle 6, expected 3\)"
+        ):
+            plc.load_state(pickle.dumps(state))
+    finally:
+        plc.terminate()

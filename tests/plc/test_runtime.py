@@ -121,3 +121,30 @@ def test_the_wall_clock_scans_at_the_cycle_time() -> None:
     assert 150 <= rt.cycle_count <= 260
     assert rt.cycle_count + rt.overruns >= 150
     assert rt.image["sys.time_s"] == pytest.approx(rt.cycle_count * 0.002, rel=0.5)
+
+
+def test_snapshots_return_the_whole_cpu_including_the_program() -> None:
+    rt = PlcRuntime(load_config(GRID_YAML))
+    rt.run()
+    img = rt.image
+
+    def steps(first_seq: int, n: int) -> list[tuple]:
+        out = []
+        for i in range(n):
+            img.write_external("rl.command", 2 if (first_seq + i) % 40 == 0 else 1)
+            img.write_external("rl.action", (first_seq + i) % 6)
+            img.write_external("rl.action_seq", first_seq + i)
+            img.write_external("rl.advance", 1)
+            out.append((rt.cycle_count, img["rl.reward"], tuple(img["rl.state"][:3])))
+        return out
+
+    steps(0, 50)
+    img.write_external("sys.snapshot_slot", 7)
+    img.write_external("sys.command", 5)  # save
+    after = steps(50, 60)  # crosses an episode reset: the random stream is part of the snapshot
+    img.write_external("sys.command", 6)  # restore slot 7
+    assert rt.cycle_count == 50 and img["sys.cycle_count"] == 50
+    assert steps(50, 60) == after
+    img.write_external("sys.snapshot_slot", 8)
+    img.write_external("sys.command", 6)  # an empty slot: refused, nothing changes
+    assert rt.cycle_count == 110 and "snapshot slot 8 is empty" in rt.last_diagnostic()
