@@ -277,3 +277,40 @@ def closest_point_convex_mesh_naive(p, rs, tri):
     if inside:  # the way out is through the nearest face plane
         return (rs + depth, *out_normal)
     return (rs - best, *((p - q_best) / best))
+
+
+# --- triangle meshes: the contact forces of fresh contacts (dem/kernels/mesh_contact.py) ---------
+def naive_mesh_forces(x, v, omega, radius, mass, mtype, vertices, faces, origin, v_mesh, w_mesh, wall_type,
+                      pp, dt, rolling):
+    """Force and torque on each particle from a mesh moving at v_mesh, w_mesh (about origin), with
+    zero history; and the total force and torque (about origin) on the mesh. The touched features
+    come from mesh_contacts_naive; the law from naive_contact_law."""
+    feats = mesh_contacts_naive(x, radius, vertices, faces)
+    force, torque = np.zeros((len(x), 3)), np.zeros((len(x), 3))
+    f_mesh, t_mesh = np.zeros(3), np.zeros(3)
+    for i, kept in enumerate(feats):
+        for kind, what in kept:
+            if kind == "f":
+                q, _ = closest_point_triangle_naive(x[i], *vertices[faces[what]])
+            elif kind == "e":
+                a, b = (vertices[k] for k in sorted(what))
+                t = np.clip((x[i] - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+                q = a + t * (b - a)
+            else:
+                q = vertices[what]
+            d = np.linalg.norm(x[i] - q)
+            n = (x[i] - q) / d
+            ri = radius[i]
+            c = x[i] - ri * n
+            vrel = v[i] + np.cross(omega[i], -ri * n) - (v_mesh + np.cross(w_mesh, c - origin))
+            p = pp[mtype[i], wall_type]
+            delta = ri - d
+            area = math.pi * (2 * ri * delta - delta**2)
+            fn, ft, mr, _, _ = naive_contact_law(n, delta, vrel, omega[i] - w_mesh, ri, mass[i], *p[:6], area,
+                                                 np.zeros(3), np.zeros(3), dt, rolling)
+            f = fn * n + ft
+            force[i] += f
+            torque[i] += np.cross(-ri * n, ft) + mr
+            f_mesh -= f
+            t_mesh += np.cross(c - origin, -f) - mr
+    return force, torque, f_mesh, t_mesh

@@ -5,15 +5,18 @@ the mesh is reported, and the contact history survives a checkpoint."""
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from naive import naive_mesh_forces
 
 from dem import materials
 from dem.errors import DemError
 from dem.geometry import stl_shapes
 from dem.geometry.mesh import TriangleMesh, add_mesh, rotation_matrix
 from dem.simulation import Simulation
+from dem.state import ParticleState
 
 G = 9.81
 
@@ -267,3 +270,31 @@ def test_compute_forces_does_not_advance_the_mesh_history():
         TriangleMesh(*stl_shapes.rectangle((0, 0, 0), (1, 1)), motion={"speed": 1.0})
     moving = TriangleMesh(*stl_shapes.rectangle((0, 0, 0), (1, 1)), motion={"velocity": (0, 0, 1.0)})
     assert np.array_equal(moving.velocity, [0, 0, 1.0])
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_forces_on_a_moving_rotating_mesh_match_the_slow_twin(parallel):
+    mat = materials.single(youngs_modulus_pa=5e7, poisson_ratio=0.3, cof=0.3, cor=0.4, corf=0.2,
+                           cohesion_j_m3=2e3)
+    mesh = TriangleMesh(*stl_shapes.ellipsoid((0, 0, 0), (0.05, 0.03, 0.02), subdivisions=1), material_type=1)
+    mesh.set_pose((0.01, -0.02, 0.03), rotation_matrix((1, 1, 0), 0.6))
+    mesh.set_motion(velocity=(0.2, -0.1, 0.05), angular_velocity=(1.0, -2.0, 3.0))
+    rng = np.random.default_rng(4)
+    n = 300
+    world = mesh.vertices
+    x = world[rng.integers(0, len(world), n)] + rng.normal(scale=0.004, size=(n, 3))
+    radius = rng.uniform(0.002, 0.006, n)
+    mass = 2500.0 * 4.0 / 3.0 * math.pi * radius**3
+    v, w = rng.normal(scale=0.3, size=(n, 3)), rng.normal(scale=20.0, size=(n, 3))
+    st = ParticleState()
+    st.add(x, radius, mass, np.zeros(n, dtype=np.int32), v=v, omega=w)
+    sim = SimpleNamespace(state=st, dt=1e-5, time=0.0, materials=mat, parallel=parallel, _forces_ready=True)
+    mesh.add_forces(sim)
+    force, torque, f_mesh, t_mesh = naive_mesh_forces(
+        x, v, w, radius, mass, st.mtype, world, mesh.faces, mesh.origin, mesh.velocity, mesh.angular_velocity,
+        1, mat.pair_table(), 1e-5, True)
+    assert mesh.n_contacts > 100 and np.count_nonzero(np.any(force != 0, axis=1)) > 100
+    assert np.allclose(st.force, force, rtol=0, atol=1e-9 * np.abs(force).max())
+    assert np.allclose(st.torque, torque, rtol=0, atol=1e-9 * np.abs(torque).max())
+    assert np.allclose(mesh.force, f_mesh, rtol=0, atol=1e-9 * np.abs(force).max())
+    assert np.allclose(mesh.torque, t_mesh, rtol=0, atol=1e-9 * np.abs(t_mesh).max())
