@@ -253,6 +253,8 @@ class ActuatorUnit:
                 self._setpoint_substep(h)
             else:
                 h = min(left, self._segment_left())
+                if h <= _EPS:  # a remainder of dt below resolution: take it whole
+                    h = left
                 self._integrate(self._segment_acc(), h)
                 plan.elapsed_s += h
                 self._end_of_segment()
@@ -339,15 +341,16 @@ class ActuatorUnit:
                 self._flag("velocity", i)
 
     def _segment_left(self) -> float:
+        """Time to the next change of acceleration; a remainder below _EPS counts as none (a
+        1e-17 s segment would not advance ``elapsed_s`` in floating point and never end)."""
         plan = self._plan
+        rem = math.inf
         if plan.mode == "accel":
-            return max(plan.target[0] - plan.elapsed_s, 0.0) or math.inf
-        if plan.mode == "relative":
+            rem = plan.target[0] - plan.elapsed_s
+        elif plan.mode == "relative":
             h = self.limits.relative_duration_s / 2.0
-            if plan.elapsed_s < h - _EPS:
-                return h - plan.elapsed_s
-            return max(2 * h - plan.elapsed_s, 0.0) or math.inf
-        return math.inf
+            rem = h - plan.elapsed_s if plan.elapsed_s < h - _EPS else 2 * h - plan.elapsed_s
+        return rem if rem > _EPS else math.inf
 
     def _segment_acc(self) -> list[float]:
         plan = self._plan

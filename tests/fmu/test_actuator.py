@@ -220,3 +220,25 @@ def test_bad_input_names_the_call_and_the_value():
         u.command_accelerations((0, float("nan"), 0))
     with pytest.raises(ValueError, match="unit must be 1 or 2"):
         Limits.for_unit(3)
+
+
+def test_long_random_command_sequences_always_finish_and_stay_in_range():
+    """Regression: a hold time ending 1e-17 s after the step once made step() loop for ever."""
+    import random
+
+    rng = random.Random(0)
+    g = Geometry()
+    bounds = list(zip(g.lower(), g.upper(), strict=True))
+    for mode in ("accel", "relative", "setpoint"):
+        u = unit_at()
+        for _ in range(300):
+            if mode == "accel":
+                u.command_accelerations([rng.choice((-1, 0, 1)) for _ in range(3)])
+            elif mode == "relative":
+                u.command_relative([rng.uniform(-1, 1) for _ in range(3)])
+            else:
+                u.command_axes_setpoint([rng.uniform(lo, hi) for lo, hi in bounds])
+            for dt in (0.2, 0.1 / 3, 0.05, 0.0001):
+                u.step(dt)
+            assert all(lo - 1e-12 <= q <= hi + 1e-12 for q, (lo, hi) in zip(u.pos, bounds, strict=True))
+            assert all(abs(v) <= vm * (1 + 1e-9) for v, vm in zip(u.vel, Limits().vel(), strict=True))
