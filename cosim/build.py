@@ -207,9 +207,25 @@ def build_all(scenario: Scenario, base_dir: Path, run_id: str,
     return built
 
 
+_LOADED_MODULES: dict[str, tuple[str, bytes]] = {}
+"""pythonfmu module name -> (FMU file, hash of its code) of every pythonfmu FMU built in this process."""
+
+
+def _module_code_digest(path: Path, module: str) -> bytes:
+    with zipfile.ZipFile(path) as zf:
+        try:
+            return hashlib.sha256(zf.read(f"resources/{module}.py")).digest()
+        except KeyError:
+            return hashlib.sha256(Path(path).read_bytes()).digest()
+
+
 def _shared_module_names(scenario: Scenario, built: dict[str, Participant],
                          source: SourceMap) -> list[Problem]:
-    """Two different pythonfmu FMUs with one module name would silently share code in this process."""
+    """Two different pythonfmu FMUs with one module name would silently share code in this process.
+
+    pythonfmu imports the FMU's script by module name into the host interpreter; once a
+    module of that name is imported, a second FMU with different code gets the first one's.
+    """
     owner: dict[str, tuple[str, bytes]] = {}
     problems = []
     for i, spec in enumerate(scenario.participants):
@@ -217,11 +233,22 @@ def _shared_module_names(scenario: Scenario, built: dict[str, Participant],
         module = pythonfmu_module(path) if path is not None else None
         if module is None:
             continue
-        digest = hashlib.sha256(Path(path).read_bytes()).digest()
+        digest = _module_code_digest(path, module)
         first = owner.setdefault(module, (spec.name, digest))
+        earlier = _LOADED_MODULES.get(module)
         if first[1] != digest:
             problems.append(source.problem(
                 ("participants", i, "source"),
                 f"pythonfmu module '{module}' is also the module of participant '{first[0]}' but the FMUs "
                 "differ; pythonfmu FMUs share this interpreter, so rename one script"))
+        elif earlier is not None and earlier[1] != digest:
+            problems.append(source.problem(
+                ("participants", i, "source"),
+                f"pythonfmu module '{module}' was already loaded in this process from {earlier[0]}, with "
+                "different code; pythonfmu FMUs share the interpreter, so rename one script (or use a "
+                "new process)"))
+    if not problems:
+        for module, (name, digest) in owner.items():
+            path = built[name].path
+            _LOADED_MODULES.setdefault(module, (str(path), digest))
     return problems

@@ -194,7 +194,16 @@ def test_two_pythonfmu_scripts_with_one_module_name_are_refused(msd_scenario, wr
         d["recording"] = {}
 
     problems = problems_of(write_scenario(mutate(msd_scenario(), edit)))
-    assert any("participants[1].source" in p and "pythonfmu module 'msd_mass1'" in p for p in problems)
+    assert any("participants[1].source" in p and "pythonfmu module 'msd_mass1' is also the module of "
+               "participant 'mass1'" in p for p in problems), problems
+
+    def alone(d):  # the clone alone, after the original was loaded in this process
+        d["participants"] = [{**d["participants"][0], "source": str(clone)}]
+        d["connections"], d["recording"] = [], {}
+
+    Cosimulation.from_file(write_scenario(msd_scenario(), "original.yaml")).close()
+    (problem,) = problems_of(write_scenario(mutate(msd_scenario(), alone), "alone.yaml"))
+    assert "participants[0].source" in problem and "was already loaded in this process" in problem
 
 
 def test_python_source_errors_name_the_source(write_scenario):
