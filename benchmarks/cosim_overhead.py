@@ -9,15 +9,19 @@ communication step for:
   (ii)  our master in-process, one FMU whose output feeds its input (one set, doStep, get);
   (iii) our master with that FMU served by `cosim serve` in another process (zenoh1), and
         with two such FMUs in two processes, coupled both ways under Jacobi (zenoh2);
-  (iv)  a bare zenoh get round trip to another process, with payloads of a step's size.
+  (iv)  a bare zenoh get round trip to another process, with payloads of a step's size;
+  (v)   two served Python participants whose steps sleep 1 ms each, coupled both ways: under
+        Jacobi the master overlaps their steps (~1 ms + a round trip), under Gauss-Seidel it
+        cannot (~2 ms + two round trips).
 
 Goals: (ii) at most 1.5x (i); (iii) at most 1.3x (iv), one or two remote. Figures are the
 best of ``--repeats`` runs, the cases taking turns within each repeat
-(2 shared cores: medians and the load average are printed too). Ends with
+(2 shared cores: many short runs give the best figure a chance of a quiet moment; medians and
+the load average are printed too). Ends with
 ``BENCH fmpy_us=... inproc_us=... inproc_ratio=... zenoh1_us=... zenoh2_us=... zenoh_rt_us=...
 zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the round trip).
 
-    .venv/bin/python benchmarks/cosim_overhead.py [--steps 20000] [--remote-steps 2000] [--repeats 5]
+    .venv/bin/python benchmarks/cosim_overhead.py [--steps 5000] [--remote-steps 500] [--repeats 15]
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ from cosim.transport.cli import READY_PREFIX  # noqa: E402
 DT = 1e-3  # s, communication step
 CACHE = REPO / ".cache" / "bench-fmus"
 BARE_KEY = "bench/roundtrip"
+SLOW_STEP_S = 1e-3  # s, the step of each participant in case (v)
 
 
 # -- measurement --------------------------------------------------------------------------
@@ -92,23 +97,28 @@ def fmpy_loop(fmu: Path) -> tuple[Callable[[int], float], Callable[[], None]]:
     return run, close
 
 
+def write_scenario(folder: Path, name: str, participants: list[dict], connections: list[dict], steps: int,
+                   algorithm: str = "jacobi") -> Path:
+    """A scenario file long enough for ``steps`` steps, without recording."""
+    data = {"name": name, "start_time": 0.0, "stop_time": DT * (steps + 10), "step_size": DT,
+            "algorithm": algorithm, "participants": participants, "connections": connections}
+    path = folder / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
 def scenario_file(folder: Path, fmu: Path, remote: dict[str, str], n_participants: int, steps: int) -> Path:
     """One FMU fed back by its own output, or two FMUs coupled both ways; some served over zenoh."""
-    names = ["a", "b"][:n_participants]
     participants = []
-    for name in names:
+    for name in ["a", "b"][:n_participants]:
         spec = {"name": name, "kind": "fmu", "source": str(fmu), "parameters": {"K": 0.5}}
         if name in remote:
             spec["transport"] = {"kind": "zenoh", "endpoint": remote[name], "timeout_s": 30.0}
         participants.append(spec)
     connections = ([{"from": "a.y", "to": "a.u"}] if n_participants == 1
                    else [{"from": "a.y", "to": "b.u"}, {"from": "b.y", "to": "a.u"}])
-    data = {"name": f"overhead_{n_participants}_{len(remote)}", "start_time": 0.0,
-            "stop_time": DT * (steps + 10), "step_size": DT, "algorithm": "jacobi",
-            "participants": participants, "connections": connections}
-    path = folder / f"{data['name']}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    name = f"overhead_{n_participants}_{len(remote)}"
+    return write_scenario(folder, name, participants, connections, steps)
 
 
 def master_loop(path: Path) -> tuple[Callable[[int], float], Callable[[], None]]:
@@ -130,9 +140,14 @@ def master_loop(path: Path) -> tuple[Callable[[int], float], Callable[[], None]]
 
 def serve(folder: Path, fmu: Path, name: str, endpoint: str) -> subprocess.Popen:
     """`cosim serve` of one lag FMU in another process; returns once it is ready."""
-    spec = folder / f"serve_{name}.yaml"
-    spec.write_text(yaml.safe_dump({"name": name, "kind": "fmu", "source": str(fmu)}))
-    cmd = [sys.executable, "-m", "cosim.cli", "serve", str(spec), "--endpoint", endpoint]
+    return serve_spec(folder, {"name": name, "kind": "fmu", "source": str(fmu)}, endpoint)
+
+
+def serve_spec(folder: Path, spec: dict, endpoint: str) -> subprocess.Popen:
+    """`cosim serve` of one participant spec in another process; returns once it is ready."""
+    path = folder / f"serve_{spec['name']}.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    cmd = [sys.executable, "-m", "cosim.cli", "serve", str(path), "--endpoint", endpoint]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     return _wait_ready(proc, READY_PREFIX)
 
@@ -247,6 +262,31 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
         return interleaved(cases, args.repeats, label)
 
 
+def slow_pair(folder: Path, args: argparse.Namespace) -> dict[str, tuple[float, float]]:
+    """(v) two remote participants whose steps take SLOW_STEP_S each, coupled both ways:
+    Jacobi overlaps the two steps, Gauss-Seidel by its nature cannot."""
+    source = f"{REPO / 'tests' / 'transport' / 'lag_participant.py'}:make_lag"
+    endpoints = {"a": free_endpoint(), "b": free_endpoint()}
+    steps = max(20, args.remote_steps // 10)
+    with contextlib.ExitStack() as stack:
+        for name, endpoint in endpoints.items():
+            spec = {"name": name, "kind": "python", "source": source,
+                    "options": {"sleep_at_s": 0.0, "sleep_s": SLOW_STEP_S}}
+            stack.callback(stop, [serve_spec(folder, spec, endpoint)])
+        cases = {}
+        for algorithm in ("jacobi", "gauss-seidel"):
+            participants = [{"name": name, "kind": "python", "source": source,
+                             "transport": {"kind": "zenoh", "endpoint": endpoint, "timeout_s": 30.0}}
+                            for name, endpoint in endpoints.items()]
+            path = write_scenario(folder, f"slow_pair_{algorithm}", participants,
+                                  [{"from": "a.y", "to": "b.u"}, {"from": "b.y", "to": "a.u"}],
+                                  steps * (args.repeats + 1), algorithm)
+            run, close = master_loop(path)
+            stack.callback(close)
+            cases[algorithm] = (run, steps)
+        return interleaved(cases, args.repeats, "slow pair")
+
+
 def profile_master(fmu: Path, folder: Path, steps: int) -> str:
     """The top of a cProfile of the in-process master: where its per-step time goes."""
     import cProfile
@@ -266,9 +306,9 @@ def profile_master(fmu: Path, folder: Path, steps: int) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=20000, help="steps per in-process run")
-    parser.add_argument("--remote-steps", type=int, default=2000, help="steps per run over zenoh")
-    parser.add_argument("--repeats", type=int, default=5, help="runs per figure (best and median)")
+    parser.add_argument("--steps", type=int, default=5000, help="steps per in-process run")
+    parser.add_argument("--remote-steps", type=int, default=500, help="steps per run over zenoh")
+    parser.add_argument("--repeats", type=int, default=15, help="runs per figure (best and median)")
     parser.add_argument("--profile", action="store_true", help="print a profile of the in-process master")
     parser.add_argument("--bare-server", metavar="ENDPOINT", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -291,6 +331,7 @@ def main() -> None:
         stack.callback(close)
         for kind, fmu in fmus.items():
             results[kind] = measure_fmu(fmu, Path(tmp), args, kind, bare)
+        slow = slow_pair(Path(tmp), args)
         profile = profile_master(fmus["compiled"], Path(tmp), args.steps) if args.profile else ""
     rt = results["compiled"]["rt"]
     load_after = os.getloadavg()[0]
@@ -315,12 +356,16 @@ def main() -> None:
     print(f"over zenoh / bare round trip: 1 remote {c['zenoh1'] / rt[0]:.2f}x, 2 remote "
           f"{c['zenoh2'] / rt[0]:.2f}x (goal <= 1.3x); master overhead in-process "
           f"{c['inproc'] - c['fmpy']:.2f} us/step")
+    print(f"(v) two remote participants stepping {SLOW_STEP_S * 1e3:g} ms each: Jacobi (pipelined) "
+          f"{slow['jacobi'][0]:.0f} us, Gauss-Seidel (one after the other) {slow['gauss-seidel'][0]:.0f} us "
+          f"per step")
     if profile:
         print("\nprofile of the in-process master (compiled FMU):\n" + profile)
     print(f"BENCH fmpy_us={c['fmpy']:.2f} inproc_us={c['inproc']:.2f} inproc_ratio={inproc_ratio:.2f} "
           f"zenoh1_us={c['zenoh1']:.1f} zenoh2_us={c['zenoh2']:.1f} zenoh_rt_us={rt[0]:.1f} "
           f"zenoh_ratio={zenoh_ratio:.2f} py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} "
-          f"py_zenoh1_us={p['zenoh1']:.1f} py_zenoh2_us={p['zenoh2']:.1f}")
+          f"py_zenoh1_us={p['zenoh1']:.1f} py_zenoh2_us={p['zenoh2']:.1f} "
+          f"slow2_jacobi_us={slow['jacobi'][0]:.0f} slow2_gs_us={slow['gauss-seidel'][0]:.0f}")
 
 
 if __name__ == "__main__":
