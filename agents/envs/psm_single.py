@@ -113,7 +113,7 @@ class PSMSingleActuationSimple(gym.Env):
             reward, terminated = -10.0, self.violation_ends_episode
         elif self.parcel[0] > p.goal_x_m:
             reward, terminated, success = reward + 10.0, True, True
-        elif self.steps >= p.max_steps:
+        if not terminated and self.steps >= p.max_steps:  # also after a violation while exploring
             reward, truncated = -10.0, True
         info = {"success": success, "parcel_x_m": float(self.parcel[0]),
                 "violation": self.unit.flags.any}

@@ -192,3 +192,15 @@ def test_master_rewards_reverse_and_collision():
     _, r, term, _, info = env.step(2)
     assert info["collision"] and r == -10.0 and term
     assert not info["success"]
+
+
+def test_single_exploration_phase_continues_after_violations_but_ends_at_the_step_limit():
+    env = PSMSingleActuationSimple(violation_ends_episode=False, max_steps=12)
+    env.reset(seed=0)
+    rewards = []
+    for _ in range(12):
+        _, r, term, trunc, info = env.step(encode_action(0, 0, 1))  # lift keeps accelerating
+        rewards.append(r)
+        if term or trunc:
+            break
+    assert rewards[3:] == [-10.0] * 9 and not term and trunc  # violations from the 4th step on
