@@ -43,6 +43,9 @@ def build_fmu_from_script(script: Path, project_files: list[Path] | None = None)
 
     Built in a subprocess: the builder imports the script, and a module imported into the
     master's interpreter would shadow the copy inside the FMU (pythonfmu shares the host).
+    The FMU offers get/set/serialize state only if the script defines ``_get_fmu_state``:
+    pythonfmu's default saves the registered variables alone, which is the whole state of
+    some models and silently not of others, so the script's author has to say so.
     """
     script = Path(script).resolve()
     project_files = [Path(p).resolve() for p in project_files or []]
@@ -59,8 +62,9 @@ def build_fmu_from_script(script: Path, project_files: list[Path] | None = None)
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="cosim_build_") as tmp:
-        cmd = [sys.executable, "-m", tool, "build", "-f", str(script), "-d", tmp,
-               "--handle-state", "--serialize-state", *map(str, project_files)]
+        state = ["--handle-state", "--serialize-state"] if b"def _get_fmu_state" in text else []
+        cmd = [sys.executable, "-m", tool, "build", "-f", str(script), "-d", tmp, *state,
+               *map(str, project_files)]
         proc = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp, timeout=300)
         built = list(Path(tmp).glob("*.fmu"))
         if proc.returncode != 0 or len(built) != 1:

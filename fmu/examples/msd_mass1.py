@@ -51,6 +51,11 @@ class MsdMass1(Fmi2Slave):
                                         variability=Fmi2Variability.continuous,
                                         initial=Fmi2Initial.exact))
 
+    def _get_fmu_state(self):
+        # the registered variables (x1, v1, inputs, parameters) are the whole state: so say so,
+        # and the FMU is built with get/set/serialize FMU state
+        return super()._get_fmu_state()
+
     def do_step(self, current_time, step_size):
         self.x1, self.v1 = rk4_oscillator(self.x1, self.v1, self.F_c, self.m1, self.k1, self.c1,
                                           step_size, max(1, int(self.n_sub)))

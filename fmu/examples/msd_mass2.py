@@ -49,6 +49,11 @@ class MsdMass2(Fmi2Slave):
     def exit_initialization_mode(self):
         self.F_c = self._force(self.x2, self.v2)
 
+    def _get_fmu_state(self):
+        # the registered variables (x2, v2, F_c, inputs, parameters) are the whole state: so say so,
+        # and the FMU is built with get/set/serialize FMU state
+        return super()._get_fmu_state()
+
     def do_step(self, current_time, step_size):
         n = max(1, int(self.n_sub))
         dt = step_size / n

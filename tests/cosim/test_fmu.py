@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -141,3 +142,13 @@ def test_setting_an_unknown_variable_names_what_can_be_set(msd_fmus):
                                                r"\(inputs and parameters: m1, k1, c1, n_sub, F_c\)"):
         p.setup(0.0, {"zz": 1.0})
     p.terminate()
+
+
+def test_pythonfmu_state_handling_only_when_the_script_defines_it(fmu_cache, msd_fmus):
+    """pythonfmu's default state is the registered variables: a script must declare that it is complete."""
+    from cosim.build import build_fmu_from_script
+
+    script = Path(__file__).resolve().parent / "fmus" / "cosim_test_nostate.py"
+    hidden = FmuParticipant("h", build_fmu_from_script(script))
+    assert not hidden.can_save_state
+    assert FmuParticipant("m", msd_fmus["mass1"]).can_save_state

@@ -39,6 +39,10 @@ class CosimTestGain3(Fmi3Slave):
                                        variability=Fmi3Variability.discrete, initial=Fmi3Initial.exact,
                                        start=False))
 
+    def _get_fmu_state(self):
+        # every variable is registered: that is the whole state (so it is built with state handling)
+        return super()._get_fmu_state()
+
     def do_step(self, current_time, step_size, no_set_fmu_state_prior=False):
         if self.enable:
             self.z += self.u * step_size
