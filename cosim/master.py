@@ -194,7 +194,12 @@ class Cosimulation:
     # --- initialisation ------------------------------------------------------------------------
 
     def reset(self) -> dict[str, Value]:
-        """(Re)initialise every participant at start_time; return the initial outputs."""
+        """(Re)initialise every participant at start_time; return the initial outputs.
+
+        A full re-initialisation (terminate, instantiate, initialise): always right, and about
+        0.1 s for two pythonfmu FMUs. Where every participant can save its state, taking a
+        ``snapshot()`` after the first reset and ``restore()``-ing it is ~50x faster.
+        """
         if self._ready:
             self._terminate_all()
         self._live = True
