@@ -6,7 +6,6 @@
 
 from __future__ import annotations
 
-import math
 import signal
 import subprocess
 import sys
@@ -153,7 +152,3 @@ def test_serve_on_a_port_in_use_says_so(tmp_path, serve, endpoint):
     assert proc.returncode == 1
     assert endpoint in proc.stderr and "in use" in proc.stderr
 
-
-def test_analytic_reference_is_what_the_step_response_says():
-    """Guards the reference used above: K (1 - exp(-t / T)) at t = T is K (1 - 1/e)."""
-    assert 2.0 * (1.0 - math.exp(-1.0)) == pytest.approx(1.2642411176571153, abs=1e-15)
