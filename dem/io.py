@@ -37,7 +37,7 @@ def save_checkpoint(sim, path) -> None:
              for g in sim.geometries]
     pygeoms = [g for g in sim.geometries if g not in sim.walls]
     meta = {"format": FORMAT, "dt": sim.dt, "t0": sim._t0, "steps_done": sim.steps_done, "skin": sim.skin,
-            "k": sim._k, "nchunks": sim.nchunks, "forces_ready": sim._forces_ready,
+            "k": sim._k, "nchunks": sim.nchunks, "parallel": sim.parallel, "forces_ready": sim._forces_ready,
             "materials": sim.materials.state_dict(), "order": order,
             "wall_names": [w.name for w in sim.walls],
             "interactions": [type(i).__name__ for i in sim.interactions],
@@ -84,7 +84,7 @@ def load_checkpoint(cls, path, geometries: Sequence = (), interactions: Sequence
         raise DemError(f"{path}: " + "; ".join(problems) + "; build them as before and pass them in order")
     materials = Materials.from_state_dict(meta["materials"])
     sim = cls(meta["dt"], materials, gravity=data["gravity"], domain=meta["domain"], skin=meta["skin"],
-              threads=threads)
+              threads=threads, parallel=meta.get("parallel"))
     if sim.nchunks != meta["nchunks"]:
         problems.append(f"saved with {meta['nchunks']} threads, now {sim.nchunks}: results continue, "
                         "but not bitwise (pass threads=...)")

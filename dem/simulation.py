@@ -373,6 +373,12 @@ class Simulation:
         ptr, idx = neighbours.points_query(st.x, st.radius, pts, float(radius_m), cell)
         return [idx[ptr[q]:ptr[q + 1]] for q in range(len(pts))]
 
+    def memory_bytes(self) -> int:
+        """Bytes held by the particle, neighbour, history and force buffers (at capacity)."""
+        arrays = [*self.state._buf.values(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0,
+                  self._hwt, self._hwr, self._fbuf, self._tbuf]
+        return int(sum(a.nbytes for a in arrays))
+
     def kinetic_energy(self) -> float:
         """Translational plus rotational kinetic energy, J."""
         return sum(self.state.kinetic_energy())
