@@ -90,8 +90,8 @@ def test_two_lock_step_co_simulations_are_identical(tmp_path: Path) -> None:
 
 
 def test_opcua_and_s7_give_the_same_run(tmp_path: Path) -> None:
-    s7 = _run(_scenario(tmp_path, "s7", 0.3))
-    ua = _run(_scenario(tmp_path, "opcua", 0.3))
+    s7 = _run(_scenario(tmp_path, "s7", 0.15))
+    ua = _run(_scenario(tmp_path, "opcua", 0.15))
     assert s7 == ua  # the same REALs travel either way: equal to the bit
 
 
@@ -99,12 +99,13 @@ def test_opcua_and_s7_give_the_same_run(tmp_path: Path) -> None:
 def test_the_master_snapshots_and_restores_the_plc(tmp_path: Path, protocol: str) -> None:
     scenario, source = load_scenario(_scenario(tmp_path, protocol, 1.0))
     sim = Cosimulation.from_scenario(scenario, tmp_path, source, [])
+    n = 40 if protocol == "s7" else 12  # OPC UA round trips cost ~5 times more
     try:
-        sim.advance(0.2)
+        sim.advance(0.1)
         snap = sim.snapshot()
-        first = [tuple(sim.advance(0.2 + 0.005 * i).values()) for i in range(1, 41)]
+        first = [tuple(sim.advance(0.1 + 0.005 * i).values()) for i in range(1, n + 1)]
         sim.restore(snap)
-        second = [tuple(sim.advance(0.2 + 0.005 * i).values()) for i in range(1, 41)]
+        second = [tuple(sim.advance(0.1 + 0.005 * i).values()) for i in range(1, n + 1)]
     finally:
         sim.close()
     assert first == second

@@ -33,14 +33,14 @@ def test_lock_step_move_matches_the_ramp(protocol: str) -> None:
     plc.setup(0.0, {})
     try:
         plc.set_inputs({"sp": 0.6, "estop_ok": True})  # 0.1 m from 0.5 m: 2 sqrt(0.1) = 0.632 s
-        dt, t, xs = 0.01, 0.0, []
-        for _ in range(70):
+        dt, t, xs = 0.02, 0.0, []
+        for _ in range(35):
             plc.step(t, dt)
             t += dt
             xs.append(plc.get_outputs()["x"])
-        assert plc.cycles == 700  # 10 scans of 1 ms per 10 ms communication step
+        assert plc.cycles == 700  # 20 scans of 1 ms per 20 ms communication step
         assert xs[-1] == pytest.approx(0.6, abs=1e-6) and max(xs) <= 0.6 + 1e-6
-        assert xs[31] == pytest.approx(0.55, abs=2e-3)  # half way at half the move time (0.316 s)
+        assert xs[15] == pytest.approx(0.5 + 0.5 * 0.32**2, abs=1e-4)  # x = a t^2 / 2 at t = 0.32 s
         assert plc.get_outputs()["v"] == 0.0
     finally:
         plc.terminate()

@@ -10,8 +10,6 @@ from pathlib import Path
 import pytest
 import snap7
 from asyncua import Client, ua
-from asyncua.crypto.cert_gen import setup_self_signed_certificate
-from cryptography.x509.oid import ExtendedKeyUsageOID
 from plc.plc_support import counter_runtime
 from snap7.error import S7Error
 from snap7.type import Area, WordLen
@@ -186,18 +184,7 @@ def test_opcua_beyond_loopback_needs_users() -> None:
     assert not OpcUaServer(rt, "opc.tcp://127.0.0.1:4840").secure
 
 
-async def _client_cert(key: Path, cert: Path) -> None:
-    await setup_self_signed_certificate(
-        key,
-        cert,
-        "urn:dem-cosim:test-client",
-        socket.gethostname(),
-        [ExtendedKeyUsageOID.CLIENT_AUTH],
-        {"commonName": "test client"},
-    )
-
-
-def test_opcua_security_refuses_anonymous_and_wrong_passwords(tmp_path: Path) -> None:
+def test_opcua_security_refuses_anonymous_and_wrong_passwords(tmp_path: Path, client_certs: Path) -> None:
     rt = counter_runtime()
     rt.run()
     server = OpcUaServer(
@@ -211,15 +198,7 @@ def test_opcua_security_refuses_anonymous_and_wrong_passwords(tmp_path: Path) ->
     assert (tmp_path / "server" / "server_cert.der").is_file()  # created at first start
 
     async def attempt(user: str | None, password: str | None, secure: bool = True) -> int | None:
-        key, cert = tmp_path / "client_key.pem", tmp_path / "client_cert.der"
-        await setup_self_signed_certificate(
-            key,
-            cert,
-            "urn:dem-cosim:test-client",
-            socket.gethostname(),
-            [ExtendedKeyUsageOID.CLIENT_AUTH],
-            {"commonName": "test client"},
-        )
+        key, cert = client_certs / "ours.pem", client_certs / "ours.der"
         client = Client(url)
         if secure:
             await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{cert},{key}")
@@ -273,13 +252,11 @@ def test_s7_multi_item_write_applies_every_item_before_the_hooks(s7_pair) -> Non
     assert rt.image["out"] == 2.5  # the scans saw the input written in the same PDU
 
 
-def test_opcua_trust_list_admits_only_listed_client_certificates(tmp_path: Path) -> None:
+def test_opcua_trust_list_admits_only_listed_client_certificates(tmp_path: Path, client_certs: Path) -> None:
     import shutil
 
-    asyncio.run(_client_cert(tmp_path / "ours.pem", tmp_path / "ours.der"))
-    asyncio.run(_client_cert(tmp_path / "other.pem", tmp_path / "other.der"))
     (tmp_path / "server" / "trusted").mkdir(parents=True)
-    shutil.copy(tmp_path / "other.der", tmp_path / "server" / "trusted" / "other.der")
+    shutil.copy(client_certs / "other.der", tmp_path / "server" / "trusted" / "other.der")
     rt = counter_runtime()
     server = OpcUaServer(
         rt, "opc.tcp://127.0.0.1:0", security="sign_encrypt", users={"op": "pw"}, pki_dir=tmp_path / "server"
@@ -289,7 +266,7 @@ def test_opcua_trust_list_admits_only_listed_client_certificates(tmp_path: Path)
     async def connect(name: str) -> bool:
         client = Client(url)
         await client.set_security_string(
-            f"Basic256Sha256,SignAndEncrypt,{tmp_path / name}.der,{tmp_path / name}.pem"
+            f"Basic256Sha256,SignAndEncrypt,{client_certs / name}.der,{client_certs / name}.pem"
         )
         client.set_user("op")
         client.set_password("pw")
