@@ -33,6 +33,7 @@ def serve(
     """Serve a soft-PLC: S7 on 127.0.0.1:1102 by default, OPC UA when --opcua is given."""
     from plc_emulator.errors import PlcError
     from plc_emulator.host import ServeOptions, SoftPlc
+    from plc_emulator.servers.s7 import host_is_loopback
 
     if clock not in ("", "virtual", "realtime") or security not in ("auto", "none", "sign_encrypt"):
         raise typer.BadParameter("--clock is virtual or realtime; --security is auto, none or sign_encrypt")
@@ -56,6 +57,13 @@ def serve(
     )
     if plc.s7_address:
         typer.echo(f"  S7      {plc.s7_address[0]}:{plc.s7_address[1]} (rack 0, slot 1)")
+        if not host_is_loopback(plc.s7_address[0]):
+            typer.secho(
+                f"warning: S7 has no authentication: anyone who reaches {plc.s7_address[0]}:"
+                f"{plc.s7_address[1]} can read and write this PLC and start or stop it",
+                err=True,
+                fg=typer.colors.YELLOW,
+            )
     if plc.opcua_endpoint:
         secured = "no security"
         if plc.opcua and plc.opcua.secure:
