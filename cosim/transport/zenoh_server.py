@@ -149,7 +149,10 @@ class ParticipantServer:
             self._stopped.set()
         if published is not None and self._publisher is not None:
             publisher = self._publisher
-            zenoh_call(lambda: publisher.put(protocol.pack(list(published))), what="publishing outputs")
+            try:
+                zenoh_call(lambda: publisher.put(protocol.pack(list(published))), what="publishing outputs")
+            except TransportError as exc:  # watchers are optional: the run goes on without them
+                log.warning("participant '%s': %s", self.name, exc)
 
     def _reply(self, query: zenoh.Query, payload: bytes, *, error: bool) -> None:
         send = (lambda: query.reply_err(payload)) if error else (lambda: query.reply(query.key_expr, payload))
