@@ -48,8 +48,10 @@ _PARAMS: tuple[Var, ...] = (
     Var("rolling_parcel_film", "parameter", "Real", None, "CORF parcel-film (Table 4.2)"),
     Var("rolling_parcel_effector", "parameter", "Real", None, "CORF parcel-effector (Table 4.2)"),
     Var("friction_film_effector", "parameter", "Real", None, "COF film-effector (free-wheeling wheels)"),
-    Var("film_particle_diameter", "parameter", "Real", "m", "film sphere diameter; 0 = scene default"),
-    Var("film_width", "parameter", "Real", "m", "simulated film width (y); 0 = scene default"),
+    Var("film_particle_diameter", "parameter", "Real", "m", "film sphere diameter (Table 4.3: 5 mm)"),
+    Var("film_width", "parameter", "Real", "m", "simulated film section across (y); the film is 2 m wide"),
+    Var("film_edge_height", "parameter", "Real", "m", "height of the film's frozen edges above the floor"),
+    Var("film_slack", "parameter", "Real", None, "lattice length over span before the edges close in"),
     Var("cache_dir", "parameter", "String", None, "folder of the settled-film cache; empty = scene default"),
     Var("particles_rate_hz", "parameter", "Real", "1/s", "particle frames per simulated s on zenoh; 0 = off"),
     Var("zenoh_endpoint", "parameter", "String", None, "endpoint the particle publisher connects to"),
@@ -91,7 +93,8 @@ def default_values() -> dict[str, Any]:
         "parcel_x0": 1.3, "parcel_mass": 0.7, "parcel_length": 0.4, "parcel_width": 0.2, "parcel_height": 0.1,
         "friction_parcel_film": 0.6, "friction_parcel_effector": 0.02, "friction_parcel_parcel": 0.02,
         "rolling_parcel_film": 0.9, "rolling_parcel_effector": 0.05, "friction_film_effector": 0.05,
-        "film_particle_diameter": 0.0, "film_width": 0.0, "cache_dir": "",
+        "film_particle_diameter": 0.04, "film_width": 0.4, "film_edge_height": 2.05, "film_slack": 0.005,
+        "cache_dir": "",
         "particles_rate_hz": 0.0, "zenoh_endpoint": "", "run_id": "default",
     }
     for var in DEM_VARIABLES:
@@ -170,9 +173,9 @@ class PsmAdapter:
         if dt is not None:
             over["dt_s"] = dt
         for fmu_name, psm_name in (("film_particle_diameter", "particle_diameter_m"),
-                                   ("film_width", "film_width_m")):
-            if float(params[fmu_name]) > 0:
-                over[psm_name] = float(params[fmu_name])
+                                   ("film_width", "film_width_m"), ("film_edge_height", "film_edge_height_m"),
+                                   ("film_slack", "slack_fraction")):
+            over[psm_name] = float(params[fmu_name])
         p = replace(module.PsmParams(), **over)
         try:
             p.check()

@@ -21,14 +21,14 @@ participants:
     options:
       inputs: {parcel_x: 1.3}                                   # m, from the DEM
       outputs: {set_slide: 1.0, set_tilt: 0.0, set_stroke: 0.0}  # m, rad, m
-      parameters:
+      parameters:         # the scripted wave of the PSM scene's transport check (dem/scenes/psm_wave.py)
         x_start: 1.0      # m, behind the parcel (its rear edge is at 1.1 m)
-        x_end: 3.3        # m
-        stroke_up: 0.25   # m, transport height of the wave
+        x_end: 3.35       # m, short of the frozen film edge at 3.5 m
+        stroke_up: 0.55   # m, the wave's height: the full stroke of the lift cylinder
         tilt: 0.0         # rad
-        t_lift: 1.5       # s, lift first, then slide
-        v_wave: 0.35      # m/s, speed of the wave
-        follow_gap: 0.0   # m, 0 = open loop
+        t_lift: 2.0       # s, the lift axis' trapezoid to 0.55 m (Table 4.1: 0.5 m/s^2, 0.36 m/s)
+        v_wave: 0.5       # m/s, slide speed of the wave
+        follow_gap: 0.0   # m, > 0: never run ahead of parcel_x - follow_gap (closed loop)
   - name: actuator
     kind: fmu
     source: ../fmu/actuator_fmu.py          # pythonfmu script, built into the FMU cache on first use

@@ -132,6 +132,8 @@ def test_defaults_are_the_psm_scenes_so_the_film_cache_is_shared() -> None:
     assert (d["parcel_length"], d["parcel_width"], d["parcel_height"]) == p.parcel_size_m
     assert (d["parcel_x0"], d["parcel_mass"], d["friction_film_effector"]) == (
         p.parcel_x_m, p.parcel_mass_kg, p.film_effector_cof)
+    assert (d["film_particle_diameter"], d["film_width"], d["film_edge_height"], d["film_slack"]) == (
+        p.particle_diameter_m, p.film_width_m, p.film_edge_height_m, p.slack_fraction)
 
 
 def test_initial_outputs_show_the_settled_parcel_on_the_film(psm: Dem) -> None:
