@@ -12,6 +12,7 @@ Ends with: BENCH rtf=... film_particles=... dt=...
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -53,6 +54,7 @@ def main() -> None:
     print(f"film: {scene.shape[0]} x {scene.shape[1]} = {n} spheres of {d_mm:.0f} mm "
           f"({params.film_length_m} x {params.film_width_m} m section), {len(scene.bonds.pairs)} bonds, "
           f"dt = {params.dt_s:g} s")
+    print(f"machine load average (1 min): {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared)")
     print(f"wall per simulated {args.seconds} s: best {wall:.2f} s, all {np.round(walls, 2).tolist()}")
     print(f"real-time factor: {rtf:.2f} (goal >= 1.0); {steps / wall:,.0f} steps/s, "
           f"{cost * 1e9:.0f} ns per particle-step")

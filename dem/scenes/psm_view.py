@@ -75,11 +75,11 @@ def plot_png(scene: PsmScene, path: str | Path, title: str | None = None) -> Pat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (top, side) = plt.subplots(2, 1, figsize=(11, 6.5), sharex=True,
+    fig, (top, side) = plt.subplots(2, 1, figsize=(11, 6.5), layout="constrained",
                                     gridspec_kw={"height_ratios": [1, 1.4]})
     x = scene.x
     sc = top.scatter(x[:, 0], x[:, 1], c=x[:, 2], s=4, cmap="viridis")
-    fig.colorbar(sc, ax=top, label="film z (m)")
+    fig.colorbar(sc, ax=[top, side], label="film z (m)", shrink=0.7)
     mid = np.abs(x[:, 1] - x[:, 1].mean()) <= 0.5 * scene.params.particle_diameter_m + 1e-9
     side.plot(x[mid, 0], x[mid, 2], ".", ms=3, color="tab:green", label="film (middle row)")
     for b in range(len(scene.parcels)):
@@ -91,9 +91,10 @@ def plot_png(scene: PsmScene, path: str | Path, title: str | None = None) -> Pat
     for i in range(len(scene.mpos)):
         pts = scene.tri[i].reshape(-1, 3)
         for ax, k in ((top, 1), (side, 2)):
-            ax.plot(pts[:, 0], pts[:, k], ",", color="tab:red")
+            ax.plot(pts[:, 0], pts[:, k], ".", ms=1.5, color="tab:red")
         side.plot([], [], "s", color="tab:red", label="effector" if i == 0 else None)
     top.set_ylabel("y (m)")
+    top.set_xlabel("x (m)")
     side.set_xlabel("x (m)")
     side.set_ylabel("z (m)")
     side.legend(loc="lower left", fontsize=8)
@@ -101,7 +102,6 @@ def plot_png(scene: PsmScene, path: str | Path, title: str | None = None) -> Pat
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
     top.set_title(title or f"PSM twin at t = {scene.time:.2f} s ({scene.n_film} film spheres)")
-    fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

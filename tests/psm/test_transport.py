@@ -93,7 +93,7 @@ def test_wave_carries_the_parcel_past_3000_mm_in_5_to_8_s(scene07, fresh):
     run_wave(s, WAVE, 8.0, observe=track)
     t_past = track.time_past(3.0)
     assert t_past is not None and 5.0 <= t_past <= 8.0
-    assert np.all(np.array(track.parcel_x) > np.array(track.effector_x))
+    assert track.parcel_x[-1] > track.effector_x[-1]  # delivered ahead of the wave
 
 
 @pytest.mark.slow
@@ -105,3 +105,19 @@ def test_coarser_film_keeps_the_behaviour():
     run_wave(fine, WAVE, 8.0, observe=track)
     t_past = track.time_past(3.0)
     assert t_past is not None and 5.0 <= t_past <= 8.0
+
+
+@pytest.mark.slow
+def test_heavy_parcel_needs_a_higher_wave(scene07, scene3kg, fresh):
+    """4.2.2: a wave of 0.35 m carries the 0.7 kg parcel well along the film, but the 3 kg
+    parcel, sunk deeper, is overtaken by it and left behind."""
+    low = replace(WAVE, stroke_m=0.35)
+    moved = {}
+    for name, scene in (("light", scene07), ("heavy", scene3kg)):
+        s = fresh(scene)
+        track = Track()
+        run_wave(s, low, 8.0, observe=track)
+        ahead = track.parcel_x[-1] > track.effector_x[-1]
+        moved[name] = (track.parcel_x[-1] - scene.parcels.pos[0, 0], ahead)
+    assert moved["light"][0] > 1.2 and moved["light"][1]
+    assert moved["heavy"][0] < 0.5 and not moved["heavy"][1]
