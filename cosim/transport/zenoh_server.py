@@ -69,6 +69,7 @@ class ParticipantServer:
         self._time: float | None = None
         self._steps = 0
         self._run_id: str | None = None
+        self._finished = False  # a run has terminated the participant (for ``once``)
         self._lock = threading.Lock()
         self._stopped = threading.Event()
         self._session: zenoh.Session | None = None
@@ -145,7 +146,7 @@ class ParticipantServer:
                 self._reply(query, protocol.error_payload(exc, op, self._time), error=True)
                 return
         self._reply(query, reply, error=False)
-        if self.once and op == "terminate":
+        if self.once and self._finished:
             self._stopped.set()
         if published is not None and self._publisher is not None:
             publisher = self._publisher
@@ -170,9 +171,13 @@ class ParticipantServer:
             self._participant = self._factory(run)
         return self._participant
 
-    def _require_setup(self, op: str) -> Participant:
+    def _require_setup(self, op: str, run: str) -> Participant:
         if self._participant is None or not self._set_up:
             raise ParticipantError(self.name, op, "the served participant is not set up: call setup first")
+        if run != self._run_id:
+            raise ParticipantError(
+                self.name, op, f"run '{self._run_id}' set this served participant up after run '{run}' "
+                "did: one server serves one run at a time (start another `cosim serve` for a second run)")
         return self._participant
 
     def _drop_participant(self) -> None:
@@ -193,15 +198,17 @@ class ParticipantServer:
         }
 
     def _setup(self, run: str, payload: bytes) -> dict[str, Any]:
-        start_time, parameters, setup_run = protocol.unpack(payload)
+        start_time, parameters, _run = protocol.unpack(payload)  # the key names the run too
         if self._set_up:  # a previous master left without terminate: start afresh
+            log.warning("run %s takes participant '%s' over from run %s, which never terminated it",
+                        run, self.name, self._run_id)
             self._drop_participant()
         participant = self._ensure_participant(run)
         self._time = start_time
         participant.setup(start_time, {**self._defaults, **(parameters or {})})
         self._set_up = True
         self._steps = 0
-        self._run_id = setup_run or run
+        self._run_id = run
         self._declare_publisher(self._run_id)
         log.info("run %s: participant '%s' set up at t=%g s", self._run_id, self.name, start_time)
         return participant.get_outputs()
@@ -217,13 +224,13 @@ class ParticipantServer:
                 lambda: session.declare_publisher(out_key), what=f"declaring the publisher {out_key}"
             )
 
-    def _set(self, _run: str, payload: bytes) -> dict[str, Any]:
-        participant = self._require_setup("set")
+    def _set(self, run: str, payload: bytes) -> dict[str, Any]:
+        participant = self._require_setup("set", run)
         participant.set_inputs(protocol.unpack(payload))
         return participant.get_outputs()
 
-    def _step(self, _run: str, payload: bytes) -> dict[str, Any]:
-        participant = self._require_setup("step")
+    def _step(self, run: str, payload: bytes) -> dict[str, Any]:
+        participant = self._require_setup("step", run)
         t, dt, inputs = protocol.unpack(payload)
         self._time = t
         if inputs:
@@ -233,18 +240,23 @@ class ParticipantServer:
         self._steps += 1
         return participant.get_outputs()
 
-    def _save_state(self, _run: str, _payload: bytes) -> bytes:
-        return self._require_setup("save_state").save_state()
+    def _save_state(self, run: str, _payload: bytes) -> bytes:
+        return self._require_setup("save_state", run).save_state()
 
-    def _load_state(self, _run: str, payload: bytes) -> dict[str, Any]:
-        participant = self._require_setup("load_state")
+    def _load_state(self, run: str, payload: bytes) -> dict[str, Any]:
+        participant = self._require_setup("load_state", run)
         participant.load_state(protocol.unpack(payload))
         return participant.get_outputs()
 
-    def _terminate(self, _run: str, _payload: bytes) -> None:
+    def _terminate(self, run: str, _payload: bytes) -> None:
+        if self._set_up and run != self._run_id:  # a run taken over: leave the current one alone
+            log.warning("run %s terminated, but participant '%s' serves run %s now", run, self.name,
+                        self._run_id)
+            return None
         log.info("run %s: participant '%s' terminated after %d steps, at t=%g s",
                  self._run_id, self.name, self._steps, self._time or 0.0)
         participant, self._participant, self._set_up = self._participant, None, False
+        self._finished = True
         if participant is not None:
             participant.terminate()  # its failure goes back to the master
         return None

@@ -230,3 +230,19 @@ def test_a_server_bound_to_a_run_answers_only_that_run(endpoint):
         mine = RemoteParticipant.at("lag", endpoint, run_id="mine", timeout_s=5.0)
         assert "y" in {v.name for v in mine.variables()}
         mine.close()
+
+
+def test_a_second_run_takes_over_and_the_first_is_told(served_lag, endpoint):
+    first = RemoteParticipant.at("lag", endpoint, run_id="first", timeout_s=5.0)
+    second = RemoteParticipant.at("lag", endpoint, run_id="second", timeout_s=5.0)
+    first.setup(0.0, {})
+    first.step(0.0, 0.1)
+    second.setup(0.0, {})
+    with pytest.raises(ParticipantError, match="run 'second' set this served participant up after"):
+        first.step(0.1, 0.1)
+    first.terminate()  # must not terminate the participant of the second run
+    second.step(0.0, 0.1)
+    assert second.get_outputs()["n_steps"] == 1
+    second.terminate()
+    built = served_lag[1]
+    assert len(built) == 2 and built[0].terminated and built[1].terminated
