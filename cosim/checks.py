@@ -5,6 +5,7 @@ Every check appends ``Problem``s; nothing raises until all are collected (STYLE.
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Mapping
 
 from cosim.errors import Problem
@@ -49,8 +50,11 @@ class _Checker:
         var = self.vars[pname].get(vname)
         if var is None:
             want = causality[0] if causality else "output"
+            close = difflib.get_close_matches(vname, [n for n, v in self.vars[pname].items()
+                                                      if v.causality in (causality or (want,))], n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
             self.add(path, f"no {want} '{vname}' on participant '{pname}' "
-                           f"({want}s: {_names(self.vars[pname], want)})")
+                           f"({want}s: {_names(self.vars[pname], want)}){hint}")
             return None
         if causality and var.causality not in causality:
             self.add(path, f"'{full}' is {'an' if var.causality[0] in 'aeiou' else 'a'} {var.causality}; "
@@ -87,9 +91,12 @@ class _Checker:
                 for vname, value in getattr(spec, field).items():
                     var = variables.get(vname)
                     if var is None or var.causality not in allowed:
+                        close = difflib.get_close_matches(
+                            vname, [n for n, v in variables.items() if v.causality in allowed], n=1)
+                        hint = f"; did you mean '{close[0]}'?" if close else ""
                         self.add(("participants", i, field, vname),
                                  f"no {allowed[0]} '{vname}' on participant '{spec.name}' "
-                                 f"({allowed[0]}s: {_names(variables, allowed[0])})")
+                                 f"({allowed[0]}s: {_names(variables, allowed[0])}){hint}")
                     elif not value_fits(var, value):
                         self.add(("participants", i, field, vname),
                                  f"'{spec.name}.{vname}' is {var.type}; {value!r} is not")

@@ -9,6 +9,7 @@ heavier than pydantic and yaml (STYLE.md rule 1).
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 from pathlib import Path
@@ -229,12 +230,21 @@ def read_yaml(path: Path) -> tuple[Any, SourceMap]:
     return data, SourceMap(shown, lines)
 
 
+def _field_names() -> list[str]:
+    """Every field name the file format knows (YAML spellings), for 'did you mean'."""
+    models = (Scenario, ParticipantSpec, TransportSpec, Connection, Event, Recording)
+    return sorted({f.alias or name for m in models for name, f in m.model_fields.items()})
+
+
 def _fix_hint(err: dict) -> str:
     kind = err["type"]
     if kind == "missing":
         return "required field is missing; add it"
     if kind == "extra_forbidden":
-        return "unknown field; remove it or check its spelling (see scenarios/schema.json)"
+        key = str(err["loc"][-1]) if err["loc"] else ""
+        close = difflib.get_close_matches(key, _field_names(), n=1, cutoff=0.75)
+        hint = f"did you mean '{close[0]}'? " if close else ""
+        return f"unknown field; {hint}remove it or check its spelling (see scenarios/schema.json)"
     if kind == "value_error":  # our own validators: the message is the fix
         return err["msg"].removeprefix("Value error, ")
     if kind == "literal_error":

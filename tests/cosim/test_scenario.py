@@ -49,7 +49,8 @@ def mutate(base: dict, edit) -> dict:
 
 BAD = {  # kind -> (edit of the good msd scenario, field and message the one error must name)
     "missing field": (lambda d: d.pop("stop_time"), "stop_time", "required field is missing"),
-    "unknown field": (lambda d: d.update(step_sise=0.1), "step_sise", "unknown field; remove it"),
+    "unknown field": (lambda d: d.update(step_sise=0.1), "step_sise",
+                      "unknown field; did you mean 'step_size'? remove it"),
     "bad algorithm": (lambda d: d.update(algorithm="newton"), "algorithm",
                       "must be 'jacobi' or 'gauss-seidel'"),
     "negative step": (lambda d: d.update(step_size=-0.1), "step_size", "greater than 0"),
@@ -111,7 +112,10 @@ def test_bad_scenario_names_the_field(kind, msd_scenario, write_scenario):
 def test_unknown_variable_lists_the_names_that_exist(msd_scenario, write_scenario):
     path = write_scenario(mutate(msd_scenario(), lambda d: d["connections"][0].update(to="mass2.x9")))
     (problem,) = problems_of(path)
-    assert "no input 'x9' on participant 'mass2' (inputs: x1, v1)" in problem
+    assert problem.endswith("no input 'x9' on participant 'mass2' (inputs: x1, v1)")
+    path = write_scenario(mutate(msd_scenario(), lambda d: d["connections"][2].update(to="mass1.Fc")))
+    (problem,) = problems_of(path)
+    assert problem.endswith("no input 'Fc' on participant 'mass1' (inputs: F_c); did you mean 'F_c'?")
 
 
 def test_causality_message_says_what_is_allowed(msd_scenario, write_scenario):
@@ -227,7 +231,8 @@ def test_participant_spec_file_for_serve(tmp_path):
     assert (spec.name, spec.transport.endpoint, spec.step_multiple) == ("mass1", "tcp/127.0.0.1:7447", 1)
     path.write_text("name: mass1\nkind: fmu\nsourse: m.fmu\n")
     text = str(pytest.raises(ScenarioError, load_participant_spec, path).value)
-    assert "source (line 1): required field is missing" in text and "sourse (line 3): unknown field" in text
+    assert "source (line 1): required field is missing" in text
+    assert "sourse (line 3): unknown field; did you mean 'source'?" in text
 
 
 def test_validate_initialises_up_to_t0(write_scenario, capsys):
