@@ -47,7 +47,7 @@ def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_t
     scenario, source = load_or_explain(path)
     scenario = _with_overrides(scenario, stop_time)
     run_dir = new_run_dir(results, scenario.name)
-    (run_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario), encoding="utf-8")
+    (run_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario, path.parent), encoding="utf-8")
     series = run_dir / ("timeseries.h5" if scenario.recording.format == "hdf5" else "timeseries.csv")
     recorder = Hdf5Recorder(series) if scenario.recording.format == "hdf5" else CsvRecorder(series)
     try:

@@ -315,9 +315,26 @@ def load_participant_spec(path: str | Path) -> ParticipantSpec:
         raise ScenarioError(problems_from(exc, source)) from None
 
 
-def scenario_to_yaml(scenario: Scenario) -> str:
-    """The scenario as run, in the file format (for results/<name>/<time>/scenario.yaml)."""
+def _absolute_source(source: str, base_dir: Path) -> str:
+    """A source naming a file relative to the scenario (`f.fmu`, `f.py:attr`, ...) made absolute."""
+    if source.endswith((".py", ".fmu")) or ":" not in source:
+        path_text, suffix = source, ""
+    else:
+        path_text, attr = source.rsplit(":", 1)
+        suffix = f":{attr}"
+    path = Path(base_dir) / path_text
+    return f"{path.resolve()}{suffix}" if path_text and path.is_file() else source
+
+
+def scenario_to_yaml(scenario: Scenario, base_dir: Path | None = None) -> str:
+    """The scenario as run, in the file format (for results/<name>/<time>/scenario.yaml).
+
+    With ``base_dir``, sources that name files are made absolute, so the copy runs from anywhere.
+    """
     data = scenario.model_dump(mode="json", by_alias=True)
+    if base_dir is not None:
+        for spec in data["participants"]:
+            spec["source"] = _absolute_source(spec["source"], base_dir)
     return yaml.safe_dump(data, sort_keys=False)
 
 

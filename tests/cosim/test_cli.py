@@ -34,7 +34,11 @@ def test_run_builds_the_fmus_and_writes_the_results_folder(tmp_path):
     columns, data = read_series(run_dir / "timeseries.csv")
     assert columns == ["time", "mass1.x1", "mass2.x2", "mass2.F_c"]
     assert data.shape == (21, 4) and data[-1, 0] == 0.2
-    assert yaml.safe_load((run_dir / "scenario.yaml").read_text())["stop_time"] == 0.2
+    as_run = yaml.safe_load((run_dir / "scenario.yaml").read_text())
+    assert as_run["stop_time"] == 0.2
+    assert as_run["participants"][0]["source"] == str(REPO / "fmu" / "examples" / "msd_mass1.py")
+    again = cosim("validate", run_dir / "scenario.yaml", "--no-init", cache=cache)  # runs from anywhere
+    assert again.returncode == 0, again.stdout
     info = json.loads((run_dir / "run.json").read_text())
     assert info["status"] == "ok" and info["steps"] == 20 and info["steps_per_s"] > 0
     assert info["versions"]["fmpy"] == "0.3.32"
