@@ -1,0 +1,53 @@
+"""`cosim build-fmus` and fmu.build: builds, skips unchanged sources, rebuilds changed ones.
+
+    fmu/*_fmu*.py --pythonfmu(3)--> <out>/<name>.fmu + <name>.fmu.sha256
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from fmpy.validation import validate_fmu
+
+from fmu.build import FMU_SOURCES, FmuBuildError, FmuSource, build_fmu, is_up_to_date, source_hash
+
+
+def test_cli_builds_every_fmu_then_reports_them_up_to_date(tmp_path: Path) -> None:
+    cmd = [sys.executable, "-m", "cosim.cli", "build-fmus", "--out-dir", str(tmp_path)]
+    first = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    for name in FMU_SOURCES:
+        assert validate_fmu(str(tmp_path / f"{name}.fmu")) == []
+        assert f"{name}" in first.stdout
+    assert first.stdout.count(" built ") == len(FMU_SOURCES)
+    second = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0 and second.stdout.count("up to date") == len(FMU_SOURCES)
+
+
+def test_a_changed_script_is_rebuilt_and_an_unchanged_one_is_not(tmp_path: Path) -> None:
+    script = tmp_path / "src" / "actuator_fmu.py"
+    script.parent.mkdir()
+    shutil.copy2(FMU_SOURCES["actuator"].script, script)
+    source = FmuSource("act", script, "2.0")
+    out = tmp_path / "out"
+    path = build_fmu(script, out_dir=out)
+    assert path == out / "actuator_fmu.fmu" and is_up_to_date(FmuSource("actuator_fmu", script), out)
+    stamp = path.stat().st_mtime_ns
+    assert build_fmu(script, out_dir=out).stat().st_mtime_ns == stamp  # skipped
+    before = source_hash(source)
+    script.write_text(script.read_text() + "\n# a comment changes the hash\n")
+    assert source_hash(source) != before
+    assert not is_up_to_date(FmuSource("actuator_fmu", script), out)
+    assert build_fmu(script, out_dir=out).stat().st_mtime_ns != stamp  # rebuilt
+    assert "actuator_fmu" not in sys.modules  # the builder's import did not leak into this process
+
+
+def test_bad_names_and_paths_say_what_to_give() -> None:
+    with pytest.raises(FmuBuildError, match="unknown FMU 'dme': give one of actuator, actuator3, dem, dem3"):
+        build_fmu("dme")
+    with pytest.raises(FmuBuildError, match="no such slave script"):
+        build_fmu("missing/slave.py")
