@@ -145,10 +145,12 @@ def test_real_time_pacing_is_not_faster_than_asked(msd_scenario, tmp_path):
 def test_set_on_a_connected_input_overrides_the_connection_until_reset(tmp_path):
     data = events_scenario("jacobi")
     data["events"] = [{"time": 0.5, "variable": "b.u", "action": "set", "value": 7.0},
-                      {"time": 0.8, "variable": "b.u", "action": "reset"}]
+                      {"time": 0.8, "variable": "b.u", "action": "reset"},
+                      {"time": 1.0, "variable": "b.u", "action": "bias", "value": 1.0}]
     rec = run(data, tmp_path)
-    # a.y = 2 from t = 0.1; b.y = 2 * a.y of the step before, but 2 * 7 in the steps 0.5 -> 0.8
-    np.testing.assert_array_equal(rec["b.y"], [0, 0, 4, 4, 4, 4, 14, 14, 14, 4, 4, 4, 4])
+    # a.y = 2 from t = 0.1; b.y = 2 * a.y of the step before, but 2 * 7 in the steps 0.5 -> 0.8,
+    # and 2 * (a.y + 1) from the step at 1.0 on
+    np.testing.assert_array_equal(rec["b.y"], [0, 0, 4, 4, 4, 4, 14, 14, 14, 4, 4, 6, 6])
 
 
 def test_the_scenario_seed_reaches_seed_parameters(tmp_path):
