@@ -123,14 +123,20 @@ def validate_scenario(path: Path, initialise: bool = True) -> int:
 
 
 def inspect_fmu(path: Path) -> None:
-    """Print an FMU's variables."""
+    """Print an FMU's variables (a pythonfmu .py script is built first, as `cosim run` would)."""
     from rich.console import Console
     from rich.table import Table
 
+    from cosim.build import BuildProblem, build_fmu_from_script
     from cosim.participants.fmu import fmu_variables, read_model
 
     if not path.is_file():
-        _fail(f"{path}: no such file; give the path to a .fmu")
+        _fail(f"{path}: no such file; give the path to a .fmu or a pythonfmu .py script")
+    if path.suffix == ".py":
+        try:
+            path = build_fmu_from_script(path)
+        except BuildProblem as exc:
+            _fail(str(exc))
     try:
         md = read_model(path)
     except Exception as exc:  # fmpy raises plain exceptions for broken archives
@@ -183,7 +189,7 @@ def register(app: typer.Typer) -> None:
             raise typer.Exit(code)
 
     @app.command()
-    def inspect(fmu: Annotated[Path, typer.Argument(help="An FMU file.")]) -> None:
+    def inspect(fmu: Annotated[Path, typer.Argument(help="An FMU file or a pythonfmu script.")]) -> None:
         """Print an FMU's inputs, outputs and parameters."""
         inspect_fmu(fmu)
 

@@ -104,6 +104,8 @@ def test_inspect_and_plot(tmp_path, lag_fmu_path, msd_fmus):
     for name in ("kc", "x1", "F_c", "parameter", "input", "output"):
         assert name in proc.stdout
     assert "can get/set state: True" in proc.stdout
+    script = cosim("inspect", "fmu/examples/msd_mass1.py", cache=tmp_path / "c")  # built first
+    assert script.returncode == 0 and "MsdMass1 (FMI 2.0" in script.stdout and "F_c" in script.stdout
     missing = cosim("inspect", tmp_path / "none.fmu", cache=tmp_path / "c")
     assert missing.returncode == 1 and "no such file" in missing.stderr
     run = cosim("run", "scenarios/msd_jacobi.yaml", "--stop-time", "0.1", "--results", tmp_path / "r", "-q",
