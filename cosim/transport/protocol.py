@@ -16,7 +16,9 @@ Requests (query payloads) and replies, by op, the last chunk of ``cosim/<run>/<p
 - ``terminate``: nothing -> None
 
 A failed call replies with ``reply_err`` carrying :func:`error_payload`; outputs are
-also published on ``cosim/<run>/<participant>/outputs`` as ``[t_s, outputs]``.
+also published on ``cosim/<run>/<participant>/outputs`` as ``[t_s, outputs]``. A master
+holds the liveliness token ``cosim/<run>/<participant>/master`` while it uses a participant:
+when it vanishes (the master died), the server terminates the participant by itself.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ from cosim.participant import Variable
 
 OPS = ("describe", "setup", "set", "step", "save_state", "load_state", "terminate")
 OUTPUTS_OP = "outputs"
+MASTER_TOKEN = "master"
+"""Liveliness token ``cosim/<run>/<participant>/master`` a master holds from setup to terminate."""
 
 _packer = msgpack.Packer(use_bin_type=True)
 

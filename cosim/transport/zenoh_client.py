@@ -78,6 +78,7 @@ class RemoteParticipant(Participant):
         self._time: float | None = None
         self._set_up = False
         self._silent = False  # the last call got no reply: the server is dead or hung
+        self._token: Any = None
 
     @classmethod
     def at(cls, name: str, endpoint: str = DEFAULT_ENDPOINT, run_id: str = "default",
@@ -102,6 +103,7 @@ class RemoteParticipant(Participant):
     def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:
         self._time = start_time
         self._inputs, self._pending, self._silent = {}, None, False
+        self._hold_token()
         self._outputs = self._query("setup", protocol.pack([start_time, dict(parameters), self.run_id]))
         self._set_up = True
 
@@ -158,9 +160,19 @@ class RemoteParticipant(Participant):
             self._set_up = False
             self.close()
 
+    def _hold_token(self) -> None:
+        """Tell the server we are using the participant, until terminate or until we die."""
+        self._connect()
+        if self._token is None:
+            session, token_key = self._session, key(self.run_id, self.name, protocol.MASTER_TOKEN)
+            self._token = zenoh_call(lambda: session.liveliness().declare_token(token_key),
+                                     what="declaring the liveliness token", participant=self.name,
+                                     call="setup")
+
     def close(self) -> None:
         """Close the zenoh session (idempotent)."""
         session, self._session = self._session, None
+        self._token = None  # closing the session withdraws it
         self._queriers.clear()
         self._connected = False
         if session is not None:

@@ -74,6 +74,7 @@ class ParticipantServer:
         self._stopped = threading.Event()
         self._session: zenoh.Session | None = None
         self._queryable: Any = None
+        self._masters: Any = None
         self._publisher: zenoh.Publisher | None = None
         self._handlers: dict[str, Callable[[str, bytes], Any]] = {
             "describe": self._describe,
@@ -97,6 +98,11 @@ class ParticipantServer:
         self._queryable = zenoh_call(
             lambda: session.declare_queryable(self.key_expr, self._on_query),
             what=f"declaring the queryable {self.key_expr}",
+        )
+        token_key = key(self.run, self.name, protocol.MASTER_TOKEN)
+        self._masters = zenoh_call(
+            lambda: session.liveliness().declare_subscriber(token_key, self._on_master_token),
+            what=f"watching the liveliness of masters on {token_key}",
         )
         return self
 
@@ -154,6 +160,21 @@ class ParticipantServer:
                 zenoh_call(lambda: publisher.put(protocol.pack(list(published))), what="publishing outputs")
             except TransportError as exc:  # watchers are optional: the run goes on without them
                 log.warning("participant '%s': %s", self.name, exc)
+
+    def _on_master_token(self, sample: zenoh.Sample) -> None:
+        """A master's token is gone: if it had not terminated its participant, do it for it."""
+        if sample.kind != zenoh.SampleKind.DELETE:
+            return
+        run = str(sample.key_expr).split("/")[1]
+        with self._lock:
+            if not (self._set_up and run == self._run_id):
+                return
+            log.warning("run %s: its master is gone without terminating participant '%s': terminating it",
+                        run, self.name)
+            self._drop_participant()
+            self._finished = True
+        if self.once:
+            self._stopped.set()
 
     def _reply(self, query: zenoh.Query, payload: bytes, *, error: bool) -> None:
         send = (lambda: query.reply_err(payload)) if error else (lambda: query.reply(query.key_expr, payload))

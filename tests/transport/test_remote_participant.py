@@ -246,3 +246,17 @@ def test_a_second_run_takes_over_and_the_first_is_told(served_lag, endpoint):
     second.terminate()
     built = served_lag[1]
     assert len(built) == 2 and built[0].terminated and built[1].terminated
+
+
+def test_a_master_that_dies_leaves_nothing_set_up_on_the_server(served_lag, endpoint):
+    """Its liveliness token goes with its session: the server terminates the participant itself."""
+    remote = RemoteParticipant.at("lag", endpoint, run_id="dies", timeout_s=5.0)
+    remote.setup(0.0, {})
+    remote.step(0.0, 0.1)
+    built = served_lag[1]
+    assert not built[0].terminated
+    remote.close()  # the session ends as a killed process's would, without terminate
+    deadline = time.monotonic() + 10.0
+    while not built[0].terminated and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert built[0].terminated

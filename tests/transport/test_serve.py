@@ -152,3 +152,23 @@ def test_serve_on_a_port_in_use_says_so(tmp_path, serve, endpoint):
     assert proc.returncode == 1
     assert endpoint in proc.stderr and "in use" in proc.stderr
 
+
+
+def test_a_killed_master_makes_a_once_server_clean_up_and_exit(tmp_path, serve, endpoint):
+    served = serve(lag_python_yaml(tmp_path), endpoint, "--once")
+    master = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time\n"
+        "from cosim.transport.zenoh_client import RemoteParticipant\n"
+        f"p = RemoteParticipant.at('lag', '{endpoint}', run_id='doomed', timeout_s=10.0)\n"
+        "p.setup(0.0, {})\n"
+        "p.step(0.0, 0.1)\n"
+        "print('stepped', flush=True)\n"
+        "time.sleep(60)\n")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert master.stdout.readline().strip() == "stepped"
+    finally:
+        master.kill()
+        master.wait(timeout=10)
+    assert served.proc.wait(timeout=20) == 0
+    served.stop()
+    assert "run doomed: its master is gone without terminating participant 'lag'" in "\n".join(served.lines)
