@@ -12,6 +12,7 @@ viewer's or a router's), so nothing listens on a port unless the user asks for i
 
 from __future__ import annotations
 
+import atexit
 import json
 import struct
 from typing import Any
@@ -85,6 +86,7 @@ class ParticlePublisher:
         try:
             self._session = zenoh.open(session_config([self.endpoint] if self.endpoint else []))
             self._publisher = self._session.declare_publisher(self.key)
+            atexit.register(self.close)  # an open session would keep the host process from exiting
         except zenoh.ZError as exc:
             raise RuntimeError(f"cannot publish particles on '{self.key}' via '{self.endpoint}': {exc}; "
                                "check parameter 'zenoh_endpoint' (tcp/HOST:PORT)") from exc
@@ -102,7 +104,8 @@ class ParticlePublisher:
         return True
 
     def close(self) -> None:
-        """Undeclare the publisher and close the session."""
+        """Undeclare the publisher and close the session (idempotent)."""
+        atexit.unregister(self.close)
         if self._publisher is not None:
             self._publisher.undeclare()
             self._publisher = None
