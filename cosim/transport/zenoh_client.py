@@ -25,7 +25,15 @@ import zenoh
 from cosim.errors import ParticipantError
 from cosim.participant import Participant, Value, Variable
 from cosim.transport import protocol
-from cosim.transport.session import DEFAULT_ENDPOINT, check_key_chunk, key, open_session, zenoh_call
+from cosim.transport.session import (
+    DEFAULT_ENDPOINT,
+    TransportError,
+    check_endpoint,
+    check_key_chunk,
+    key,
+    open_session,
+    zenoh_call,
+)
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +72,10 @@ class RemoteParticipant(Participant):
         self.name = check_key_chunk(spec.name, "participant name")
         self.run_id = check_key_chunk(run_id, "run id")
         self.endpoint = spec.transport.endpoint or DEFAULT_ENDPOINT
+        try:
+            check_endpoint(self.endpoint)
+        except TransportError as exc:
+            raise ParticipantError(self.name, "connect", f"transport.endpoint: {exc}") from None
         self.timeout_s = float(spec.transport.timeout_s)
         if not self.timeout_s > 0:
             raise ParticipantError(self.name, "connect",
@@ -191,10 +203,10 @@ class RemoteParticipant(Participant):
         if self._connected:
             return
         if self._session is None:
-            self._session = zenoh_call(
-                lambda: open_session(connect=[self.endpoint]),
-                what="opening a zenoh session", participant=self.name, call="connect",
-            )
+            try:
+                self._session = open_session(connect=[self.endpoint])
+            except TransportError as exc:
+                raise ParticipantError(self.name, "connect", str(exc)) from None
         session = self._session
         for op in protocol.OPS:
             self._queriers[op] = zenoh_call(

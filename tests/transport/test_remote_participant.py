@@ -260,3 +260,10 @@ def test_a_master_that_dies_leaves_nothing_set_up_on_the_server(served_lag, endp
     while not built[0].terminated and time.monotonic() < deadline:
         time.sleep(0.01)
     assert built[0].terminated
+
+
+def test_a_bad_endpoint_is_refused_when_built_naming_the_participant():
+    with pytest.raises(ParticipantError) as info:
+        RemoteParticipant.at("dem", "localhost:7447")
+    assert info.value.participant == "dem"
+    assert "transport.endpoint" in str(info.value) and "tcp/HOST:PORT" in str(info.value)
