@@ -21,7 +21,7 @@ the load average are printed too). Ends with
 ``BENCH fmpy_us=... inproc_us=... inproc_ratio=... zenoh1_us=... zenoh2_us=... zenoh_rt_us=...
 zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the round trip).
 
-    .venv/bin/python benchmarks/cosim_overhead.py [--steps 5000] [--remote-steps 500] [--repeats 15]
+    .venv/bin/python benchmarks/cosim_overhead.py [--steps 2000] [--remote-steps 200] [--repeats 25]
 """
 
 from __future__ import annotations
@@ -264,17 +264,20 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
 
 def slow_pair(folder: Path, args: argparse.Namespace) -> dict[str, tuple[float, float]]:
     """(v) two remote participants whose steps take SLOW_STEP_S each, coupled both ways:
-    Jacobi overlaps the two steps, Gauss-Seidel by its nature cannot."""
+    Jacobi overlaps the two steps, Gauss-Seidel by its nature cannot. (One server serves one
+    run at a time, so each algorithm gets its own pair of servers.)"""
     source = f"{REPO / 'tests' / 'transport' / 'lag_participant.py'}:make_lag"
-    endpoints = {"a": free_endpoint(), "b": free_endpoint()}
     steps = max(20, args.remote_steps // 10)
     with contextlib.ExitStack() as stack:
-        for name, endpoint in endpoints.items():
-            spec = {"name": name, "kind": "python", "source": source,
-                    "options": {"sleep_at_s": 0.0, "sleep_s": SLOW_STEP_S}}
-            stack.callback(stop, [serve_spec(folder, spec, endpoint)])
         cases = {}
         for algorithm in ("jacobi", "gauss-seidel"):
+            endpoints = {"a": free_endpoint(), "b": free_endpoint()}
+            for name, endpoint in endpoints.items():
+                spec = {"name": name, "kind": "python", "source": source,
+                        "options": {"sleep_at_s": 0.0, "sleep_s": SLOW_STEP_S}}
+                served = folder / algorithm
+                served.mkdir(exist_ok=True)
+                stack.callback(stop, [serve_spec(served, spec, endpoint)])
             participants = [{"name": name, "kind": "python", "source": source,
                              "transport": {"kind": "zenoh", "endpoint": endpoint, "timeout_s": 30.0}}
                             for name, endpoint in endpoints.items()]
@@ -306,9 +309,9 @@ def profile_master(fmu: Path, folder: Path, steps: int) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=5000, help="steps per in-process run")
-    parser.add_argument("--remote-steps", type=int, default=500, help="steps per run over zenoh")
-    parser.add_argument("--repeats", type=int, default=15, help="runs per figure (best and median)")
+    parser.add_argument("--steps", type=int, default=2000, help="steps per in-process run")
+    parser.add_argument("--remote-steps", type=int, default=200, help="steps per run over zenoh")
+    parser.add_argument("--repeats", type=int, default=25, help="runs per figure (best and median)")
     parser.add_argument("--profile", action="store_true", help="print a profile of the in-process master")
     parser.add_argument("--bare-server", metavar="ENDPOINT", help=argparse.SUPPRESS)
     args = parser.parse_args()
