@@ -63,6 +63,10 @@ class ScheduleSection(_Strict):
     simple_max_episodes: int = Field(5000, gt=0, description="Episodes on the simplified env before growing.")
     complex_episodes: int = Field(150, gt=0, description="Episodes on the complex env per attempt.")
     max_attempts: int = Field(20, gt=0, description="Growth steps at most before giving up.")
+    algo: Literal["a2c", "ppo"] = Field("a2c", description="Learner of the stages: a2c (the reference's, "
+                                         "a2c section) or ppo (ppo section; hidden sizes from the schedule).")
+    complex_target_success: float = Field(0.5, ge=0, le=1, description="Greedy success rate that passes "
+                                          "the complex stage (the reference: 'successful runs').")
 
 
 class EvalSection(_Strict):

@@ -114,17 +114,39 @@ def train_a2c_run(cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> 
 
 
 def train_schedule_run(cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> TrainSummary:
-    """The iterative learning schedule (4.3.2) with A2C stages; each stage and growth step is logged."""
+    """The iterative learning schedule (4.3.2) with A2C or PPO stages; each stage and growth is logged."""
     from agents.schedule import ScheduleConfig, run_schedule
 
     s = cfg.schedule
+    if s.algo == "ppo":
+        from agents.train_ppo import ppo_stage_functions
+
+        make_agent, train_stage, save = ppo_stage_functions(cfg, out, progress)
+    else:
+        make_agent, train_stage, save = a2c_stage_functions(cfg, out, progress)
     env = make_env(cfg)
     obs_dim = env.observation_space.shape[0]
     env.close()
     scfg = ScheduleConfig(obs_dim=obs_dim, width=s.width, actor_layers=s.actor_layers,
-                          width_step=s.width_step,
-                          width_max=s.width_max, simple_max_episodes=s.simple_max_episodes,
-                          complex_episodes=s.complex_episodes, max_attempts=s.max_attempts)
+                          width_step=s.width_step, width_max=s.width_max,
+                          simple_max_episodes=s.simple_max_episodes, complex_episodes=s.complex_episodes,
+                          max_attempts=s.max_attempts)
+
+    def on_step(st) -> None:
+        verdict = "success" if st.success else "failure"
+        tqdm.write(f"schedule: attempt {st.attempt} {st.stage} actor {st.actor} critic {st.critic} -> "
+                   f"{verdict} {st.note}")
+
+    result = run_schedule(scfg, cfg.env, s.complex_env, make_agent, train_stage,
+                          log_path=out / "schedule.csv", on_step=on_step)
+    final, pol, episodes, steps = save(result)
+    notes = [f"schedule {'succeeded' if result.success else 'gave up'} on actor {result.arch.actor} "
+             f"critic {result.arch.critic} after {len(result.steps)} stages"]
+    return TrainSummary(cfg.name, episodes, steps, 0.0, final, pol, notes)
+
+
+def a2c_stage_functions(cfg: TrainConfig, out: Path, progress: bool):
+    """make_agent, train_stage and save for schedule stages trained with A2C-ER."""
     logger = EpisodeLogger(out / "log.csv", append=False)
     counters = {"steps": 0}
 
@@ -137,35 +159,34 @@ def train_schedule_run(cfg: TrainConfig, out: Path, resume: bool, progress: bool
                    disable=not progress, dynamic_ncols=True)
         prog = _Progress(cfg, out, agent, logger, bar, stage=stage, env_id=env_id)
         env = make_env(cfg, env_id)
+        explore = cfg.model_copy(update={"env_kwargs": {**cfg.env_kwargs, **cfg.explore_env_kwargs}})
+        explore_env = make_env(explore, env_id) if stage == "simple" and cfg.explore_episodes else env
         ok = False
-        for _ in range(max_episodes):
-            if prog(run_episode(agent, env, seed=cfg.seed + logger.count)):
+        for ep in range(max_episodes):
+            run_env = explore_env if stage == "simple" and ep < cfg.explore_episodes else env
+            if prog(run_episode(agent, run_env, seed=cfg.seed + logger.count)):
                 ok = True
                 break
         env.close()
         bar.close()
         counters["steps"] += prog.steps
-        if not ok:  # judge the stage by a final evaluation when no periodic one passed
+        target = cfg.eval.target_success if stage == "simple" else cfg.schedule.complex_target_success
+        if not ok or stage == "complex":  # judge the stage by a final evaluation
             res = greedy_eval(lambda o: agent.act(o, deterministic=True), cfg, cfg.eval.episodes, env_id)
             _log_eval(out / "eval.csv", logger.count, res, stage)
-            ok = res.success_rate >= cfg.eval.target_success
+            ok = res.success_rate >= target
         return ok
 
-    def on_step(st) -> None:
-        verdict = "success" if st.success else "failure"
-        tqdm.write(f"schedule: attempt {st.attempt} {st.stage} actor {st.actor} critic {st.critic} -> "
-                   f"{verdict} {st.note}")
+    def save(result):
+        agent = result.agent
+        final = greedy_eval(lambda o: agent.act(o, deterministic=True), cfg, cfg.eval.final_episodes)
+        _log_eval(out / "eval.csv", logger.count, final, "final")
+        pol = cfg.final_policy_dir()
+        meta = _policy_meta(cfg, "a2c", final, logger.count)
+        meta["schedule"] = {"success": result.success, "actor": result.arch.actor,
+                            "critic": result.arch.critic,
+                            "growth_steps": sum(1 for st in result.steps if not st.success)}
+        agent.save_policy(pol, meta)
+        return final, pol, logger.count, counters["steps"]
 
-    result = run_schedule(scfg, cfg.env, s.complex_env, make_agent, train_stage,
-                          log_path=out / "schedule.csv", on_step=on_step)
-    agent = result.agent
-    final = greedy_eval(lambda o: agent.act(o, deterministic=True), cfg, cfg.eval.final_episodes)
-    _log_eval(out / "eval.csv", logger.count, final, "final")
-    pol = cfg.final_policy_dir()
-    meta = _policy_meta(cfg, "a2c", final, logger.count)
-    meta["schedule"] = {"success": result.success, "actor": result.arch.actor, "critic": result.arch.critic,
-                        "growth_steps": sum(1 for st in result.steps if not st.success)}
-    agent.save_policy(pol, meta)
-    notes = [f"schedule {'succeeded' if result.success else 'gave up'} on actor {result.arch.actor} "
-             f"critic {result.arch.critic} after {len(result.steps)} stages"]
-    return TrainSummary(cfg.name, logger.count, counters["steps"], 0.0, final, pol, notes)
+    return make_agent, train_stage, save

@@ -98,15 +98,110 @@ def train_ppo_run(cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> 
     final = greedy_eval(lambda o: model.predict(o, deterministic=True)[0], cfg, cfg.eval.final_episodes)
     _log_eval(out / "eval.csv", logger.count, final, "final")
     pol = cfg.final_policy_dir()
+    save_ppo_policy(cfg, model, pol, final, logger.count, asdict(pcfg))
+    notes = ["target success reached"] if cb.reached else []
+    return TrainSummary(cfg.name, logger.count, int(model.num_timesteps), 0.0, final, pol, notes)
+
+
+class _StageCallback(BaseCallback):
+    """One schedule stage: log episodes, evaluate every eval.every episodes, stop at success or budget."""
+
+    def __init__(self, cfg: TrainConfig, out: Path, logger: EpisodeLogger, bar: tqdm, env_id: str,
+                 stage: str, max_episodes: int):
+        super().__init__()
+        self.cfg, self.out, self.ep_logger, self.bar = cfg, out, logger, bar
+        self.env_id, self.stage, self.max_episodes = env_id, stage, max_episodes
+        self.start = logger.count
+        self.next_eval = cfg.eval.every
+        self.reached = False
+        self.explore = stage == "simple" and cfg.explore_episodes > 0
+
+    def _on_training_start(self) -> None:
+        self._apply(self.explore)
+
+    def _apply(self, on: bool) -> None:
+        for env in self.training_env.envs:
+            base = env.unwrapped
+            for key, value in self.cfg.explore_env_kwargs.items():
+                setattr(base, key, value if on else self.cfg.env_kwargs.get(key, getattr(base.params, key)))
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            ep = info.get("episode")
+            if ep is not None:
+                self.ep_logger.log(float(ep["r"]), int(ep["l"]), bool(info.get("success", False)),
+                                   stage=self.stage)
+                self.bar.update(1)
+        done = self.ep_logger.count - self.start
+        if self.explore and done >= self.cfg.explore_episodes:
+            self.explore = False
+            self._apply(False)
+        if done >= self.next_eval:
+            self.next_eval += self.cfg.eval.every
+            res = greedy_eval(lambda o: self.model.predict(o, deterministic=True)[0], self.cfg,
+                              self.cfg.eval.episodes, self.env_id)
+            _log_eval(self.out / "eval.csv", self.ep_logger.count, res, self.stage)
+            self.bar.write(f"[{self.stage}] episode {self.ep_logger.count}: greedy success "
+                           f"{res.success_rate:.2f}, mean return {res.mean_return:.1f}")
+            if res.success_rate >= self.cfg.eval.target_success:
+                self.reached = True
+                return False
+        return done < self.max_episodes
+
+
+def ppo_stage_functions(cfg: TrainConfig, out: Path, progress: bool):
+    """make_agent, train_stage and save for schedule stages trained with PPO (sizes from the schedule)."""
+    base = preset(cfg.ppo.preset, **{"seed": cfg.seed, **cfg.ppo.overrides})
+    logger = EpisodeLogger(out / "log.csv", append=False)
+
+    def vec(env_id: str):
+        env_cfg = cfg.model_copy(update={"env": env_id})
+        return DummyVecEnv([lambda: Monitor(make_env(env_cfg), info_keywords=("success",))
+                            for _ in range(base.n_envs)])
+
+    def make_agent(actor: list[int], critic: list[int]):
+        pcfg = preset(cfg.ppo.preset, **{**asdict(base), "actor_hidden": actor, "critic_hidden": critic})
+        return make_ppo(pcfg, vec(cfg.env))
+
+    def train_stage(model, env_id: str, max_episodes: int) -> bool:
+        stage = "simple" if env_id == cfg.env else "complex"
+        model.set_env(vec(env_id))
+        arch = model.policy.net_arch
+        bar = tqdm(total=max_episodes, desc=f"{cfg.name} {stage} {arch}", disable=not progress,
+                   dynamic_ncols=True)
+        cb = _StageCallback(cfg, out, logger, bar, env_id, stage, max_episodes)
+        model.learn(cfg.ppo.total_steps, callback=cb, reset_num_timesteps=False)
+        bar.close()
+        target = cfg.eval.target_success if stage == "simple" else cfg.schedule.complex_target_success
+        res = greedy_eval(lambda o: model.predict(o, deterministic=True)[0], cfg, cfg.eval.episodes, env_id)
+        _log_eval(out / "eval.csv", logger.count, res, stage)
+        return cb.reached and stage == "simple" or res.success_rate >= target
+
+    def save(result):
+        model = result.agent
+        final = greedy_eval(lambda o: model.predict(o, deterministic=True)[0], cfg, cfg.eval.final_episodes)
+        _log_eval(out / "eval.csv", logger.count, final, "final")
+        pol = cfg.final_policy_dir()
+        extra = {"schedule": {"success": result.success, "actor": result.arch.actor,
+                              "critic": result.arch.critic,
+                              "growth_steps": sum(1 for st in result.steps if not st.success)}}
+        sizes = {"actor_hidden": result.arch.actor, "critic_hidden": result.arch.critic}
+        save_ppo_policy(cfg, model, pol, final, logger.count, asdict(base) | sizes, extra)
+        return final, pol, logger.count, int(model.num_timesteps)
+
+    return make_agent, train_stage, save
+
+
+def save_ppo_policy(cfg: TrainConfig, model, pol: Path, final: EvalResult, episodes: int, ppo_cfg: dict,
+                    extra: dict | None = None) -> None:
+    """Write a PPO model as a policy directory (agents.policy)."""
+    from agents.policy import write_policy_meta
+
     pol.mkdir(parents=True, exist_ok=True)
     model.save(pol / "model.zip", exclude=["env", "_last_obs", "_last_episode_starts", "ep_info_buffer",
                                            "ep_success_buffer"])
-    from agents.policy import write_policy_meta
-
     write_policy_meta(pol, {"algo": "ppo", "weights": "model.zip", "env_id": cfg.env,
-                            "env_kwargs": cfg.env_kwargs, "name": cfg.name, "ppo": asdict(pcfg),
-                            "trained": {"episodes": logger.count, "env_steps": int(model.num_timesteps),
+                            "env_kwargs": cfg.env_kwargs, "name": cfg.name, "ppo": ppo_cfg,
+                            "trained": {"episodes": episodes, "env_steps": int(model.num_timesteps),
                                         "eval_success_rate": final.success_rate,
-                                        "eval_episodes": final.episodes}})
-    notes = ["target success reached"] if cb.reached else []
-    return TrainSummary(cfg.name, logger.count, int(model.num_timesteps), 0.0, final, pol, notes)
+                                        "eval_episodes": final.episodes}, **(extra or {})})

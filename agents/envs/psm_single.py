@@ -44,8 +44,9 @@ class SingleActuationParams:
     """The effector acts when it is this far behind the parcel centre in X (rear edge at 100 mm)."""
     zone_half_width_m: float = 0.200
     """... within half the parcel's width (400 mm) of its centre in Y ..."""
-    zone_below_m: float = 0.150
-    """... and lifted to at most this far below the parcel centre (pressing into the film)."""
+    zone_below_m: float = 0.250
+    """... and at most this far below the parcel centre. The reference's simplified task names only
+    "an area in front of the parcel"; the start (200 mm below) qualifies, lowering does not."""
     violation_ends_episode: bool = True
     """False keeps going after a violation (still -10, the axis held at its limit): an exploration
     phase like the reference's for the master agent (4.5.2)."""
@@ -141,8 +142,8 @@ class PSMSingleActuationSimple(gym.Env):
 def complex_single_actuation(**overrides) -> PSMSingleActuationSimple:
     """A harder variant with the same spaces: the schedule's stand-in for the DEM twin.
 
-    Smaller pushes (30-150 mm), a narrower zone behind the parcel, a deeper press needed and
-    noisy observations (2 mm).
+    Smaller pushes (30-150 mm), a narrower zone behind the parcel, the effector lifted to within
+    120 mm of the parcel centre (a wave, as in the DEM twin) and noisy observations (2 mm).
     """
     params = SingleActuationParams(push_m=(0.030, 0.150), zone_behind_m=(0.120, 0.300),
                                    zone_below_m=0.120, obs_noise_m=0.002)
