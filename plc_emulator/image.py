@@ -370,6 +370,13 @@ class ProcessImage:
                         buf[i] = init[i]
             self.peripheral_inputs[:] = self._initial_inputs
 
+    def reset_all(self) -> None:
+        """Cold restart: every byte, retentive or not, returns to its initial value."""
+        with self.lock:
+            for key, buf in self.areas.items():
+                buf[:] = self._initial[key]
+            self.peripheral_inputs[:] = self._initial_inputs
+
     def retentive_snapshot(self) -> dict[str, str]:
         """Retentive bytes per area as hex (what a retain file stores)."""
         with self.lock:

@@ -192,6 +192,10 @@ class PlcRuntime:
                 self.diag_code = DiagCode.NONE
                 self.overruns, self.max_cycle_s = 0, 0.0
                 self._publish_status()
+        elif cmd == 7:
+            self.stop(f"{tag.name} = 7 (cold restart) written by a client")
+            self.image.reset_all()
+            self.run()
         elif cmd in (5, 6):
             slot = int(self.image["sys.snapshot_slot"])
             try:

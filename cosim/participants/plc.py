@@ -13,6 +13,7 @@ units, cycle time; paths are relative to the scenario)::
         slot: 1
         clock: virtual               # virtual: advance the PLC by dt / cycle_time scans per step;
                                      # realtime: the PLC runs on its own, the step paces to the wall clock
+        restart: none                # none | warm | cold: restart a soft-PLC at setup (reproducible runs)
         emulator: false              # true: start the soft-PLC of `source` in this process (port 0)
         inputs:  {slide_sp: unit1.slide_sp}     # scenario variable -> tag written before each step
         outputs: {slide_cmd: unit1.slide_cmd}   # scenario variable <- tag read after each step
@@ -47,7 +48,9 @@ from plc_emulator.image import TagDef, make_codec
 _VARTYPE = {"bool": "Boolean", "int": "Integer", "float": "Real", "time": "Real"}
 _CYCLES = "__plc_cycle_count__"  # the hidden variable read with the outputs in virtual time
 _MERGE_GAP = 32  # bytes: output tags closer than this are read in one request
+_RESTARTS = {"none": 0, "warm": 3, "cold": 7}  # sys.command values
 _OPTIONS = {
+    "restart",
     "protocol",
     "address",
     "rack",
@@ -188,6 +191,10 @@ class _S7Link:
         self.exchange_write([], k)
         return struct.unpack(">i", self.client.db_read(self.system_db, 8, 4))[0]
 
+    def command(self, value: int) -> None:
+        """Write ``sys.command`` (a soft-PLC's RUN/STOP/restart word)."""
+        self.write_items([(self._area["DB"], self.system_db, 4, None, struct.pack(">h", value))])
+
     def snapshot(self, command: str, slot: int) -> int:
         """Save (sys.command 5) or restore (6) the PLC's snapshot ``slot``; returns the cycle count after."""
         cmd = 5 if command == "save" else 6
@@ -244,6 +251,10 @@ class _OpcUaLink:
             )
         )
 
+    def command(self, value: int) -> None:
+        """Write ``sys.command``."""
+        self.node("sys.command").write_value(self.ua.Variant(value, self.ua.VariantType.Int16))
+
     def snapshot(self, command: str, slot: int) -> int:
         """Save or restore the PLC's snapshot ``slot`` (OPC UA methods); returns the cycle count after."""
         method = "SaveSnapshot" if command == "save" else "RestoreSnapshot"
@@ -279,6 +290,11 @@ class PlcParticipant(Participant):
             options.get("address", "127.0.0.1:1102" if self.protocol == "s7" else "opc.tcp://127.0.0.1:4840")
         )
         self.options = dict(options)
+        self.restart = str(options.get("restart", "none"))
+        if self.restart not in _RESTARTS:
+            raise ValueError(
+                f"participant '{name}': options.restart is none, warm or cold (got {self.restart!r})"
+            )
         if self.protocol not in ("s7", "opcua") or self.clock not in ("virtual", "realtime"):
             raise ValueError(
                 f"participant '{name}': options.protocol is s7 or opcua and options.clock is virtual "
@@ -343,6 +359,8 @@ class PlcParticipant(Participant):
         if self.emulate:
             self._start_emulator()
         self._link = self._call("connect", self._connect)
+        if self.restart != "none":  # a soft-PLC starts over (cold: retentive memory too)
+            self._call(f"{self.restart} restart", self._link.command, _RESTARTS[self.restart], t=start_time)
         state = self._call("read CPU state", self._link.cpu_state)
         if state != "RUN":
             raise ParticipantError(

@@ -21,7 +21,7 @@ from cosim.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _scenario(tmp_path: Path, protocol: str, stop_s: float = 1.5) -> Path:
+def _scenario(tmp_path: Path, protocol: str, stop_s: float = 1.5, where: str = "emulator: true") -> Path:
     path = tmp_path / f"lockstep_{protocol}.yaml"
     path.write_text(
         textwrap.dedent(f"""
@@ -37,7 +37,7 @@ def _scenario(tmp_path: Path, protocol: str, stop_s: float = 1.5) -> Path:
             start_values: {{sp: 0.8}}
             options:
               protocol: {protocol}
-              emulator: true
+              {where}
               clock: virtual
               inputs: {{sp: unit1.slide_sp, camera_x: parcel_x}}
               outputs: {{slide_cmd: unit1.slide_cmd, lift_cmd: unit1.lift_cmd, camera_seen: parcel_x}}
@@ -110,3 +110,15 @@ def test_the_master_snapshots_and_restores_the_plc(tmp_path: Path, protocol: str
         sim.close()
     assert first == second
     assert first[0] != first[-1]  # the axis moved in between
+
+
+def test_a_cold_restart_at_setup_makes_runs_against_a_running_plc_reproducible(tmp_path: Path) -> None:
+    from plc_emulator.host import ServeOptions, SoftPlc
+
+    with SoftPlc(PSM_YAML, ServeOptions(s7="127.0.0.1:0")) as soft:
+        host, port = soft.s7_address
+        path = _scenario(tmp_path, "s7", 0.4, where=f"address: {host}:{port}\n              restart: cold")
+        first, second = _run(path), _run(path)
+        again = _run(_scenario(tmp_path, "s7", 0.4, where=f"address: {host}:{port}"))
+    assert first == second  # each run starts from the PLC's initial memory
+    assert again[0][0] == pytest.approx(first[-1][0], abs=0.01)  # without a restart it goes on from there
