@@ -9,9 +9,9 @@
 # Frames: the actuators' P_z is measured from the floor (z_origin 0), as the scene's; the
 # reference's P_z = 500 mm of 4.5.1 is in a frame shifted to the lowest stroke, i.e. stroke 0 here.
 name: psm_multi_actuation
-description: Two actuator-units hand the parcel over (4.5.1), scripted, 12 s
+description: Two actuator-units hand the parcel over (4.5.1), scripted, 13 s
 start_time: 0.0      # s
-stop_time: 12.0      # s
+stop_time: 13.0      # s
 step_size: 0.02      # s
 algorithm: jacobi
 participants:
@@ -21,8 +21,17 @@ participants:
     options:
       inputs: {}
       outputs: {u1_slide: 0.5, u1_tilt: 0.0, u1_stroke: 0.0, u2_slide: 3.0, u2_tilt: 0.0, u2_stroke: 0.0}
-      parameters: {x1_start: 1.0, x2_start: 3.0, handover_x: 2.0, x_end: 3.3, stroke_up: 0.25,
-                   t_lift: 1.0, v_wave: 0.35, t_lower: 1.0, t_swap: 2.5, x1_park: 0.6}
+      parameters:             # the scene's wave (full stroke, 0.5 m/s), then the hand-over
+        x1_start: 1.0         # m, unit 1 lifts here, behind the parcel
+        x2_start: 3.0         # m, unit 2 waits here, low under the film
+        handover_x: 2.0       # m, unit 1 carries the parcel this far, then lowers and parks
+        x1_park: 0.6          # m
+        x_end: 3.3            # m, unit 2 carries it on to here
+        stroke_up: 0.55       # m, wave height (full stroke)
+        t_lift: 2.0           # s, time to lift 0.55 m (Table 4.1 trapezoid)
+        v_wave: 0.5           # m/s
+        t_lower: 2.0          # s, time to lower before the units move
+        t_swap: 3.5           # s, from unit 1's stop to unit 2's lift
   - name: actuator1
     kind: fmu
     source: ../fmu/actuator_fmu.py

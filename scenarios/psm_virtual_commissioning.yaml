@@ -15,7 +15,7 @@
 name: psm_virtual_commissioning
 description: The PSM PLC program drives both actuator FMUs over S7; the DEM parcel is its camera input
 start_time: 0.0      # s
-stop_time: 12.0      # s
+stop_time: 13.0      # s
 step_size: 0.02      # s: 20 PLC scans of 1 ms per step (virtual clock, lock-step)
 algorithm: jacobi
 participants:
@@ -25,8 +25,17 @@ participants:
     options:
       inputs: {}
       outputs: {u1_slide: 0.5, u1_tilt: 0.0, u1_stroke: 0.1, u2_slide: 2.5, u2_tilt: 0.0, u2_stroke: 0.1}
-      parameters: {x1_start: 1.0, x2_start: 2.5, handover_x: 2.0, x_end: 3.3, stroke_up: 0.25,
-                   t_lift: 1.0, v_wave: 0.35, t_lower: 1.0, t_swap: 2.5, x1_park: 0.6}
+      parameters:             # the scene's wave (full stroke, 0.5 m/s), then the hand-over
+        x1_start: 1.0         # m, unit 1 lifts here, behind the parcel
+        x2_start: 2.5         # m, unit 2 waits here, low under the film
+        handover_x: 2.0       # m, unit 1 carries the parcel this far, then lowers and parks
+        x1_park: 0.6          # m
+        x_end: 3.3            # m, unit 2 carries it on to here
+        stroke_up: 0.55       # m, wave height (full stroke)
+        t_lift: 2.0           # s, time to lift 0.55 m (Table 4.1 trapezoid)
+        v_wave: 0.5           # m/s
+        t_lower: 2.0          # s, time to lower before the units move
+        t_swap: 3.5           # s, from unit 1's stop to unit 2's lift
   - name: plc
     kind: plc
     source: ../plc_emulator/programs/psm.yaml

@@ -85,7 +85,7 @@ def test_dem_served_over_zenoh_gives_the_same_trajectory(tmp_path: Path, free_tc
 
 
 def test_virtual_commissioning_plc_drives_the_actuators_and_sees_the_parcel(tmp_path: Path) -> None:
-    data, path = _copy("psm_virtual_commissioning", tmp_path, stop_time=1.5)
+    data, path = _copy("psm_virtual_commissioning", tmp_path, stop_time=2.2)
     plc = next(p for p in data["participants"] if p["name"] == "plc")
     plc["options"]["outputs"]["camera_x"] = "parcel_x"  # read the camera tag back from the PLC
     data["recording"] = {"variables": ["plc.u1_slide_cmd", "plc.u1_lift_cmd", "actuator1.s_slide",
@@ -94,8 +94,8 @@ def test_virtual_commissioning_plc_drives_the_actuators_and_sees_the_parcel(tmp_
     write_yaml(path, data)
     names, t, v = _run(path)
     col = {n: v[:, i] for i, n in enumerate(names)}
-    # the PLC ramps unit 1 towards the HMI's setpoints (0.5 -> 1.0 m, lift 0.1 -> 0.25 m) ...
-    assert col["plc.u1_slide_cmd"][-1] > 0.6 and col["plc.u1_lift_cmd"][-1] == pytest.approx(0.25, abs=1e-6)
+    # the PLC ramps unit 1 towards the HMI's setpoints (0.5 -> 1.0 m, lift 0.1 -> 0.55 m in 1.97 s) ...
+    assert col["plc.u1_slide_cmd"][-1] > 0.9 and col["plc.u1_lift_cmd"][-1] == pytest.approx(0.55, abs=1e-6)
     # ... and the actuator FMU (mode 4) follows the drive setpoints it gets over S7, one step behind
     np.testing.assert_allclose(col["actuator1.s_slide"][1:], col["plc.u1_slide_cmd"][:-1], atol=1e-4)
     np.testing.assert_allclose(col["actuator1.s_lift"][1:], col["plc.u1_lift_cmd"][:-1], atol=1e-4)
