@@ -283,3 +283,13 @@ def test_jacobi_sends_remote_steps_before_stepping_local_ones():
     sim = Cosimulation(scenario, {"loc": Local(), "rem": Remote()})
     sim.run()
     assert calls == ["remote.start@0", "local.step@0", "remote.finish"]
+
+
+def test_readme_library_example_runs():
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    start = readme.index("```python", readme.index("**As a library**")) + len("```python")
+    code = readme[start:readme.index("```", start)]
+    scenario = Path(__file__).resolve().parents[2] / "scenarios" / "msd_jacobi.yaml"
+    namespace: dict = {}
+    exec(code.replace('"scenarios/msd_jacobi.yaml"', repr(str(scenario))), namespace)  # noqa: S102
+    assert namespace["sim"].time == pytest.approx(0.5) and namespace["out"]["mass1.x1"] != 1.0
