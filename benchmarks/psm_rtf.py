@@ -38,13 +38,15 @@ def main() -> None:
     scene.load_state(blob)
     wave = ScriptedWave()
     run_wave(scene, wave, 0.1)  # compile outside the timing
-    walls = []
+    walls, cpus = [], []
     for _ in range(args.repeats):
         scene.load_state(blob)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         run_wave(scene, wave, args.seconds)
         walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
     wall = min(walls)
+    rtf_cpu = args.seconds / min(cpus)  # per CPU second of this process: what it would be alone
     rtf = args.seconds / wall
     n = scene.n_film
     steps = args.seconds / params.dt_s
@@ -56,12 +58,14 @@ def main() -> None:
           f"dt = {params.dt_s:g} s")
     print(f"machine load average (1 min): {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared)")
     print(f"wall per simulated {args.seconds} s: best {wall:.2f} s, all {np.round(walls, 2).tolist()}")
-    print(f"real-time factor: {rtf:.2f} (goal >= 1.0); {steps / wall:,.0f} steps/s, "
+    print(f"real-time factor: {rtf:.2f} (goal >= 1.0); per CPU second of this process {rtf_cpu:.2f}; "
+          f"{steps / wall:,.0f} steps/s, "
           f"{cost * 1e9:.0f} ns per particle-step")
     print(f"reference (LIGGGHTS, 2 actuators, 32 cores): rtf {REFERENCE_RTF:.4f}; ours / reference = "
           f"{rtf / REFERENCE_RTF:.0f}")
     print(f"the reference's full 5 mm film (280,000 spheres, dt 5e-5 s) at this cost: rtf {full_ref:.5f}")
-    print(f"BENCH rtf={rtf:.3f} film_particles={n} dt={params.dt_s:g} bonds={len(scene.bonds.pairs)} "
+    print(f"BENCH rtf={rtf:.3f} film_particles={n} dt={params.dt_s:g} rtf_cpu={rtf_cpu:.3f} "
+          f"load={os.getloadavg()[0]:.1f} bonds={len(scene.bonds.pairs)} "
           f"ns_per_particle_step={cost * 1e9:.1f} rtf_reference={REFERENCE_RTF:.4f}")
 
 

@@ -101,3 +101,17 @@ def test_vtk_and_png(scene07, tmp_path):
     assert (tmp_path / "series" / "film.pvd").read_text().count("<DataSet") == 2
     png = plot_png(s, tmp_path / "psm.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_two_effectors_lift_the_film_where_they_are(scene07):
+    p = replace(scene07.params, effector_x_m=(1.0, 3.0))
+    s = PsmScene.build(p)
+    assert len(s.mpos) == 2
+    before = s.film_height_at(3.0)
+    z0 = p.effector_z_m
+    for k in range(75):  # 1.5 s: the second unit lifts 0.54 m, the first stays down
+        s.set_effector_pose(1, (3.0, 0.0, z0 + 0.36 * 0.02 * k), (0.0, 0.0, 0.36))
+        s.advance(0.02)
+    assert s.film_height_at(3.0) > before + 0.1
+    assert s.effector_force(1)[2] < -1.0  # the film presses down on the lifting unit
+    assert np.all(s.effector_force(0) == 0.0)  # the parked one does not touch the film
