@@ -15,7 +15,8 @@ communication step for:
         cannot (~2 ms + two round trips).
 
 Goals: (ii) at most 1.5x (i); (iii) at most 1.3x (iv), one or two remote. Figures are the
-best of ``--repeats`` runs, the cases taking turns within each repeat
+best of ``--repeats`` runs (four times as many for the short in-process cases), the cases
+taking turns within each repeat
 (2 shared cores: many short runs give the best figure a chance of a quiet moment; medians and
 the load average are printed too). Ends with
 ``BENCH fmpy_us=... inproc_us=... inproc_ratio=... zenoh1_us=... zenoh2_us=... zenoh_rt_us=...
@@ -256,10 +257,13 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
             run, close = master_loop(scenario_file(folder, fmu, endpoints, len(names), remote_steps))
             stack.callback(close)
             remote_runs[case] = run
-        cases = {"fmpy": (run_fmpy, args.steps), "inproc": (run_inproc, args.steps),
-                 "zenoh1": (remote_runs["zenoh1"], args.remote_steps),
-                 "zenoh2": (remote_runs["zenoh2"], args.remote_steps), "rt": (bare, args.remote_steps)}
-        return interleaved(cases, args.repeats, label)
+        # In-process runs are short: four times the repeats cost little and find quieter moments.
+        local = interleaved({"fmpy": (run_fmpy, args.steps), "inproc": (run_inproc, args.steps)},
+                            4 * args.repeats, f"{label}, in-process")
+        remote = interleaved({"zenoh1": (remote_runs["zenoh1"], args.remote_steps),
+                              "zenoh2": (remote_runs["zenoh2"], args.remote_steps),
+                              "rt": (bare, args.remote_steps)}, args.repeats, f"{label}, over zenoh")
+        return {**local, **remote}
 
 
 def slow_pair(folder: Path, args: argparse.Namespace) -> dict[str, tuple[float, float]]:
@@ -339,7 +343,8 @@ def main() -> None:
     rt = results["compiled"]["rt"]
     load_after = os.getloadavg()[0]
 
-    print(f"\nmicroseconds per communication step (best / median of {args.repeats}; dt = {DT} s)")
+    print(f"\nmicroseconds per communication step (best / median of {4 * args.repeats} runs of "
+          f"{args.steps} steps in-process, {args.repeats} of {args.remote_steps} over zenoh; dt = {DT} s)")
     print(f"{'case':<34}{'compiled':>20}{'pythonfmu':>20}")
     labels = {"fmpy": "(i) fmpy loop set/doStep/get", "inproc": "(ii) master, in-process",
               "zenoh1": "(iii) master, 1 FMU over zenoh", "zenoh2": "(iii) master, 2 FMUs over zenoh"}
