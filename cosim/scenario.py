@@ -176,9 +176,8 @@ def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None) -> d
     if isinstance(node, yaml.MappingNode):
         for key, value in node.value:
             child = path + (key.value,)
-            out[child] = key.start_mark.line + 1
             _node_lines(value, child, out)
-            out[child] = key.start_mark.line + 1
+            out[child] = key.start_mark.line + 1  # a field's line is its key's, not its value's
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
             _node_lines(item, path + (i,), out)
