@@ -52,6 +52,7 @@ STATUS_ENABLED, STATUS_AUTO, STATUS_MOVING, STATUS_IN_POSITION, STATUS_ESTOP, ST
     1 << i for i in range(6)
 )
 FAULT_ESTOP = 1
+_SP_TOLERANCE = 1e-6  # m or rad: REAL (float32) setpoints at a limit round to either side of it
 FAULT_SOFT_LIMIT = {"slide": 2, "tilt": 4, "lift": 8}
 UNIT_TAGS = (
     "slide_sp",
@@ -256,7 +257,7 @@ class PsmProgram(Program):
                 if not active:
                     want = pos + vel * abs(vel) / (2.0 * lim.a_max)  # controlled stop: the braking point
                 target = min(max(want, lim.lo), lim.hi)
-                if active and target != want:
+                if active and abs(target - want) > _SP_TOLERANCE:  # a REAL setpoint at the limit is no fault
                     fault |= FAULT_SOFT_LIMIT[axis]
                 pos, vel = ramp_step(pos, vel, target, lim, dt)
             put[f"{axis}_pos"](pos)

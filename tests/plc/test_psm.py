@@ -162,3 +162,13 @@ def test_the_profile_follows_the_analytic_trajectory() -> None:
         worst = max(worst, abs(pos - exact(i * DT)))
     assert worst <= v * DT  # within one scan of travel of the continuous profile
     assert (pos, vel) == (d, 0.0)
+
+
+def test_a_setpoint_exactly_at_the_limit_is_no_fault(psm: PlcRuntime) -> None:
+    """0.55 m as a REAL is 0.55000001: that rounding must not latch the soft-limit fault."""
+    img = psm.image
+    img.write_external("unit1.lift_sp", 0.55)
+    img.write_external("unit1.tilt_sp", math.radians(20.0))
+    _run_until_still(psm)
+    assert img["unit1.fault"] == 0
+    assert img["unit1.lift_cmd"] == pytest.approx(0.55, abs=1e-6)
