@@ -267,3 +267,25 @@ def test_a_bad_endpoint_is_refused_when_built_naming_the_participant():
         RemoteParticipant.at("dem", "localhost:7447")
     assert info.value.participant == "dem"
     assert "transport.endpoint" in str(info.value) and "tcp/HOST:PORT" in str(info.value)
+
+
+def test_a_server_started_after_the_master_is_found(endpoint):
+    """The master may come up first: it retries the connection until timeout_s."""
+    import threading
+
+    servers: list[ParticipantServer] = []
+
+    def start_late() -> None:
+        time.sleep(0.5)
+        servers.append(ParticipantServer(lambda run: PyLag("late"), "late", endpoint=endpoint).start())
+
+    starter = threading.Thread(target=start_late)
+    starter.start()
+    remote = RemoteParticipant.at("late", endpoint, run_id="late", timeout_s=20.0)
+    try:
+        assert "y" in {v.name for v in remote.variables()}
+    finally:
+        starter.join()
+        remote.close()
+        for server in servers:
+            server.close()
