@@ -8,7 +8,11 @@ lock, in zenoh's callback thread. After each step the outputs are also published
 nothing).
 
 The participant itself comes from a factory ``run_id -> Participant``: a ``terminate``
-drops it and the next ``setup`` builds a fresh one, so a server outlives many runs.
+drops it and the next ``setup`` builds a fresh one, so a server outlives many runs. It
+serves one run at a time: a second run's ``setup`` takes the participant over, and the
+first run's later calls are refused with an error naming both runs. A master holds a
+liveliness token while it uses the participant; if the token vanishes before
+``terminate`` (the master died), the server terminates the participant itself.
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ _PUBLISHING_OPS = {"setup", "step", "load_state"}
 class ParticipantServer:
     """Serves the participant made by ``factory`` on ``endpoint`` until :meth:`stop`.
 
-    ``once``: stop by itself after the first ``terminate`` (for scripts and tests).
+    ``once``: stop by itself after the first run ends (terminated, or its master died).
     ``defaults``: parameters and start values of the served participant's own file; the
     master's values at ``setup`` override them.
     """
@@ -92,7 +96,7 @@ class ParticipantServer:
         return key(self.run, self.name, "*")
 
     def start(self) -> ParticipantServer:
-        """Open the session (listening on the endpoint) and declare the queryable."""
+        """Open the session (listening on the endpoint), declare the queryable, watch masters."""
         self._session = open_session(listen=[self.endpoint])
         session = self._session
         self._queryable = zenoh_call(
