@@ -28,7 +28,7 @@ def register(app: typer.Typer) -> None:
         run: Annotated[str | None, typer.Option(
             help="Answer only the master of this run id (default: any run).")] = None,
         once: Annotated[bool, typer.Option(
-            help="Exit after the first run terminates the participant.")] = False,
+            help="Exit after the first run ends (terminated, or its master died).")] = False,
     ) -> None:
         """Serve one participant to a master in another process or on another host."""
         serve_file(participant_yaml, endpoint=endpoint, run=run, once=once)
@@ -36,7 +36,7 @@ def register(app: typer.Typer) -> None:
 
 def serve_file(path: Path, *, endpoint: str | None = None, run: str | None = None,
                once: bool = False) -> None:
-    """Load a participant YAML and serve it until SIGTERM/SIGINT (or its first terminate if ``once``)."""
+    """Load a participant YAML and serve it until SIGTERM/SIGINT (or the end of its first run if ``once``)."""
     from cosim.build import BuildProblem, build_participant
     from cosim.errors import ScenarioError
     from cosim.scenario import load_participant_spec
