@@ -91,21 +91,25 @@ def _find_cell(xb, yb, zb, grid_lo, h, dims):
     return (i * dims[1] + j) * dims[2] + k
 
 
-@nb.njit(cache=True, nogil=True)
-def _gather(i, x, radius, verts_b, faces, pose, grid_lo, h, dims, cell_start, cell_tris,
-            cand_tri, cand_reg, cand_q, cand_d):
-    """Candidates of particle i: triangle, region, body-frame vector from the closest point to the
-    centre (cand_q) and distance; returns (count, overflowed)."""
-    o0, o1, o2 = pose[0], pose[1], pose[2]
-    dx, dy, dz = x[i, 0] - o0, x[i, 1] - o1, x[i, 2] - o2
-    # body frame: xb = R^T (x - o), R row-major in pose[3:12]
-    xb = pose[3] * dx + pose[6] * dy + pose[9] * dz
+@nb.njit(inline="always", cache=True, nogil=True)
+def _body_cell(i, x, pose, grid_lo, h, dims, cell_start):
+    """Particle i's centre in the body frame, xb = R^T (x - o), and its grid cell (-1: outside or
+    a cell without triangles). Inline: this is all most particles of a bed ever cost."""
+    dx, dy, dz = x[i, 0] - pose[0], x[i, 1] - pose[1], x[i, 2] - pose[2]
+    xb = pose[3] * dx + pose[6] * dy + pose[9] * dz  # R row-major in pose[3:12]
     yb = pose[4] * dx + pose[7] * dy + pose[10] * dz
     zb = pose[5] * dx + pose[8] * dy + pose[11] * dz
     cell = _find_cell(xb, yb, zb, grid_lo, h, dims)
-    if cell < 0:
-        return 0, False
-    r = radius[i]
+    if cell >= 0 and cell_start[cell] == cell_start[cell + 1]:
+        cell = -1
+    return xb, yb, zb, cell
+
+
+@nb.njit(cache=True, nogil=True)
+def _gather(r, xb, yb, zb, cell, verts_b, faces, cell_start, cell_tris, cand_tri, cand_reg, cand_q, cand_d):
+    """Candidates of a sphere (radius r, body-frame centre xb) in ``cell``: triangle, region,
+    body-frame vector from the closest point to the centre (cand_q) and distance;
+    returns (count, overflowed)."""
     count = 0
     over = False
     for s in range(cell_start[cell], cell_start[cell + 1]):
@@ -245,10 +249,15 @@ def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
         for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
             new_n[i] = 0
             overflow[i] = 0
-            count, over = _gather(i, x, radius, verts_b, faces, pose, grid_lo, h, dims, cell_start,
-                                  cell_tris, cand_tri, cand_reg, cand_q, cand_d)
+            xb, yb, zb, cell = _body_cell(i, x, pose, grid_lo, h, dims, cell_start)
+            if cell < 0:
+                continue
+            count, over = _gather(radius[i], xb, yb, zb, cell, verts_b, faces, cell_start, cell_tris,
+                                  cand_tri, cand_reg, cand_q, cand_d)
             if over:
                 overflow[i] |= OVER_CANDIDATES
+            if count == 0:
+                continue
             dedupe(cand_tri, cand_reg, count, faces, tri_edges, edge_verts, keep)
             _match_histories(i, count, keep, cand_tri, faces, prev_n, prev_tri, claimed, slot_of)
             par = table[mtype[i], wall_type]
@@ -291,7 +300,10 @@ def kept_contacts(n, x, radius, verts_b, faces, tri_edges, edge_verts, pose, gri
     keep = np.empty(MAX_CANDIDATES, dtype=np.bool_)
     rows = 0
     for i in range(n):
-        count, _ = _gather(i, x, radius, verts_b, faces, pose, grid_lo, h, dims, cell_start, cell_tris,
+        xb, yb, zb, cell = _body_cell(i, x, pose, grid_lo, h, dims, cell_start)
+        if cell < 0:
+            continue
+        count, _ = _gather(radius[i], xb, yb, zb, cell, verts_b, faces, cell_start, cell_tris,
                            cand_tri, cand_reg, cand_q, cand_d)
         dedupe(cand_tri, cand_reg, count, faces, tri_edges, edge_verts, keep)
         for k in range(count):

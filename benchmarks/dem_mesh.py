@@ -1,0 +1,156 @@
+"""Cost of triangle-mesh walls, side by side with the analytic planes they replace.
+
+The bed of ../shared/benchmarks/lammps_bed.in (5000 spheres, d = 4 mm, rho = 2500 kg/m^3, a
+0.1 x 0.1 m box), settled once with planes and cached under results/bench_cache/. Then, on the
+same settled bed:
+
+* whole steps with the five analytic planes (compiled loop) and with an open mesh box of 10
+  triangles, and of 4000 triangles (each face 20 x 20 squares): particle-steps per second;
+* the mesh kernel alone (``TriangleMesh.add_forces``), ns per particle and call, for the box
+  and for a moving 1280-triangle ellipsoid end-effector pressed into the bed surface;
+* the same kernel on a 45,000-sphere bed (the 5k bed tiled 3 x 3): cost linear in particles.
+
+    .venv/bin/python benchmarks/dem_mesh.py [--steps 500] [--repeats 3] [--threads 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from dem.geometry import stl_shapes  # noqa: E402
+from dem.geometry.mesh import TriangleMesh  # noqa: E402
+from dem.insertion import random_in_box  # noqa: E402
+from dem.materials import Materials  # noqa: E402
+from dem.simulation import Simulation  # noqa: E402
+
+CACHE = ROOT / "results" / "bench_cache"
+DT = 1e-5  # s, as the LAMMPS input
+R = 0.002  # m
+SIDE = 0.1  # m
+HEIGHT = 0.12  # m
+
+
+def materials() -> Materials:
+    m = Materials(default_cof=0.5, default_cor=0.5, default_corf=0.0)
+    m.add_type("glass", 1e8, 0.3, 2500.0)
+    m.add_type("wall", 1e8, 0.3, 2500.0)
+    return m
+
+
+def settled_bed(settle_steps: int) -> dict[str, np.ndarray]:
+    """Positions, velocities, spins and radii of the settled 5k bed (computed once, cached)."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    path = CACHE / f"mesh_bench_bed_5000_{settle_steps}.npz"
+    if path.exists():
+        return dict(np.load(path))
+    x, r = random_in_box((0.003, 0.003, 0.003), (SIDE - 0.003, SIDE - 0.003, HEIGHT - 0.003),
+                         np.full(5000, R), seed=12345)
+    sim = Simulation(dt=DT, materials=materials())
+    sim.add_box((0, 0, 0), (SIDE, SIDE, HEIGHT), "wall")
+    sim.add_particles(x, r, 0)
+    t0 = time.perf_counter()
+    from tqdm import tqdm
+
+    for _ in tqdm(range(settle_steps // 1000), desc="settling the 5k bed", unit="kstep"):
+        sim.step(1000)
+    print(f"  settled in {time.perf_counter() - t0:.1f} s, KE {sim.kinetic_energy():.3g} J", flush=True)
+    st = sim.state
+    bed = {"x": st.x.copy(), "v": st.v.copy(), "omega": st.omega.copy(), "radius": st.radius.copy()}
+    np.savez(path, **bed)
+    return bed
+
+
+def make_sim(bed: dict[str, np.ndarray], walls: str, tiles: int = 1
+             ) -> tuple[Simulation, TriangleMesh | None]:
+    """The bed in a box of planes or of a mesh ('mesh10', 'mesh4000'), tiled tiles x tiles."""
+    shifts = [np.array([i * SIDE, j * SIDE, 0.0]) for i in range(tiles) for j in range(tiles)]
+    sim = Simulation(dt=DT, materials=materials())
+    sim.add_particles(np.concatenate([bed["x"] + s for s in shifts]), np.tile(bed["radius"], tiles**2), 0,
+                      v=np.tile(bed["v"], (tiles**2, 1)), omega=np.tile(bed["omega"], (tiles**2, 1)))
+    side = SIDE * tiles
+    if walls == "planes":
+        sim.add_box((0, 0, 0), (side, side, HEIGHT), "wall")
+        return sim, None
+    div = 1 if walls == "mesh10" else 20
+    mesh = TriangleMesh(*stl_shapes.box((0, 0, 0), (side, side, HEIGHT), open_top=True, divisions=div),
+                        material_type=1, name="box")
+    sim.add_geometry(mesh)
+    return sim, mesh
+
+
+def whole_steps(bed, walls: str, steps: int, repeats: int) -> float:
+    best = 0.0
+    for _ in range(repeats):
+        sim, _ = make_sim(bed, walls)
+        sim.step(10)  # compile and warm up outside the timing
+        t0 = time.perf_counter()
+        sim.step(steps)
+        best = max(best, sim.n * steps / (time.perf_counter() - t0))
+    return best
+
+
+def kernel_ns(sim: Simulation, mesh: TriangleMesh, calls: int, repeats: int) -> float:
+    """Best-of-repeats ns per particle of one mesh.add_forces (forces accumulate; harmless here)."""
+    sim.compute_forces()
+    mesh.add_forces(sim)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            mesh.add_forces(sim)
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return best / sim.n * 1e9
+
+
+def effector(sim: Simulation) -> TriangleMesh:
+    """A 1280-triangle ellipsoid (40 x 30 x 15 mm semi-axes) sunk 5 mm into the bed, moving in x."""
+    top = float(np.percentile(sim.state.x[:, 2], 99)) + R
+    v, f = stl_shapes.ellipsoid((0.05, 0.05, top + 0.015 - 0.005), (0.04, 0.03, 0.015), subdivisions=3)
+    eff = TriangleMesh(v, f, material_type=1, name="effector")
+    eff.set_motion(velocity=(0.05, 0.0, 0.0))
+    sim.add_geometry(eff)
+    return eff
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--settle", type=int, default=15000)
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
+    print(f"threads {numba.get_num_threads()}, dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
+    bed = settled_bed(args.settle)
+    psps = {w: whole_steps(bed, w, args.steps, args.repeats) for w in ("planes", "mesh10", "mesh4000")}
+    for w, p in psps.items():
+        print(f"5k bed, {w:>8}: {p:.3e} particle-steps/s ({p / psps['planes']:.2f} of the planes' rate)")
+    sim, box = make_sim(bed, "mesh10")
+    ns_box10 = kernel_ns(sim, box, 50, args.repeats)
+    eff = effector(sim)
+    ns_eff = kernel_ns(sim, eff, 50, args.repeats)
+    print(f"mesh kernel, 5k bed: box of 10 triangles {ns_box10:.1f} ns/particle, "
+          f"effector of 1280 triangles {ns_eff:.1f} ns/particle ({eff.n_contacts} contacts)")
+    sim4, box4 = make_sim(bed, "mesh4000")
+    ns_box4000 = kernel_ns(sim4, box4, 50, args.repeats)
+    big, big_box = make_sim(bed, "mesh10", tiles=3)
+    ns_big = kernel_ns(big, big_box, 20, args.repeats)
+    print(f"mesh kernel: box of 4000 triangles {ns_box4000:.1f} ns/particle; 45k bed, box of 10 triangles "
+          f"{ns_big:.1f} ns/particle ({ns_big / ns_box10:.2f} of the 5k cost per particle)")
+    print(f"BENCH psps_5k_planes={psps['planes']:.4g} psps_5k_mesh10={psps['mesh10']:.4g} "
+          f"psps_5k_mesh4000={psps['mesh4000']:.4g} ratio_mesh_planes={psps['mesh10'] / psps['planes']:.3g} "
+          f"kernel_ns_box10={ns_box10:.3g} kernel_ns_box4000={ns_box4000:.3g} "
+          f"kernel_ns_effector={ns_eff:.3g} kernel_ns_45k={ns_big:.3g}")
+
+
+if __name__ == "__main__":
+    main()
