@@ -27,7 +27,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from cosim.errors import CosimError, Problem, ScenarioError, SimulationError
-from cosim.participant import Participant, Value
+from cosim.participant import Participant, Value, Variable
 from cosim.recorders import Recorder
 from cosim.scenario import Event, Scenario, SourceMap
 
@@ -54,6 +54,7 @@ class _Slot:
     multiple: int
     dt: float  # s, its own step: multiple x the communication step
     parameters: dict[str, Value]
+    variables: dict[str, Variable]  # asked once: a remote participant's answer costs a round trip
     outputs: set[str]
     incoming: list[tuple[str, str, str, float, float]] = field(default_factory=list)
     # (source participant, source output, target input, gain, offset)
@@ -106,13 +107,14 @@ class Cosimulation:
         self._slots: dict[str, _Slot] = {}
         for spec in scenario.participants:
             p = participants[spec.name]
-            outputs = {v.name for v in p.variables() if v.causality == "output"}
+            variables = {v.name: v for v in p.variables()}
+            outputs = {n for n, v in variables.items() if v.causality == "output"}
             parameters = {**spec.parameters, **spec.start_values}
-            if "seed" not in parameters and any(v.name == "seed" and v.causality == "parameter"
-                                                for v in p.variables()):
+            seed = variables.get("seed")
+            if "seed" not in parameters and seed is not None and seed.causality == "parameter":
                 parameters["seed"] = scenario.seed  # the scenario's seed, unless set per participant
             self._slots[spec.name] = _Slot(p, spec.step_multiple, spec.step_multiple * self.dt,
-                                           parameters, outputs)
+                                           parameters, variables, outputs)
         # published outputs (modifiers applied), raw outputs and last inputs sent, per participant;
         # the dicts stay the same objects for the whole run, so connections can hold them
         self._pub: dict[str, dict[str, Value]] = {name: {} for name in self._slots}
@@ -179,7 +181,7 @@ class Cosimulation:
         if scenario.recording.variables:
             return [tuple(v.split(".", 1)) for v in scenario.recording.variables]
         return [(name, v.name) for name, slot in self._slots.items()
-                for v in slot.participant.variables() if v.causality == "output"]
+                for v in slot.variables.values() if v.causality == "output"]
 
     @property
     def participants(self) -> dict[str, Participant]:
@@ -223,7 +225,7 @@ class Cosimulation:
     def _initial_inputs(self, name: str, slot: _Slot) -> dict[str, Value]:
         """Start values of connected inputs: the source's output if set up already, else its start."""
         start: dict[str, Value] = {}
-        variables = {v.name: v for v in slot.participant.variables()}
+        variables = slot.variables
         for var in variables.values():
             if var.causality == "input":
                 slot.base[var.name] = slot.parameters.get(var.name, var.start)
@@ -231,8 +233,8 @@ class Cosimulation:
             value = self._pub[sp].get(sv)
             if value is None:
                 src = self._slots[sp]
-                value = src.parameters.get(sv, next((v.start for v in src.participant.variables()
-                                                     if v.name == sv), None))
+                var = src.variables.get(sv)
+                value = src.parameters.get(sv, var.start if var is not None else None)
             if value is not None:
                 start[dv] = _scale(value, gain, offset)
             slot.base.pop(dv, None)
@@ -354,7 +356,8 @@ class Cosimulation:
         elif not any(dv == variable for _, _, dv, _, _ in slot.incoming):
             # an unconnected input or a parameter: send it (modified, or back to its base) next step
             if variable not in slot.base:
-                start = next((v.start for v in slot.participant.variables() if v.name == variable), None)
+                var = slot.variables.get(variable)
+                start = var.start if var is not None else None
                 slot.base[variable] = slot.parameters.get(variable, start if start is not None else 0.0)
             slot.dirty.add(variable)
 
@@ -363,7 +366,7 @@ class Cosimulation:
         pname, _, var = name.partition(".")
         if pname not in self._slots:
             raise SimulationError(f"no participant '{pname}' (participants: {', '.join(self._slots)})")
-        names = [v.name for v in self._slots[pname].participant.variables()]
+        names = list(self._slots[pname].variables)
         if var not in names:
             raise SimulationError(f"no variable '{var}' on participant '{pname}' "
                                   f"(variables: {', '.join(names)})")
