@@ -176,6 +176,24 @@ class PsmProgram(Program):
         for u in range(1, self.n_units + 1):
             self._u.append({n: g(f"unit{u}.{n}") for n in UNIT_TAGS})
             self._uset.append({n: s(f"unit{u}.{n}") for n in UNIT_TAGS})
+        # per unit and axis, the bound accessors the scan uses (no name lookups in the hot loop)
+        self._axes = [
+            [
+                (
+                    i,
+                    self.limits[a],
+                    FAULT_SOFT_LIMIT[a],
+                    get[f"{a}_pos"],
+                    get[f"{a}_vel"],
+                    get[f"{a}_sp"],
+                    put[f"{a}_pos"],
+                    put[f"{a}_vel"],
+                    put[f"{a}_cmd"],
+                )
+                for i, a in enumerate(AXES)
+            ]
+            for get, put in zip(self._u, self._uset, strict=True)
+        ]
         self.startup()
 
     def startup(self) -> None:
@@ -245,24 +263,23 @@ class PsmProgram(Program):
         enabled, auto = bool(get["enable"]()), bool(get["auto"]())
         active = enabled and not (fault & FAULT_ESTOP)
         still, in_pos = True, True
-        for i, axis in enumerate(AXES):
-            lim = self.limits[axis]
-            pos, vel = float(get[f"{axis}_pos"]()), float(get[f"{axis}_vel"]())
+        rl = self._rl_targets[u]
+        for i, lim, limit_bit, get_pos, get_vel, get_sp, set_pos, set_vel, set_cmd in self._axes[u]:
+            pos, vel = get_pos(), get_vel()
             if estop:
                 pos, vel = brake_step(pos, vel, lim, dt)
                 target = pos
             else:
-                rl = self._rl_targets[u]
-                want = (rl[i] if rl is not None else pos) if auto else float(get[f"{axis}_sp"]())
+                want = (rl[i] if rl is not None else pos) if auto else get_sp()
                 if not active:
                     want = pos + vel * abs(vel) / (2.0 * lim.a_max)  # controlled stop: the braking point
                 target = min(max(want, lim.lo), lim.hi)
                 if active and abs(target - want) > _SP_TOLERANCE:  # a REAL setpoint at the limit is no fault
-                    fault |= FAULT_SOFT_LIMIT[axis]
+                    fault |= limit_bit
                 pos, vel = ramp_step(pos, vel, target, lim, dt)
-            put[f"{axis}_pos"](pos)
-            put[f"{axis}_vel"](vel)
-            put[f"{axis}_cmd"](pos)
+            set_pos(pos)
+            set_vel(vel)
+            set_cmd(pos)
             still &= vel == 0.0
             in_pos &= vel == 0.0 and abs(pos - target) < 1e-9
         status = (
