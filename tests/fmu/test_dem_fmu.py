@@ -209,3 +209,14 @@ def test_particle_frames_reach_a_zenoh_subscriber(dem_fmu: Path, free_tcp_port: 
             dem.close()
         sub.undeclare()
         viewer.close()
+
+
+def test_fmi3_dem_fmu_steps_like_the_fmi2_one(dem_fmu: Path, dem3_fmu: Path) -> None:
+    kw = {"stop_time": 0.1, "output_interval": H,
+          "output": ["parcel_x", "parcel_z", "parcel_vz", "dem_substeps"],
+          "start_values": {"effector1_x": 1.0, "effector1_z": 1.466, "effector1_vz": 0.3}}
+    two = fmpy.simulate_fmu(str(dem_fmu), **kw)
+    three = fmpy.simulate_fmu(str(dem3_fmu), **kw)
+    for name in ("parcel_x", "parcel_z", "parcel_vz"):
+        np.testing.assert_array_equal(three[name], two[name])
+    assert two["dem_substeps"][-1] > 1 and np.ptp(two["parcel_z"]) > 0  # it stepped the DEM
