@@ -326,7 +326,9 @@ class PlcParticipant(Participant):
         tags = {t.name: t for t in self.config.tags}
         out, problems = {}, []
         for var, tag_name in mapping.items():
-            tag = tags.get(tag_name)
+            tag = tags.get(tag_name) or _element(tags, str(tag_name), problems, f"options.{field}.{var}")
+            if tag is None and problems and problems[-1].startswith(f"options.{field}.{var}:"):
+                continue
             if tag is None:
                 near = ", ".join(difflib.get_close_matches(str(tag_name), list(tags), n=4, cutoff=0.6))
                 problems.append(
@@ -335,7 +337,8 @@ class PlcParticipant(Participant):
                 )
             elif tag.count != 1:
                 problems.append(
-                    f"options.{field}.{var}: tag '{tag_name}' is an array of {tag.count}; map scalars"
+                    f"options.{field}.{var}: tag '{tag_name}' is an array of {tag.count}; map one element "
+                    f"of it, e.g. {tag_name}[0]"
                 )
             elif need_write and not tag.writable:
                 problems.append(f"options.{field}.{var}: tag '{tag_name}' ({tag.address}) is read-only")
@@ -528,8 +531,18 @@ class PlcParticipant(Participant):
             from plc_emulator.servers.opcua import VARIANT_TYPES
 
             self._vt = {v: VARIANT_TYPES[t.datatype] for v, t in {**self.inputs, **self.outputs}.items()}
+            elements = [v for v, t in self.inputs.items() if "[" in t.name]
+            if elements:
+                raise ParticipantError(
+                    self.name,
+                    "setup",
+                    f"inputs {elements} are array elements; over OPC UA "
+                    "only whole tags are written: use protocol: s7 or map a scalar tag",
+                )
             self._in_nodes = {v: self._link.node(t.name) for v, t in self.inputs.items()}
-            self._out_nodes = {v: self._link.node(t.name) for v, t in self.outputs.items()}
+            split = {v: t.name.partition("[") for v, t in self.outputs.items()}
+            self._out_nodes = {v: self._link.node(name) for v, (name, _, _) in split.items()}
+            self._out_index = {v: int(rest[:-1]) if rest else None for v, (_, _, rest) in split.items()}
 
     def _advance(self, k: int) -> int:
         return self._link.advance(k)
@@ -592,7 +605,9 @@ class PlcParticipant(Participant):
                 t=t,
                 tags=[self.outputs[v].name for v in names],
             )
-            self._out_values.update(zip(names, values, strict=True))
+            for v, value in zip(names, values, strict=True):
+                index = self._out_index[v]
+                self._out_values[v] = value if index is None else value[index]
 
     def _call(
         self,
@@ -613,6 +628,30 @@ class PlcParticipant(Participant):
             raise ParticipantError(
                 self.name, f"{call}{what}", f"{type(exc).__name__}: {exc}{hint}", t
             ) from exc
+
+
+def _element(tags: dict[str, TagDef], text: str, problems: list[str], where: str) -> TagDef | None:
+    """``name[i]``: element i of an array tag, as a scalar tag of its own (None if not that form)."""
+    name, sep, rest = text.partition("[")
+    if not sep or not rest.endswith("]") or name not in tags:
+        return None
+    array = tags[name]
+    try:
+        index = int(rest[:-1])
+    except ValueError:
+        problems.append(f"{where}: '{text}': the index must be an integer")
+        return None
+    if not 0 <= index < array.count or array.datatype == "BOOL":
+        problems.append(f"{where}: '{text}': {name} ({array.address}) has elements 0..{array.count - 1}")
+        return None
+    element_size = array.size // array.count
+    return replace(
+        array,
+        name=text,
+        offset=array.offset + index * element_size,
+        count=1,
+        address=f"{array.address} [{index}]",
+    )
 
 
 def _hint(message: str, protocol: str, address: str) -> str:

@@ -202,3 +202,48 @@ def test_load_state_of_a_lost_snapshot_is_an_error() -> None:
             plc.load_state(pickle.dumps(state))
     finally:
         plc.terminate()
+
+
+@pytest.mark.parametrize("protocol", ["s7", "opcua"])
+def test_array_elements_map_to_scalar_variables(protocol: str) -> None:
+    spec = SimpleNamespace(
+        name="plc",
+        source=str(PSM_YAML),
+        start_values={},
+        options={
+            "protocol": protocol,
+            "emulator": True,
+            "inputs": {},
+            "outputs": {"r0": "hmi.recipe[0]", "r5": "hmi.recipe[5]", "s3": "rl.state[3]"},
+        },
+    )
+    plc = PlcParticipant.from_spec(spec, Path("."))
+    assert {v.name: v.type for v in plc.variables()} == {"r0": "Real", "r5": "Real", "s3": "Real"}
+    plc.setup(0.0, {})
+    try:
+        img = plc._emulator.runtime.image
+        img["hmi.recipe"] = [float(i) * 1.5 for i in range(16)]
+        plc.step(0.0, 0.001)
+        assert plc.get_outputs()["r0"] == 0.0 and plc.get_outputs()["r5"] == 7.5
+    finally:
+        plc.terminate()
+
+
+def test_bad_array_elements_are_refused() -> None:
+    with pytest.raises(ValueError) as info:
+        PlcParticipant.from_spec(
+            SimpleNamespace(
+                name="plc",
+                source=str(PSM_YAML),
+                start_values={},
+                options={
+                    "inputs": {},
+                    "outputs": {"a": "hmi.recipe[16]", "b": "hmi.recipe[x]", "c": "hmi.recipe"},
+                },
+            ),
+            Path("."),
+        )
+    text = str(info.value)
+    assert "'hmi.recipe[16]': hmi.recipe (DB20.DBD0:REAL[16]) has elements 0..15" in text
+    assert "'hmi.recipe[x]': the index must be an integer" in text
+    assert "is an array of 16; map one element of it, e.g. hmi.recipe[0]" in text
