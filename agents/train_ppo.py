@@ -11,7 +11,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm import tqdm
 
-from agents.algos.ppo import make_ppo, preset
+from agents.algos.ppo import base_envs, make_ppo, preset, wrap_vec_env
 from agents.config import TrainConfig
 from agents.evaluate import EvalResult
 from agents.train import EpisodeLogger, TrainSummary, _log_eval, greedy_eval, make_env
@@ -38,7 +38,7 @@ class _LogCallback(BaseCallback):
     def _set_exploration(self, on: bool) -> None:
         """Apply explore_env_kwargs to every training env (or restore env_kwargs/defaults)."""
         self.exploring = on
-        for env in self.training_env.envs:
+        for env in base_envs(self.training_env):
             base = env.unwrapped
             for key, value in self.cfg.explore_env_kwargs.items():
                 setattr(base, key, value if on else self.cfg.env_kwargs.get(key, getattr(base.params, key)))
@@ -84,6 +84,7 @@ def train_ppo_run(cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> 
     vec = DummyVecEnv([lambda: Monitor(make_env(cfg), info_keywords=("success",))
                        for _ in range(pcfg.n_envs)])
     vec.seed(cfg.seed)
+    vec = wrap_vec_env(pcfg, vec)
     ckpt = out / CHECKPOINT
     model = PPO.load(ckpt, env=vec, device="cpu") if resume and ckpt.exists() else make_ppo(pcfg, vec)
     logger = EpisodeLogger(out / "log.csv", append=resume and ckpt.exists())
@@ -120,7 +121,7 @@ class _StageCallback(BaseCallback):
         self._apply(self.explore)
 
     def _apply(self, on: bool) -> None:
-        for env in self.training_env.envs:
+        for env in base_envs(self.training_env):
             base = env.unwrapped
             for key, value in self.cfg.explore_env_kwargs.items():
                 setattr(base, key, value if on else self.cfg.env_kwargs.get(key, getattr(base.params, key)))
@@ -156,8 +157,8 @@ def ppo_stage_functions(cfg: TrainConfig, out: Path, progress: bool):
 
     def vec(env_id: str):
         env_cfg = cfg.model_copy(update={"env": env_id})
-        return DummyVecEnv([lambda: Monitor(make_env(env_cfg), info_keywords=("success",))
-                            for _ in range(base.n_envs)])
+        return wrap_vec_env(base, DummyVecEnv([lambda: Monitor(make_env(env_cfg), info_keywords=("success",))
+                                               for _ in range(base.n_envs)]))
 
     def make_agent(actor: list[int], critic: list[int]):
         pcfg = preset(cfg.ppo.preset, **{**asdict(base), "actor_hidden": actor, "critic_hidden": critic})

@@ -77,6 +77,9 @@ class PPOConfig:
     """Entropy bonus."""
     log_std_init: float = 0.0
     """Initial log standard deviation of the Gaussian actor (continuous actions)."""
+    normalize_reward: bool = False
+    """Scale rewards by a running estimate of the return's spread (SB3 VecNormalize). With returns
+    of -1000 the value loss otherwise dominates the jointly clipped gradient and starves the policy."""
     relative_pairs: list[list[int]] | None = None
     """Observation index pairs (a, b) whose scaled difference a - b is an extra input (None: plain MLP)."""
     seed: int = 0
@@ -92,7 +95,7 @@ PRESETS: dict[str, PPOConfig] = {
                                  log_std_init=-1.0, relative_pairs=SUBTASK_PAIRS),
     "small_master": PPOConfig(actor_hidden=[64, 64], critic_hidden=[64, 64], gamma=0.99, learning_rate=3e-4,
                               n_epochs=10, n_steps=256, batch_size=256, n_envs=4, ent_coef=0.01,
-                              relative_pairs=MASTER_PAIRS),
+                              normalize_reward=True, relative_pairs=MASTER_PAIRS),
 }
 
 
@@ -101,6 +104,22 @@ def preset(name: str, **overrides) -> PPOConfig:
     if name not in PRESETS:
         raise ValueError(f"PPO preset {name!r} unknown; choose one of {', '.join(PRESETS)}")
     return PPOConfig(**{**asdict(PRESETS[name]), **overrides})
+
+
+def wrap_vec_env(cfg: PPOConfig, vec_env):
+    """The vectorised environment PPO trains on (reward normalisation when configured)."""
+    if not cfg.normalize_reward:
+        return vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    return VecNormalize(vec_env, norm_obs=False, norm_reward=True, gamma=cfg.gamma)
+
+
+def base_envs(vec_env) -> list:
+    """The environments inside a (possibly wrapped) DummyVecEnv."""
+    while not hasattr(vec_env, "envs"):
+        vec_env = vec_env.venv
+    return vec_env.envs
 
 
 def make_ppo(cfg: PPOConfig, vec_env):
