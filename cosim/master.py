@@ -63,6 +63,7 @@ class _Slot:
     base: dict[str, Value] = field(default_factory=dict)  # unconnected inputs: value without modifiers
     dirty: set[str] = field(default_factory=set)  # unconnected inputs to send at the next step
     pending: dict[str, Value] | None = None  # outputs of a macro step not yet due
+    due: int = 0  # step index at whose end the pending outputs become visible
 
 
 @dataclass(frozen=True)
@@ -251,50 +252,65 @@ class Cosimulation:
         t, k = self.time, self.step_index
         if self._next_event_time <= t + _EPS * max(1.0, abs(t)):
             self._apply_events(t)
-        order = self._starts_first if self._jacobi else self._order
-        active = order if self._uniform else [(n, s) for n, s in order if k % s.multiple == 0]
         if self._jacobi:
-            self._step_jacobi(active, t)
+            order = self._starts_first
+            self._step_jacobi(order if self._uniform else [(n, s) for n, s in order if k % s.multiple == 0],
+                              k, t)
         else:
-            self._step_gauss_seidel(active, t)
+            self._step_gauss_seidel(k, t)
         k += 1
         self.step_index = k
         self.time = self.scenario.start_time + k * self.dt
         if not self._uniform:
             for name, slot in self._order:
-                if slot.pending is not None and k % slot.multiple == 0:
+                if slot.pending is not None and slot.due == k:
                     self._publish(name, slot.pending)
                     slot.pending = None
         if self.recorders and (k % self.scenario.recording.every == 0 or k >= self.scenario.n_steps):
             self._record()
 
-    def _step_jacobi(self, active: list[tuple[str, _Slot]], t: float) -> None:
+    def _macro_step(self, slot: _Slot, k: int) -> float:
+        """The step (s) of a participant starting at step k: its multiple, cut at stop_time."""
+        if slot.multiple == 1:
+            slot.due = k + 1
+            return self.dt
+        left = self.scenario.n_steps - k
+        n = min(slot.multiple, left) if left > 0 else slot.multiple
+        slot.due = k + n
+        return n * self.dt
+
+    def _step_jacobi(self, active: list[tuple[str, _Slot]], k: int, t: float) -> None:
         """Every phase for all before the next: remote participants' steps overlap."""
         for name, slot in active:
             slot.participant.set_inputs(self._inputs_for(name, slot))
         for _, slot in active:
-            slot.participant.start_step(t, slot.dt)
+            slot.participant.start_step(t, self._macro_step(slot, k))
         for _, slot in active:
             slot.participant.finish_step()
         for name, slot in active:
             outputs = slot.participant.get_outputs()
-            if slot.multiple == 1:  # due now; every input of this step was set already
+            if slot.due == k + 1:  # due now; every input of this step was set already
                 self._publish(name, outputs)
             else:
                 slot.pending = outputs
 
-    def _step_gauss_seidel(self, active: list[tuple[str, _Slot]], t: float) -> None:
-        """The whole sequence participant by participant, in the order listed."""
-        for name, slot in active:
-            participant = slot.participant
-            participant.set_inputs(self._inputs_for(name, slot))
-            participant.start_step(t, slot.dt)
-            participant.finish_step()
-            outputs = participant.get_outputs()
-            if slot.multiple == 1:
-                self._publish(name, outputs)
-            else:
-                slot.pending = outputs
+    def _step_gauss_seidel(self, k: int, t: float) -> None:
+        """The whole sequence participant by participant, in the order listed.
+
+        Outputs are published as soon as they belong to the end of this communication step, so
+        the participants after them use them in this step: at once for a participant stepping
+        every step, at the last step of its macro step for one with a step_multiple.
+        """
+        for name, slot in self._order:
+            if k % slot.multiple == 0:
+                participant = slot.participant
+                participant.set_inputs(self._inputs_for(name, slot))
+                participant.start_step(t, self._macro_step(slot, k))
+                participant.finish_step()
+                slot.pending = participant.get_outputs()
+            if slot.pending is not None and slot.due == k + 1:
+                self._publish(name, slot.pending)
+                slot.pending = None
 
     def _inputs_for(self, name: str, slot: _Slot) -> dict[str, Value]:
         values = {dv: src[sv] for dv, src, sv in slot.plain}
@@ -386,7 +402,7 @@ class Cosimulation:
         master = copy.deepcopy({
             "pub": self._pub, "raw": self._raw, "applied": self._applied, "in_mods": self._in_mods,
             "out_mods": self._out_mods,
-            "slots": {n: (s.base, s.dirty, s.pending) for n, s in self._order}})
+            "slots": {n: (s.base, s.dirty, s.pending, s.due) for n, s in self._order}})
         return Snapshot(self.time, self.step_index, self._next_event, states, master)
 
     def restore(self, snap: Snapshot) -> dict[str, Value]:
@@ -401,7 +417,7 @@ class Cosimulation:
                 table.clear()  # the same dict objects: connections hold them
                 table.update(saved[key][name])
         for name, slot in self._order:
-            slot.base, slot.dirty, slot.pending = saved["slots"][name]
+            slot.base, slot.dirty, slot.pending, slot.due = saved["slots"][name]
         self.time, self.step_index, self._next_event = snap.time, snap.step_index, snap.next_event
         more = self._next_event < len(self._events)
         self._next_event_time = self._events[self._next_event].time if more else math.inf

@@ -78,8 +78,9 @@ def test_multi_rate_outputs_appear_when_the_macro_step_ends(tmp_path):
         "recording": {"variables": ["slow.t", "fast.y"]},
     }
     rec = run(data, tmp_path)
-    # the slow one steps 0->0.3, 0.3->0.6, 0.6->0.9, 0.9->1.2: no look-ahead, held in between
-    np.testing.assert_allclose(rec["slow.t"], [0, 0, 0, .3, .3, .3, .6, .6, .6, .9, .9], atol=1e-12)
+    # the slow one steps 0->0.3, 0.3->0.6, 0.6->0.9 and, cut at stop_time, 0.9->1.0: no look-ahead,
+    # held in between
+    np.testing.assert_allclose(rec["slow.t"], [0, 0, 0, .3, .3, .3, .6, .6, .6, .9, 1.0], atol=1e-12)
     np.testing.assert_allclose(rec["fast.y"][1:], 2 * rec["slow.t"][:-1], atol=1e-12)
 
 
@@ -293,3 +294,20 @@ def test_readme_library_example_runs():
     namespace: dict = {}
     exec(code.replace('"scenarios/msd_jacobi.yaml"', repr(str(scenario))), namespace)  # noqa: S102
     assert namespace["sim"].time == pytest.approx(0.5) and namespace["out"]["mass1.x1"] != 1.0
+
+
+def test_multi_rate_under_gauss_seidel_publishes_at_the_end_of_the_macro_step(tmp_path):
+    data = {
+        "name": "rates_gs", "stop_time": 1.0, "step_size": 0.1, "algorithm": "gauss-seidel",
+        "participants": [
+            {"name": "slow", "kind": "python", "source": f"{PYPARTS}:clock", "step_multiple": 3,
+             "options": {"inputs": {}, "outputs": {"t": 0.0, "calls": 0}}},
+            doubler("fast"),
+        ],
+        "connections": [{"from": "slow.t", "to": "fast.u"}],
+        "recording": {"variables": ["slow.t", "fast.y"]},
+    }
+    rec = run(data, tmp_path)
+    np.testing.assert_allclose(rec["slow.t"], [0, 0, 0, .3, .3, .3, .6, .6, .6, .9, 1.0], atol=1e-12)
+    # Gauss-Seidel: the fast one sees the slow one's output of the same communication step
+    np.testing.assert_allclose(rec["fast.y"][1:], 2 * rec["slow.t"][1:], atol=1e-12)
