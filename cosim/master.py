@@ -9,8 +9,9 @@ communication step from t to t+dt reads like the FMI sequence:
 Jacobi does each phase for all active participants before the next (so remote steps
 overlap); Gauss-Seidel runs the whole sequence participant by participant in the order
 listed, so each sees the outputs that those before it produced in the same step. A
-participant with ``step_multiple`` m steps every m-th communication step by m*dt and
-its outputs become visible when its macro step ends (no look-ahead).
+participant with ``step_multiple`` m steps every m-th communication step by m*dt (the
+last one cut at stop_time) and its outputs become visible when its macro step ends (no
+look-ahead; under Gauss-Seidel, to those after it in that last communication step).
 """
 
 from __future__ import annotations
