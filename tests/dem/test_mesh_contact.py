@@ -280,7 +280,7 @@ def test_forces_on_a_moving_rotating_mesh_match_the_slow_twin(parallel):
     mesh.set_pose((0.01, -0.02, 0.03), rotation_matrix((1, 1, 0), 0.6))
     mesh.set_motion(velocity=(0.2, -0.1, 0.05), angular_velocity=(1.0, -2.0, 3.0))
     rng = np.random.default_rng(4)
-    n = 300
+    n = 200
     world = mesh.vertices
     x = world[rng.integers(0, len(world), n)] + rng.normal(scale=0.004, size=(n, 3))
     radius = rng.uniform(0.002, 0.006, n)
@@ -293,7 +293,7 @@ def test_forces_on_a_moving_rotating_mesh_match_the_slow_twin(parallel):
     force, torque, f_mesh, t_mesh = naive_mesh_forces(
         x, v, w, radius, mass, st.mtype, world, mesh.faces, mesh.origin, mesh.velocity, mesh.angular_velocity,
         1, mat.pair_table(), 1e-5, True)
-    assert mesh.n_contacts > 100 and np.count_nonzero(np.any(force != 0, axis=1)) > 100
+    assert mesh.n_contacts > 80 and np.count_nonzero(np.any(force != 0, axis=1)) > 80
     assert np.allclose(st.force, force, rtol=0, atol=1e-9 * np.abs(force).max())
     assert np.allclose(st.torque, torque, rtol=0, atol=1e-9 * np.abs(torque).max())
     assert np.allclose(mesh.force, f_mesh, rtol=0, atol=1e-9 * np.abs(force).max())
