@@ -152,3 +152,16 @@ def test_pythonfmu_state_handling_only_when_the_script_defines_it(fmu_cache, msd
     hidden = FmuParticipant("h", build_fmu_from_script(script))
     assert not hidden.can_save_state
     assert FmuParticipant("m", msd_fmus["mass1"]).can_save_state
+
+
+def test_hdf5_keeps_the_steps_before_a_failure(lag_fmu_path, tmp_path):
+    from cosim.recorders import Hdf5Recorder
+
+    scenario = Scenario.model_validate(one_fmu(lag_fmu_path, ["y"], 0.1, 2.0, {"fail_at": 0.5}))
+    path = tmp_path / "series.h5"
+    sim = Cosimulation.from_scenario(scenario, tmp_path, recorders=[Hdf5Recorder(path, flush_every=100)])
+    with pytest.raises(ParticipantError):
+        sim.run()
+    columns, table = read_series(path)  # rows buffered at the failure were written by close()
+    assert columns == ["time", "p.y"]
+    np.testing.assert_allclose(table[:, 0], [0.0, 0.1, 0.2, 0.3, 0.4, 0.5], atol=1e-12)
