@@ -1,6 +1,6 @@
 """The PLC participant's wire side: request plans over the tag table, S7 and OPC UA client links.
 
-``_plan`` groups tags into as few requests as possible; ``S7Link`` and ``OpcUaLink`` hold the
+``plan`` groups tags into as few requests as possible; ``S7Link`` and ``OpcUaLink`` hold the
 client-library calls (python-snap7, asyncua's sync wrapper), so ``cosim.participants.plc``
 reads as the participant contract and nothing else. Errors propagate as the libraries raise
 them; the participant's ``_call`` turns them into ``ParticipantError``.
