@@ -45,6 +45,7 @@ def save_checkpoint(sim, path) -> None:
     arrays = {f"p_{k}": v for k, v in st.arrays().items()}
     arrays.update(nbr2=sim._nbr2[:, :n], cnt2=sim._cnt2[:, :n], ht2=sim._ht2[:, :n], hr2=sim._hr2[:, :n],
                   x0=sim._x0[:n], ctl=sim.ctl, walls=sim._wall_table, hwt=sim._hwt[:n], hwr=sim._hwr[:n],
+                  wmask=sim._wmask[:n], wref=sim._wref,
                   gravity=sim.gravity, meta=np.array(json.dumps(meta)),
                   geom_state=_blob([g.state_dict() for g in pygeoms]),
                   inter_state=_blob([i.state_dict() for i in sim.interactions]))
@@ -103,6 +104,10 @@ def load_checkpoint(cls, path, geometries: Sequence = (), interactions: Sequence
     sim._nbr2[:, :n], sim._cnt2[:, :n] = data["nbr2"], data["cnt2"]
     sim._ht2[:, :n], sim._hr2[:, :n], sim._x0[:n] = data["ht2"], data["hr2"], data["x0"]
     sim._hwt[:n], sim._hwr[:n] = data["hwt"], data["hwr"]
+    if "wmask" in data:
+        sim._wmask[:n], sim._wref[:] = data["wmask"], data["wref"]
+    else:  # written before wall candidate masks existed: rebuild at the next step
+        sim.request_rebuild()
     sim.ctl[:] = data["ctl"]
     sim._wall_table[:] = data["walls"]
     sim.steps_done, sim._t0 = int(meta["steps_done"]), float(meta["t0"])

@@ -9,6 +9,7 @@ integrate. Without Python geometries or interactions the whole loop runs in one 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,6 +28,7 @@ from dem.timestep import check_timestep
 
 K_START = 16  # neighbour row width; grows on overflow (polydisperse beds)
 PARALLEL_MIN = 1000  # below this many particles the serial kernels are faster (thread wake-up)
+PROBE_EVERY_S = 30.0  # wall-clock seconds between serial/parallel timing probes (parallel=None)
 
 
 class _Kernels:
@@ -69,6 +71,8 @@ class Simulation:
         self.nchunks = numba.get_num_threads()
         self.parallel = parallel
         self._kern = _KERNELS[True]
+        self._auto_parallel = True  # parallel=None: re-decided by timing every PROBE_EVERY_S
+        self._probed_at = -math.inf
         self.state = ParticleState()
         self.walls: list[Geometry] = []  # built-in (compiled) walls, in wall-table order
         self.geometries: list[Geometry] = []  # every geometry, in the order added
@@ -130,6 +134,7 @@ class Simulation:
         x0 = np.full((cap, 3), np.inf)  # +inf: the first check always rebuilds
         hwt = np.zeros((cap, nw, 3))
         hwr = np.zeros((cap, nw, 3))
+        wmask = np.zeros(cap, dtype=np.int64)
         if old is not None:
             c, kk, w = min(self._cap, cap), min(self._k, k), min(self._hwt.shape[1], nw)
             nbr2[:, :c, :kk] = self._nbr2[:, :c, :kk]
@@ -139,8 +144,10 @@ class Simulation:
             x0[:c] = self._x0[:c]
             hwt[:c, :w] = self._hwt[:c, :w]
             hwr[:c, :w] = self._hwr[:c, :w]
+            wmask[:c] = self._wmask[:c]
         self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0 = nbr2, cnt2, ht2, hr2, x0
-        self._hwt, self._hwr = hwt, hwr
+        self._hwt, self._hwr, self._wmask = hwt, hwr, wmask
+        self._wref = np.full((nw, 4), np.inf)  # wall points/radii at the last build: rebuild first
         self._fbuf = np.zeros((self.nchunks, cap, 3))
         self._tbuf = np.zeros((self.nchunks, cap, 3))
         self._cap, self._k = cap, k
@@ -215,6 +222,7 @@ class Simulation:
                 w.row = table[k]
                 w.index = k
             self._sync()
+            self.request_rebuild()
         self.geometries.append(g)
         return g
 
@@ -257,7 +265,12 @@ class Simulation:
         if st.n == 0:
             raise DemError("step: the simulation has no particles; call add_particles first")
         self._sync()
-        self._kern = _KERNELS[bool(self.parallel if self.parallel is not None else st.n >= PARALLEL_MIN)]
+        if self.parallel is not None:
+            self._kern = _KERNELS[bool(self.parallel)]
+        elif st.n < PARALLEL_MIN:
+            self._kern = _KERNELS[False]
+        else:
+            self._kern = _KERNELS[self._auto_parallel]
         if self.skin is None:
             self.skin = 0.4 * float(np.max(st.radius))
         key = (self.dt, st.n, len(self._materials.types))
@@ -275,7 +288,8 @@ class Simulation:
         while True:
             st = self.state
             longest = self._kern.rebuild(st.x, st.radius, st.flags, st.body_id, self._nbr2, self._cnt2,
-                                     self._ht2, self._hr2, self._x0, self.ctl, self.skin)
+                                         self._ht2, self._hr2, self._x0, self.ctl, self.skin,
+                                         self._wall_table, self._wref, self._wmask, self._hwt, self._hwr)
             if longest <= self._k:
                 return
             self._alloc(self._cap, max(longest + 4, int(1.5 * self._k)))
@@ -288,8 +302,8 @@ class Simulation:
                            self._cnt2[p, :n], self._ht2[p, :n], self._hr2[p, :n], pp, dt, rolling, coh,
                            self._fbuf, self._tbuf)
         self._kern.finish_forces(st.x, st.v, st.omega, st.force, st.torque, st.radius, st.mass, st.inertia,
-                             st.mtype, st.flags, self._fbuf, self._tbuf, self._wall_table, self._hwt[:n],
-                             self._hwr[:n], pp, self.gravity, dt, rolling, coh, kick)
+                             st.mtype, st.flags, self._fbuf, self._tbuf, self._wall_table, self._wmask[:n],
+                             self._hwt[:n], self._hwr[:n], pp, self.gravity, dt, rolling, coh, kick)
 
     def _python_forces(self) -> None:
         for g in self.geometries:
@@ -312,13 +326,38 @@ class Simulation:
                 self._python_step()
             return
         done = 0
+        if self.parallel is None and self.n >= PARALLEL_MIN and n >= 60 and \
+                time.monotonic() - self._probed_at > PROBE_EVERY_S:
+            done = self._probe(min(20, n // 3))
+        self._advance(n - done)
+
+    def _probe(self, k: int) -> int:
+        """Time k steps with the serial and k with the parallel kernels; keep the faster.
+
+        On a shared machine a busy core makes every parallel region wait for a descheduled
+        thread; the results are identical either way (same chunks, same summation order).
+        """
+        cost = {}
+        for par in (False, True):
+            self._kern = _KERNELS[par]
+            self._advance(1)  # compiled and warm before timing
+            t0 = time.perf_counter()
+            self._advance(k)
+            cost[par] = time.perf_counter() - t0
+        self._auto_parallel = cost[True] < cost[False]
+        self._kern = _KERNELS[self._auto_parallel]
+        self._probed_at = time.monotonic()
+        return 2 * (k + 1)
+
+    def _advance(self, n: int) -> None:
+        """n steps of the compiled loop (no Python hooks)."""
+        done = 0
         while done < n:
-            st = self.state
             k, status = self._kern.advance(n - done, *self._args(), self._nbr2, self._cnt2, self._ht2,
-                                           self._hr2,
-                                       self._x0, self.ctl, self._wall_table, self._hwt, self._hwr,
-                                       self.pair_table, self.gravity, self.dt, self.skin, self.rolling_on,
-                                       self.cohesion_on, self._fbuf, self._tbuf)
+                                           self._hr2, self._x0, self.ctl, self._wall_table, self._wref,
+                                           self._wmask, self._hwt, self._hwr, self.pair_table, self.gravity,
+                                           self.dt, self.skin, self.rolling_on, self.cohesion_on,
+                                           self._fbuf, self._tbuf)
             self.steps_done += k
             done += k
             if status == 1:  # a row overflowed after the drift: grow, rebuild, finish this step
@@ -326,7 +365,6 @@ class Simulation:
                 self._forces(self.dt, kick=True)
                 self.steps_done += 1
                 done += 1
-            del st
 
     def _python_step(self) -> None:
         st, n, dt = self.state, self.state.n, self.dt
@@ -336,7 +374,8 @@ class Simulation:
         for g in self.geometries:
             if g.wall_row() is None:
                 g.update(self.time, dt)
-        if d2 > 0.25 * self.skin**2 or self.ctl[driver.C_REQUEST]:
+        moved = d2 > 0.25 * self.skin**2 or forces.wall_shift(self._wall_table, self._wref) > 0.5 * self.skin
+        if moved or self.ctl[driver.C_REQUEST]:
             self._rebuild()
         self._forces(dt)
         self._python_forces()

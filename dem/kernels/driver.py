@@ -9,7 +9,17 @@ from __future__ import annotations
 
 from numba import njit
 
-from dem.kernels.forces import finish_forces, finish_forces_serial, pair_forces, pair_forces_serial
+from dem.kernels.forces import (
+    W_P,
+    W_R,
+    finish_forces,
+    finish_forces_serial,
+    pair_forces,
+    pair_forces_serial,
+    wall_candidates,
+    wall_candidates_serial,
+    wall_shift,
+)
 from dem.kernels.integrate import kick_drift, kick_drift_serial, move_walls
 from dem.kernels.neighbours import bin_particles, build_rows, build_rows_serial
 from dem.kernels.variants import serial_copy
@@ -18,8 +28,10 @@ C_PARITY, C_NBUILD, C_LONGEST, C_REQUEST = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True)
-def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin):  # pragma: no cover
-    """Bin, fill the other buffer's rows carrying history over, swap; returns the longest row."""
+def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin, walls, wref, wmask, hwt,
+            hwr):  # pragma: no cover - compiled
+    """Bin, fill the other buffer's rows carrying history over, swap, mark the walls near each
+    particle; returns the longest row."""
     n = x.shape[0]
     rmax = 0.0
     for i in range(n):
@@ -37,31 +49,38 @@ def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin):  # 
     ctl[C_NBUILD] += 1
     ctl[C_REQUEST] = 0
     x0[:n] = x
+    wall_candidates(x, radius, walls, skin, wmask[:n], hwt[:n], hwr[:n])
+    for w in range(walls.shape[0]):
+        for d in range(3):
+            wref[w, d] = walls[w, W_P + d]
+        wref[w, 3] = walls[w, W_R]
     return longest
 
 
 @njit(cache=True, nogil=True)
 def advance(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
-            nbr2, cnt2, ht2, hr2, x0, ctl, walls, hwt, hwr, pp, gravity, dt, skin, rolling, cohesion,
-            fbuf, tbuf):  # pragma: no cover - compiled
+            nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, pp, gravity, dt, skin, rolling,
+            cohesion, fbuf, tbuf):  # pragma: no cover - compiled
     """Run up to nsteps velocity-Verlet steps; returns (steps completed, status)."""
     n = x.shape[0]
     half2 = 0.25 * skin * skin
     for s in range(nsteps):
         d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
         move_walls(walls, dt)  # walls at t + dt too, before the forces
-        if (d2 > half2 or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0,
-                                                      ctl, skin) > nbr2.shape[2]:
+        moved = d2 > half2 or wall_shift(walls, wref) > 0.5 * skin
+        if (moved or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl,
+                                                 skin, walls, wref, wmask, hwt, hwr) > nbr2.shape[2]:
             return s, 1
         p = ctl[C_PARITY]
         pair_forces(x, v, omega, radius, mass, mtype, nbr2[p, :n], cnt2[p, :n], ht2[p, :n], hr2[p, :n],
                     pp, dt, rolling, cohesion, fbuf, tbuf)
         finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
-                      walls, hwt[:n], hwr[:n], pp, gravity, dt, rolling, cohesion, True)
+                      walls, wmask[:n], hwt[:n], hwr[:n], pp, gravity, dt, rolling, cohesion, True)
     return nsteps, 0
 
 
-rebuild_serial = serial_copy(rebuild, {"build_rows": build_rows_serial})
+rebuild_serial = serial_copy(rebuild, {"build_rows": build_rows_serial,
+                                       "wall_candidates": wall_candidates_serial})
 advance_serial = serial_copy(advance, {"kick_drift": kick_drift_serial, "rebuild": rebuild_serial,
                                        "pair_forces": pair_forces_serial,
                                        "finish_forces": finish_forces_serial})

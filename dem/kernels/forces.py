@@ -114,37 +114,43 @@ def pair_forces(x, v, omega, radius, mass, mtype, nbr, cnt, ht, hr, pp, dt, roll
             tb[i, 2] += tz
 
 
-@njit(cache=True)
+@njit(inline="always", cache=True)
+def wall_gap(i, w, x, ri, walls):  # pragma: no cover - compiled
+    """(touching, overlap (m), unit normal from wall w to particle i of radius ri) of a built-in wall."""
+    kind = walls[w, W_KIND]
+    px = x[i, 0] - walls[w, W_P]
+    py = x[i, 1] - walls[w, W_P + 1]
+    pz = x[i, 2] - walls[w, W_P + 2]
+    ax, ay, az = walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2]
+    along = px * ax + py * ay + pz * az
+    if kind == KIND_PLANE:
+        delta = ri - along
+        return (delta > 0.0 and along > -ri), delta, ax, ay, az
+    qx, qy, qz = px - along * ax, py - along * ay, pz - along * az
+    rho = math.sqrt(qx * qx + qy * qy + qz * qz)
+    inside = kind == KIND_CYL_IN
+    delta = ri - (walls[w, W_R] - rho if inside else rho - walls[w, W_R])
+    if not (delta > 0.0 and delta < 2.0 * ri and rho > 0.0 and walls[w, W_LO] <= along <= walls[w, W_HI]):
+        return False, delta, 0.0, 0.0, 0.0
+    sgn = -1.0 / rho if inside else 1.0 / rho  # inside: the normal points to the axis
+    return True, delta, sgn * qx, sgn * qy, sgn * qz
+
+
+@njit(inline="always", cache=True)
 def wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp, ht, hr, dt, rolling, cohesion,
                  ):  # pragma: no cover - compiled
     """Force (3) and torque (3) of built-in wall w on particle i; updates history slot (i, w)."""
-    ri = radius[i]
-    kind = int(walls[w, W_KIND])
-    px, py, pz = x[i, 0] - walls[w, W_P], x[i, 1] - walls[w, W_P + 1], x[i, 2] - walls[w, W_P + 2]
-    ax, ay, az = walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2]
-    along = px * ax + py * ay + pz * az
-    touching = walls[w, W_ACTIVE] != 0.0
-    nx = ny = nz = 0.0
-    delta = 0.0
-    if kind == KIND_PLANE:
-        nx, ny, nz = ax, ay, az
-        delta = ri - along
-        touching = touching and delta > 0.0 and along > -ri
-    else:
-        qx, qy, qz = px - along * ax, py - along * ay, pz - along * az
-        rho = math.sqrt(qx * qx + qy * qy + qz * qz)
-        if rho > 0.0:
-            sgn = -1.0 if kind == KIND_CYL_IN else 1.0  # inside: the normal points to the axis
-            nx, ny, nz = sgn * qx / rho, sgn * qy / rho, sgn * qz / rho
-            gap = walls[w, W_R] - rho if kind == KIND_CYL_IN else rho - walls[w, W_R]
-            delta = ri - gap
-        touching = (touching and rho > 0.0 and delta > 0.0 and delta < 2.0 * ri
-                    and walls[w, W_LO] <= along <= walls[w, W_HI])
-    if not touching:
+    touching, delta, nx, ny, nz = wall_gap(i, w, x, radius[i], walls)
+    if not touching or walls[w, W_ACTIVE] == 0.0:
         for e in range(3):
             ht[i, w, e] = 0.0
             hr[i, w, e] = 0.0
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    ri = radius[i]
+    px = x[i, 0] - walls[w, W_P]
+    py = x[i, 1] - walls[w, W_P + 1]
+    pz = x[i, 2] - walls[w, W_P + 2]
+    ax, ay, az = walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2]
     # wall velocity at the contact point c = x - r n: V + Omega a x (c - p)
     om = walls[w, W_OMEGA]
     cpx, cpy, cpz = px - ri * nx, py - ri * ny, pz - ri * nz
@@ -173,8 +179,11 @@ def wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp, ht, hr, dt, 
 
 @njit(parallel=True, cache=True, nogil=True)
 def finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
-                  walls, hwt, hwr, pp, gravity, dt, rolling, cohesion, kick):  # pragma: no cover
-    """force/torque = sum of pair buffers + built-in walls + m g; then, if kick, v += F dt / 2m."""
+                  walls, wmask, hwt, hwr, pp, gravity, dt, rolling, cohesion, kick):  # pragma: no cover
+    """force/torque = sum of pair buffers + built-in walls + m g; then, if kick, v += F dt / 2m.
+
+    Only the walls in bit mask wmask[i] (near particle i at the last list build) are checked.
+    """
     n = x.shape[0]
     nch = fbuf.shape[0]
     nw = walls.shape[0]
@@ -188,8 +197,11 @@ def finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flag
                 tx += tbuf[c, i, 0]
                 ty += tbuf[c, i, 1]
                 tz += tbuf[c, i, 2]
-        if not (flags[i] & FROZEN):
+        mask = wmask[i]
+        if (mask != 0 or nw > 63) and not (flags[i] & FROZEN):
             for w in range(nw):
+                if w < 63 and not (mask >> w) & 1:
+                    continue
                 gx, gy, gz, ux, uy, uz = wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp,
                                                       hwt, hwr, dt, rolling, cohesion)
                 fx += gx
@@ -231,5 +243,34 @@ def add_wall_forces(x, v, omega, force, torque, radius, mass, mtype, flags, wall
             torque[i, 2] += uz
 
 
+@njit(parallel=True, cache=True, nogil=True)
+def wall_candidates(x, radius, walls, skin, wmask, hwt, hwr):  # pragma: no cover - compiled
+    """wmask[i] = bits of the walls within skin of particle i (history of the others zeroed)."""
+    for i in prange(x.shape[0]):
+        mask = 0
+        for w in range(min(walls.shape[0], 63)):
+            near, _, _, _, _ = wall_gap(i, w, x, radius[i] + skin, walls)  # inactive walls too
+            if near:
+                mask |= 1 << w
+            else:
+                for e in range(3):
+                    hwt[i, w, e] = 0.0
+                    hwr[i, w, e] = 0.0
+        wmask[i] = mask
+
+
+@njit(cache=True, nogil=True)
+def wall_shift(walls, wref):  # pragma: no cover - compiled
+    """Largest move of a wall's point plus change of its radius since the last build (m)."""
+    worst = 0.0
+    for w in range(walls.shape[0]):
+        dx = walls[w, W_P] - wref[w, 0]
+        dy = walls[w, W_P + 1] - wref[w, 1]
+        dz = walls[w, W_P + 2] - wref[w, 2]
+        worst = max(worst, math.sqrt(dx * dx + dy * dy + dz * dz) + abs(walls[w, W_R] - wref[w, 3]))
+    return worst
+
+
 pair_forces_serial = serial_copy(pair_forces)
+wall_candidates_serial = serial_copy(wall_candidates)
 finish_forces_serial = serial_copy(finish_forces)

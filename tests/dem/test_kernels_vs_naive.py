@@ -18,13 +18,14 @@ def _scene(parallel: bool) -> dem.Simulation:
     m.add_type("wall", 1e8, 0.3, 7800)
     m.set_pair("a", "b", cof=0.7, cor=0.3, corf=0.05)
     m.set_pair("b", "wall", cof=0.2, cor=0.8, cohesion_j_m3=0.0)
-    sim = dem.Simulation(dt=8e-6, materials=m, parallel=parallel)
+    sim = dem.Simulation(dt=8e-6, materials=m, parallel=False)
     sim.add_box((0, 0, 0), (0.02, 0.02, 0.03), "wall")
     radii = np.random.default_rng(3).uniform(1e-3, 1.6e-3, 80)
     x, r = random_in_box((0, 0, 0), (0.02, 0.02, 0.009), radii, seed=5)
     rng = np.random.default_rng(4)
     sim.add_particles(x, r, rng.integers(0, 2, len(r)), v=rng.normal(0, 0.05, (len(r), 3)))
     sim.step(6000)  # a settled, touching bed with history in most contacts
+    sim.parallel = parallel  # the kernels compared from here on (serial and parallel agree bitwise)
     return sim
 
 
