@@ -34,6 +34,7 @@ def test_a_changed_script_is_rebuilt_and_an_unchanged_one_is_not(tmp_path: Path)
     shutil.copy2(FMU_SOURCES["actuator"].script, script)
     source = FmuSource("act", script, "2.0")
     out = tmp_path / "out"
+    loaded = sys.modules.get("actuator_fmu")  # an FMU run earlier in this process may have imported it
     path = build_fmu(script, out_dir=out)
     assert path == out / "actuator_fmu.fmu" and is_up_to_date(FmuSource("actuator_fmu", script), out)
     stamp = path.stat().st_mtime_ns
@@ -43,7 +44,7 @@ def test_a_changed_script_is_rebuilt_and_an_unchanged_one_is_not(tmp_path: Path)
     assert source_hash(source) != before
     assert not is_up_to_date(FmuSource("actuator_fmu", script), out)
     assert build_fmu(script, out_dir=out).stat().st_mtime_ns != stamp  # rebuilt
-    assert "actuator_fmu" not in sys.modules  # the builder's import did not leak into this process
+    assert sys.modules.get("actuator_fmu") is loaded  # the builder's import did not leak into this process
 
 
 def test_bad_names_and_paths_say_what_to_give() -> None:
