@@ -12,8 +12,9 @@ For each particle (in parallel, fixed chunks so sums are bitwise reproducible):
    shared edge of two coplanar triangles thus feels one contact, not two;
 3. the history (tangential spring, rolling torque) is keyed by (particle, triangle) and
    kept in fixed slots per particle, double-buffered; a new contact without history takes
-   over the released history of an adjacent triangle (one sharing a corner) of the
-   previous step, so a sphere sliding across a tessellated plane keeps its friction spring;
+   over the released history of an adjacent triangle (sharing a corner, normals within 30
+   degrees) of the previous step, so a sphere sliding across a tessellated plane or round a
+   finely tessellated drum keeps its friction spring;
 4. the shared contact law (dem/kernels/contact_law.py) gives the force with the wall's
    velocity at the contact point, v_mesh + omega_mesh x (c - origin), in damping and friction.
 
@@ -34,6 +35,7 @@ from dem.materials import P_BETA, P_CED, P_ESTAR, P_GSTAR, P_MU, P_MUR
 
 CHUNK = 256  # particles per parallel task (fixed: the mesh force sum does not depend on threads)
 MAX_CANDIDATES = 32  # triangles closer than the radius, before de-duplication
+TRANSFER_COS = 0.866  # cos 30 deg: how far apart two faces' normals may be for a history transfer
 NHIST = 6  # history per contact: tangential spring (3, m), rolling torque (3, N m)
 # overflow codes (bit flags per particle)
 OVER_CANDIDATES, OVER_SLOTS = 1, 2
@@ -135,7 +137,14 @@ def _gather(r, xb, yb, zb, cell, verts_b, faces, cell_start, cell_tris, cand_tri
 
 
 @nb.njit(cache=True, nogil=True)
-def _adjacent(faces, t, u):
+def _adjacent(faces, normals_b, t, u):
+    """Triangles t and u share a corner and are nearly coplanar (normals within ~30 degrees,
+    either side): a contact may slide from one onto the other keeping its friction spring,
+    but not round the corner of a box from a wall onto the floor."""
+    dot = (normals_b[t, 0] * normals_b[u, 0] + normals_b[t, 1] * normals_b[u, 1]
+           + normals_b[t, 2] * normals_b[u, 2])
+    if abs(dot) < TRANSFER_COS:
+        return False
     for a in range(3):
         for b in range(3):
             if faces[t, a] == faces[u, b]:
@@ -144,7 +153,7 @@ def _adjacent(faces, t, u):
 
 
 @nb.njit(cache=True, nogil=True)
-def _history_slot(i, t, faces, prev_n, prev_tri, claimed, exact):
+def _history_slot(i, t, faces, normals_b, prev_n, prev_tri, claimed, exact):
     """Slot of the previous step's history of particle i to continue for triangle t, or -1."""
     for s in range(prev_n[i]):
         if not claimed[s] and prev_tri[i, s] == t:
@@ -152,13 +161,13 @@ def _history_slot(i, t, faces, prev_n, prev_tri, claimed, exact):
     if exact:
         return -1
     for s in range(prev_n[i]):
-        if not claimed[s] and _adjacent(faces, t, prev_tri[i, s]):
+        if not claimed[s] and _adjacent(faces, normals_b, t, prev_tri[i, s]):
             return s
     return -1
 
 
 @nb.njit(cache=True, nogil=True)
-def _match_histories(i, count, keep, cand_tri, faces, prev_n, prev_tri, claimed, slot_of):
+def _match_histories(i, count, keep, cand_tri, faces, normals_b, prev_n, prev_tri, claimed, slot_of):
     """slot_of[k]: the previous-step history slot each kept candidate continues (-1: a new contact)."""
     for s in range(claimed.shape[0]):
         claimed[s] = False
@@ -168,7 +177,7 @@ def _match_histories(i, count, keep, cand_tri, faces, prev_n, prev_tri, claimed,
             if exact:
                 slot_of[k] = -1
             if keep[k] and slot_of[k] < 0:
-                slot_of[k] = _history_slot(i, cand_tri[k], faces, prev_n, prev_tri, claimed, exact)
+                slot_of[k] = _history_slot(i, cand_tri[k], faces, normals_b, prev_n, prev_tri, claimed, exact)
                 if slot_of[k] >= 0:
                     claimed[slot_of[k]] = True
 
@@ -259,7 +268,7 @@ def mesh_forces(n, x, v, omega, radius, mass, mtype, force, torque,
             if count == 0:
                 continue
             dedupe(cand_tri, cand_reg, count, faces, tri_edges, edge_verts, keep)
-            _match_histories(i, count, keep, cand_tri, faces, prev_n, prev_tri, claimed, slot_of)
+            _match_histories(i, count, keep, cand_tri, faces, normals_b, prev_n, prev_tri, claimed, slot_of)
             par = table[mtype[i], wall_type]
             for k in range(count):
                 if not keep[k]:

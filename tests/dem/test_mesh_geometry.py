@@ -219,3 +219,23 @@ def test_shapes_are_closed_where_they_should_be():
     assert len(f) == 1280
     # every vertex on the ellipsoid surface
     assert np.allclose(((v / [0.05, 0.03, 0.02]) ** 2).sum(1), 1.0)
+
+
+def test_history_moves_only_between_nearly_coplanar_neighbours():
+    from dem.kernels.mesh_contact import _adjacent
+
+    mesh = TriangleMesh(*stl_shapes.box((0, 0, 0), (1, 1, 1), divisions=2))
+    normals = mesh._normals_b
+    floor = [t for t in range(len(mesh.faces)) if normals[t, 2] < -0.99]
+    wall = [t for t in range(len(mesh.faces)) if normals[t, 0] < -0.99]
+
+    def shares(t, u):
+        return bool(set(mesh.faces[t]) & set(mesh.faces[u]))
+
+    floor_pairs = [(t, u) for t in floor for u in floor if t != u and shares(t, u)]
+    corner_pairs = [(t, u) for t in floor for u in wall if shares(t, u)]
+    assert floor_pairs and corner_pairs
+    assert all(_adjacent(mesh.faces, normals, t, u) for t, u in floor_pairs)
+    assert not any(_adjacent(mesh.faces, normals, t, u) for t, u in corner_pairs)  # not round a 90 deg edge
+    far = [(t, u) for t in floor for u in floor if not shares(t, u)]
+    assert not any(_adjacent(mesh.faces, normals, t, u) for t, u in far)
