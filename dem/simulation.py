@@ -247,6 +247,13 @@ class Simulation:
         """A cylinder wall. kw: inside (True), omega_rad_s, axial_range_m, velocity, name."""
         return self.add_geometry(Cylinder(point, axis, radius_m, self._materials.index(material), **kw))  # type: ignore
 
+    def add_mesh(self, source, material: int | str = 0, **kw: Any) -> Geometry:
+        """A triangle-mesh wall from an STL path or (vertices, faces); kw: motion, scale, name, origin
+        (see dem.geometry.mesh.add_mesh)."""
+        from dem.geometry.mesh import add_mesh
+
+        return add_mesh(self, source, material_type=material, **kw)
+
     def add_interaction(self, interaction: Interaction) -> Interaction:
         if not isinstance(interaction, Interaction):
             raise DemError(f"add_interaction: {type(interaction).__name__} is not a "
