@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.errors import SimulationError
+from cosim.errors import ScenarioError, SimulationError
 from cosim.master import Cosimulation
 from cosim.participant import Participant, Variable
 from cosim.recorders import Hdf5Recorder, MemoryRecorder, read_series
@@ -311,3 +311,14 @@ def test_multi_rate_under_gauss_seidel_publishes_at_the_end_of_the_macro_step(tm
     np.testing.assert_allclose(rec["slow.t"], [0, 0, 0, .3, .3, .3, .6, .6, .6, .9, 1.0], atol=1e-12)
     # Gauss-Seidel: the fast one sees the slow one's output of the same communication step
     np.testing.assert_allclose(rec["fast.y"][1:], 2 * rec["slow.t"][1:], atol=1e-12)
+
+
+def test_from_file_with_overrides(msd_scenario, write_scenario):
+    path = write_scenario(msd_scenario("jacobi", step=0.01, stop=2.0))
+    sim = Cosimulation.from_file(path, overrides={"stop_time": 0.5, "algorithm": "gauss-seidel"})
+    assert (sim.scenario.n_steps, sim.scenario.algorithm) == (50, "gauss-seidel")
+    sim.close()
+    with pytest.raises(ScenarioError, match=r"overrides: step_size: Input should be greater than 0"):
+        Cosimulation.from_file(path, overrides={"step_size": -1.0})
+    with pytest.raises(ScenarioError, match=r"overrides: step_size: .* not a whole number of steps"):
+        Cosimulation.from_file(path, overrides={"stop_time": 0.505})
