@@ -21,18 +21,11 @@ def _fail(message: str) -> None:
 
 def _with_overrides(scenario: Scenario, stop_time: float | None) -> Scenario:
     """The scenario with command-line overrides, validated again like the file."""
+    from cosim.scenario import with_overrides
+
     if stop_time is None:
         return scenario
-    from pydantic import ValidationError
-
-    from cosim.scenario import Scenario
-
-    data = scenario.model_dump(by_alias=True)
-    data["stop_time"] = stop_time
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as exc:
-        raise ScenarioError([Problem("--stop-time", "stop_time", e["msg"]) for e in exc.errors()]) from None
+    return with_overrides(scenario, {"stop_time": stop_time}, "--stop-time")
 
 
 def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_time_factor: float | None,

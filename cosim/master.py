@@ -159,23 +159,15 @@ class Cosimulation:
         ``overrides`` replaces top-level fields (``{"stop_time": 30.0}``, validated like the
         file), or is a function from the loaded Scenario to the one to run.
         """
-        from pydantic import ValidationError
-
         from cosim.salvage import load_or_explain
-        from cosim.scenario import problems_from, step_grid_problems
+        from cosim.scenario import with_overrides
 
         path = Path(path)
         scenario, source = load_or_explain(path)
         if callable(overrides):
             scenario = overrides(scenario)
         elif overrides:
-            where = SourceMap("overrides", {})
-            try:
-                scenario = Scenario.model_validate({**scenario.model_dump(by_alias=True), **overrides})
-            except ValidationError as exc:
-                raise ScenarioError(problems_from(exc, where)) from None
-            if grid := step_grid_problems(scenario, where):
-                raise ScenarioError(grid)
+            scenario = with_overrides(scenario, dict(overrides))
         return cls.from_scenario(scenario, path.parent, source, recorders, run_id)
 
     @classmethod

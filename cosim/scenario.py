@@ -301,6 +301,18 @@ def load_scenario(path: str | Path) -> tuple[Scenario, SourceMap]:
     return scenario, source
 
 
+def with_overrides(scenario: Scenario, overrides: dict[str, Any], where: str = "overrides") -> Scenario:
+    """The scenario with top-level fields replaced, validated like a file (schema and step grid)."""
+    source = SourceMap(where, {})
+    try:
+        changed = Scenario.model_validate({**scenario.model_dump(by_alias=True), **overrides})
+    except ValidationError as exc:
+        raise ScenarioError(problems_from(exc, source)) from None
+    if grid := step_grid_problems(changed, source):
+        raise ScenarioError(grid)
+    return changed
+
+
 def load_participant_spec(path: str | Path) -> ParticipantSpec:
     """Read one participant's YAML (what `cosim serve` serves); paths in it are relative to it."""
     path = Path(path)
