@@ -165,3 +165,19 @@ def test_hdf5_keeps_the_steps_before_a_failure(lag_fmu_path, tmp_path):
     columns, table = read_series(path)  # rows buffered at the failure were written by close()
     assert columns == ["time", "p.y"]
     np.testing.assert_allclose(table[:, 0], [0.0, 0.1, 0.2, 0.3, 0.4, 0.5], atol=1e-12)
+
+
+def test_string_variables_pass_through(fmu_cache, tmp_path):
+    from cosim.build import build_fmu_from_script
+
+    path = build_fmu_from_script(Path(__file__).resolve().parent / "fmus" / "cosim_test_text.py")
+    assert validate_fmu(str(path)) == []
+    data = {"name": "text", "stop_time": 0.3, "step_size": 0.1,
+            "participants": [{"name": "t", "kind": "fmu", "source": str(path),
+                              "start_values": {"who": "world"}}],
+            "events": [{"time": 0.2, "variable": "t.who", "action": "set", "value": "cosim"}],
+            "recording": {"variables": ["t.greeting", "t.n", "t.who"]}}
+    rec = MemoryRecorder()
+    Cosimulation.from_scenario(Scenario.model_validate(data), tmp_path, recorders=[rec]).run()
+    assert list(rec["t.greeting"]) == ["", "hello world", "hello world", "hello cosim"]
+    assert list(rec["t.n"]) == [0, 1, 2, 3] and rec["t.who"][-1] == "cosim"
