@@ -15,7 +15,7 @@ from dem.bodies import RigidBodies, RoundedBox
 from dem.errors import DemError
 from dem.geometry.plane import Plane
 from dem.interaction import Interaction
-from dem.kernels.rigid_contact import box_box_forces, box_plane_forces, box_sphere_forces
+from dem.kernels.rigid_contact import box_box_forces, box_plane_forces, box_sphere_forces, near_candidates
 
 if TYPE_CHECKING:
     from dem.simulation import Simulation
@@ -90,12 +90,15 @@ class ParcelSet(Interaction):
         planes = self._planes(sim)
         if self.plane_hist.shape[1] != len(planes):
             self.plane_hist = np.zeros((len(bd), len(planes), 8, 6))
+        cand = np.zeros((len(bd), n), np.int32)
+        ncand = np.zeros(len(bd), np.int64)
+        near_candidates(st.x, st.radius, bd.pos, bd.bound, 0.0, cand, ncand, self.sphere_hist)
         bd.force[:] = bd.mass[:, None] * sim.gravity
         bd.torque[:] = 0.0
         table = sim.pair_table
         box_sphere_forces(st.x, st.v, st.omega, st.radius, st.mass, st.mtype, st.flags, bd.pos, bd.quat,
                           bd.vel, bd.omega, bd.mass, bd.core, bd.rounding, bd.bound, bd.mtype, table,
-                          self.sphere_hist, sim.dt, st.force, st.torque, bd.force, bd.torque)
+                          self.sphere_hist, cand, ncand, sim.dt, st.force, st.torque, bd.force, bd.torque)
         box_plane_forces(bd.pos, bd.quat, bd.vel, bd.omega, bd.mass, bd.core, bd.rounding, bd.mtype, planes,
                          table, self.plane_hist, sim.dt, bd.force, bd.torque)
         box_box_forces(bd.pos, bd.quat, bd.vel, bd.omega, bd.mass, bd.core, bd.rounding, bd.bound, bd.mtype,

@@ -18,6 +18,26 @@ from dem.kernels.rigid import q_rot, sphere_convex_mesh, sphere_rounded_box
 from dem.materials import P_BETA, P_ESTAR, P_GSTAR, P_MU, P_MUR
 
 
+@nb.njit(cache=True, nogil=True)
+def near_candidates(x, radius, centre, bound, skin, cand, ncand, hist):
+    """For each body b: the spheres within bound[b] + r + skin of centre[b], ascending, into
+    cand[b, :ncand[b]]; the contact history of the others is zeroed. With skin = 0 and a
+    rebuild every step this is exact; the PSM stepper rebuilds every few steps with a skin
+    larger than the relative motion in between."""
+    for b in range(centre.shape[0]):
+        k = 0
+        for a in range(x.shape[0]):
+            reach = bound[b] + radius[a] + skin
+            dx, dy, dz = x[a, 0] - centre[b, 0], x[a, 1] - centre[b, 1], x[a, 2] - centre[b, 2]
+            if dx * dx + dy * dy + dz * dz < reach * reach:
+                cand[b, k] = a
+                k += 1
+            else:
+                for m in range(6):
+                    hist[b, a, m] = 0.0
+        ncand[b] = k
+
+
 @nb.njit(inline="always", cache=True)
 def _apply(a, hist, b, nx, ny, nz, delta, reff, meff, tab, x, v, omega, radius,
            ux, uy, uz, wx, wy, wz, ox, oy, oz, dt, force, torque):
@@ -57,9 +77,11 @@ def _apply(a, hist, b, nx, ny, nz, delta, reff, meff, tab, x, v, omega, radius,
 
 @nb.njit(cache=True, nogil=True)
 def box_sphere_forces(x, v, omega, radius, mass, mtype, flags, bpos, bquat, bvel, bomega, bmass, bcore,
-                      bround, bbound, bmtype, table, hist, dt, force, torque, bforce, btorque):
-    """Every rounded-box body against every sphere (a bounding-sphere test first).
+                      bround, bbound, bmtype, table, hist, cand, ncand, dt, force, torque, bforce, btorque):
+    """Every rounded-box body against its candidate spheres (a bounding-sphere test first).
 
+    cand (B, N) int32, ncand (B,): the spheres near each body, ascending (``near_candidates``);
+    a sphere leaves the list only when it is far away, so its history was zeroed already.
     bcore (B, 3): core half-extents (m); bround (B,): rounding radius (m); bbound (B,):
     bounding radius (m). Forces on the spheres go into force/torque, on the bodies into
     bforce/btorque (about the body centre). Returns the number of contacts.
@@ -68,7 +90,8 @@ def box_sphere_forces(x, v, omega, radius, mass, mtype, flags, bpos, bquat, bvel
     for b in range(bpos.shape[0]):
         X, Y, Z = bpos[b, 0], bpos[b, 1], bpos[b, 2]
         q0, q1, q2, q3 = bquat[b, 0], bquat[b, 1], bquat[b, 2], bquat[b, 3]
-        for a in range(x.shape[0]):
+        for ci in range(ncand[b]):
+            a = cand[b, ci]
             rs = radius[a]
             dx, dy, dz = x[a, 0] - X, x[a, 1] - Y, x[a, 2] - Z
             reach = bbound[b] + rs
@@ -104,8 +127,9 @@ def box_sphere_forces(x, v, omega, radius, mass, mtype, flags, bpos, bquat, bvel
 
 @nb.njit(cache=True, nogil=True)
 def mesh_sphere_forces(x, v, omega, radius, mass, mtype, tri, fnormal, mcentre, mvel, momega, mbound,
-                       mmtype, table, hist, dt, force, torque, mforce):
-    """Kinematic convex meshes (M of them, T triangles each) against every sphere.
+                       mmtype, table, hist, cand, ncand, dt, force, torque, mforce):
+    """Kinematic convex meshes (M of them, T triangles each) against their candidate spheres
+    (cand, ncand as for ``box_sphere_forces``).
 
     tri (M, T, 3, 3) and fnormal (M, T, 3) in space coordinates; mcentre, mvel, momega (M, 3):
     reference point, its velocity and the mesh's spin; mbound (M,): bounding radius about the
@@ -114,7 +138,8 @@ def mesh_sphere_forces(x, v, omega, radius, mass, mtype, tri, fnormal, mcentre, 
     ncontact = 0
     for m in range(tri.shape[0]):
         X, Y, Z = mcentre[m, 0], mcentre[m, 1], mcentre[m, 2]
-        for a in range(x.shape[0]):
+        for ci in range(ncand[m]):
+            a = cand[m, ci]
             rs = radius[a]
             dx, dy, dz = x[a, 0] - X, x[a, 1] - Y, x[a, 2] - Z
             reach = mbound[m] + rs

@@ -33,7 +33,7 @@ import numpy as np
 from dem.bodies import RigidBodies, RoundedBox
 from dem.contact.bonds import BondModel, BondSet
 from dem.errors import DemError
-from dem.kernels.bonds_psm import place_meshes, psm_forces, psm_run
+from dem.kernels.bonds_psm import SKIN_M, place_meshes, psm_forces, psm_run, refresh_candidates
 from dem.materials import TABLE_4_2, Materials
 from dem.scenes.effector import EffectorShape, load_convex_stl, write_effector_stl
 
@@ -211,6 +211,10 @@ class PsmScene:
         self.mforce = np.zeros((m, 3))
         self.mhist = np.zeros((m, n, 6))
         self.counts = np.zeros(3, np.int64)  # bonds broken, parcel contacts, effector contacts
+        self.pcand = np.zeros((0, n), np.int32)  # film spheres near each parcel / effector
+        self.pncand = np.zeros(0, np.int64)
+        self.mcand = np.zeros((0, n), np.int32)
+        self.mncand = np.zeros(0, np.int64)
         self.time = 0.0
         self.damping_per_s = 0.0
         self.gravity = np.array(GRAVITY)
@@ -308,16 +312,24 @@ class PsmScene:
         bs = self.bonds
         b = (bs.pairs, bs.rest, bs.coefficients(self.mass, self.inertia), bs.hist, bs.broken, bs.params)
         pb = self.parcels
+        n = len(self.x)
+        if self.pcand.shape != (len(pb), n):
+            self.pcand = np.zeros((len(pb), n), np.int32)
+            self.pncand = np.zeros(len(pb), np.int64)
+        if self.mcand.shape != (len(self.mpos), n):
+            self.mcand = np.zeros((len(self.mpos), n), np.int32)
+            self.mncand = np.zeros(len(self.mpos), np.int64)
         p = (pb.pos, pb.quat, pb.vel, pb.ang_mom, pb.omega, pb.mass, pb.inertia, pb.core, pb.rounding,
-             pb.bound, pb.mtype, pb.fixed, pb.force, pb.torque, self.phist)
+             pb.bound, pb.mtype, pb.fixed, pb.force, pb.torque, self.phist, self.pcand, self.pncand)
         e = (self.body_tri, self.body_normal, self.mpos, self.mvel, self.mangle, self.mspin, self.mbound,
-             self.mmtype, self.tri, self.fnormal, self.mforce, self.mhist)
+             self.mmtype, self.tri, self.fnormal, self.mforce, self.mhist, self.mcand, self.mncand)
         return f, b, p, e, self.table, self.gravity, self.damping_per_s, self.params.dt_s, self.counts
 
     def prime(self) -> None:
         """Forces of the current state (after building, loading or moving things by hand)."""
         f, b, p, e, table, g, damp, dt, counts = self._packed()
         place_meshes(self.body_tri, self.body_normal, self.mpos, self.mangle, self.tri, self.fnormal)
+        refresh_candidates(f, p, e, SKIN_M)
         psm_forces(f, b, p, e, table, g, damp, 0.0, counts)
 
     def set_effector_pose(self, i: int, position: tuple[float, float, float],

@@ -133,13 +133,14 @@ def test_parcel_on_incline_sticks_or_slides_with_coulomb_friction(angle_deg):
     g = np.array([0.0, 0.0, -9.81])
     dt = 2e-5
     f, t = np.zeros((n, 3)), np.zeros((n, 3))
+    cand, ncand = np.arange(n, dtype=np.int32)[None, :].copy(), np.array([n])
 
     def forces() -> None:
         bodies.force[:] = bodies.mass[:, None] * g
         bodies.torque[:] = 0.0
         box_sphere_forces(x, z, z, r, mass, np.zeros(n, np.int32), flags, bodies.pos, bodies.quat, bodies.vel,
                           bodies.omega, bodies.mass, bodies.core, bodies.rounding, bodies.bound, bodies.mtype,
-                          table, hist, dt, f, t, bodies.force, bodies.torque)
+                          table, hist, cand, ncand, dt, f, t, bodies.force, bodies.torque)
 
     forces()
     downhill = np.array([c, 0.0, -s])
