@@ -30,6 +30,7 @@ _TYPE = {
     "Int64": "Integer", "UInt64": "Integer", "Boolean": "Boolean", "String": "String",
 }
 _CAST: dict[str, Callable[[Any], Value]] = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+_STATE_TOKEN = b"cosim-fmu-state:"  # save_state of an FMU that cannot serialize: a kept state's number
 _LOG_KEPT = 8  # FMU messages (warning and worse) kept to explain the next failed call
 _logger = logging.getLogger(__name__)
 
@@ -322,6 +323,8 @@ class FmuParticipant(Participant):
         self._set_plans: dict[tuple[str, ...], list[tuple[str, Callable, list[int]]]] = {}
         self._do_step: Callable[[float, float], int | str] | None = None
         self._log: collections.deque[tuple[int, str]] = collections.deque(maxlen=_LOG_KEPT)
+        self._handles: list[Any] = []  # FMU states kept for save_state tokens (no serialization)
+        self._generation = 0  # instances so far: tokens of an earlier instance are refused
 
     def _on_log(self, status: int, message: str) -> None:
         """The FMU's own messages: warnings and worse are kept for the next error, and logged."""
@@ -382,6 +385,7 @@ class FmuParticipant(Participant):
         except Exception as exc:
             raise ParticipantError(self.name, "load", f"cannot load the FMU's binary: {exc}") from exc
         self._call("instantiate", self._api.instantiate, self._on_log)
+        self._generation += 1
         self._get_plan = [(kind, self._api.getter(kind, vrs), names)
                           for kind, vrs, names in self._groups(self._outputs)]
         self._set_plans = {}
@@ -459,23 +463,41 @@ class FmuParticipant(Participant):
 
     @property
     def can_save_state(self) -> bool:
-        cs = self.md.coSimulation
-        return bool(cs.canGetAndSetFMUstate and cs.canSerializeFMUstate)
+        return bool(self.md.coSimulation.canGetAndSetFMUstate)
 
     def save_state(self) -> bytes:
+        """The serialized FMU state; an FMU that cannot serialize gives a token for a kept state.
+
+        A token is valid for this instance until terminate (it is then freed): enough for
+        snapshots and roll-backs in one run, in this process or in the serving one.
+        """
         if not self.can_save_state:
             return super().save_state()
-        return self._call("get_state", self._api.get_state)
+        if self.md.coSimulation.canSerializeFMUstate:
+            return self._call("get_state", self._api.get_state)
+        self._handles.append(self._call("get_state", self._api.fmu.getFMUState))
+        return _STATE_TOKEN + f"{self._generation}:{len(self._handles) - 1}".encode()
 
     def load_state(self, state: bytes) -> None:
         if not self.can_save_state:
             super().load_state(state)
-        self._call("set_state", self._api.set_state, state)
+        if not state.startswith(_STATE_TOKEN):
+            self._call("set_state", self._api.set_state, state)
+            return
+        generation, index = (int(x) for x in state[len(_STATE_TOKEN):].decode().split(":"))
+        if generation != self._generation or index >= len(self._handles):
+            raise ParticipantError(self.name, self._api.names["set_state"], "this FMU cannot serialize its "
+                                   "state, so it loads only states it saved since its last setup", self._time)
+        self._call("set_state", self._api.fmu.setFMUState, self._handles[index])
 
     def terminate(self) -> None:
         """Terminate and free the instance; never raises, also after a failed call."""
         api, self._api = self._api, None
+        handles, self._handles = self._handles, []
         if api is not None:
+            for handle in handles:
+                with contextlib.suppress(Exception):
+                    api.fmu.freeFMUState(handle)
             for op in ("terminate", "free"):
                 # the instance may already be broken after a failed call: free what we can
                 with contextlib.suppress(Exception):

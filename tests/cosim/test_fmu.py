@@ -181,3 +181,28 @@ def test_string_variables_pass_through(fmu_cache, tmp_path):
     Cosimulation.from_scenario(Scenario.model_validate(data), tmp_path, recorders=[rec]).run()
     assert list(rec["t.greeting"]) == ["", "hello world", "hello world", "hello cosim"]
     assert list(rec["t.n"]) == [0, 1, 2, 3] and rec["t.who"][-1] == "cosim"
+
+
+def test_state_tokens_when_the_fmu_cannot_serialize(tmp_path):
+    """canGetAndSetFMUstate without canSerializeFMUstate: save_state gives a token for a kept state."""
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parent / "fmus" / "cosim_test_handles.py"
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(tmp_path),
+                    "--handle-state"], check=True, capture_output=True, cwd=tmp_path)
+    p = FmuParticipant("h", tmp_path / "CosimTestHandles.fmu")
+    assert p.can_save_state and not p.md.coSimulation.canSerializeFMUstate
+    p.setup(0.0, {})
+    p.step(0.0, 0.5)
+    token = p.save_state()
+    assert token.startswith(b"cosim-fmu-state:")
+    p.step(0.5, 0.5)
+    assert p.get_outputs() == {"x": 1.0}
+    p.load_state(token)
+    assert p.get_outputs() == {"x": 0.5}
+    p.terminate()
+    p.setup(0.0, {})  # a new instance: the old token is refused, clearly
+    with pytest.raises(ParticipantError, match="loads only states it saved since its last setup"):
+        p.load_state(token)
+    p.terminate()
