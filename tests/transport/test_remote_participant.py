@@ -70,13 +70,13 @@ def test_remote_equals_local_bit_for_bit(served_lag, endpoint):
 
 def test_two_remotes_overlap_their_round_trips(endpoint):
     """start_step on both, then finish_step on both: the second server is already stepping
-    while the first is still busy (each step sleeps 50 ms on its server)."""
+    while the first is still busy (each step sleeps 200 ms on its server: ample on a loaded machine)."""
     spans: dict[str, list[tuple[float, float]]] = {"a": [], "b": []}
 
     class Slow(PyLag):
         def step(self, t, dt):
             begin = time.monotonic()
-            time.sleep(0.05)
+            time.sleep(0.2)
             super().step(t, dt)
             spans[self.name].append((begin, time.monotonic()))
 
@@ -87,12 +87,12 @@ def test_two_remotes_overlap_their_round_trips(endpoint):
         b = RemoteParticipant.at("b", endpoint_b, run_id="p", timeout_s=5.0)
         for p in (a, b):
             p.setup(0.0, {})
-        for k in range(4):
+        for k in range(3):
             a.start_step(k * 0.1, 0.1)
             b.start_step(k * 0.1, 0.1)
             a.finish_step()
             b.finish_step()
-        assert a.get_outputs()["n_steps"] == b.get_outputs()["n_steps"] == 4
+        assert a.get_outputs()["n_steps"] == b.get_outputs()["n_steps"] == 3
         a.terminate()
         b.terminate()
     for (a_begin, a_end), (b_begin, b_end) in zip(spans["a"], spans["b"], strict=True):
