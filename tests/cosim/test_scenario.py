@@ -333,3 +333,25 @@ def test_schema_problems_do_not_hide_the_others(msd_scenario, write_scenario):
     assert fields == ["algorithm", "participants[1].step_multiple", "connections[3].gain",
                       "connections[2].from", "recording.variables[5]"], problems
     assert "no output 'v9' on participant 'mass1' (outputs: x1, v1)" in problems[3]
+
+
+def test_loop_finder_names_each_cycle_once():
+    from cosim.checks import _cycles
+
+    # a -> b -> c -> a (connections 0, 1, 2), c -> d (3, no cycle), e -> e (4, a self-loop)
+    edges = {"a": [("b", 0)], "b": [("c", 1)], "c": [("a", 2), ("d", 3)], "e": [("e", 4)]}
+    assert sorted(sorted(c) for c in _cycles(edges)) == [[0, 1, 2], [4]]
+    assert _cycles({"a": [("b", 0)], "b": [("c", 1)]}) == []
+
+
+def test_three_participant_loop_under_gauss_seidel(write_scenario):
+    data = {
+        "name": "loop3", "stop_time": 1.0, "step_size": 0.1, "algorithm": "gauss-seidel",
+        "participants": [
+            {"name": n, "kind": "python", "source": f"{PYPARTS}:double",
+             "options": {"inputs": {"u": 0.0}, "outputs": {"y": 0.0}}} for n in ("a", "b", "c")],
+        "connections": [{"from": "a.y", "to": "b.u"}, {"from": "b.y", "to": "c.u"},
+                        {"from": "c.y", "to": "a.u"}],
+    }
+    (problem,) = problems_of(write_scenario(data))
+    assert "algebraic loop under gauss-seidel: a.y -> b.u, b.y -> c.u, c.y -> a.u" in problem
