@@ -173,8 +173,13 @@ def test_save_and_load_state_round_trip(served_lag, endpoint):
 
 def test_outputs_are_published_for_live_subscribers(served_lag, endpoint):
     samples: list[tuple[str, float, dict]] = []
+    server = served_lag[0]
     with OutputsWatcher(endpoint, lambda p, t, out: samples.append((p, t, out)), run="r7"):
-        time.sleep(0.3)  # let the subscription reach the server
+        probe = server._session.declare_publisher("cosim/r7/lag/outputs")
+        deadline = time.monotonic() + 10.0
+        while not probe.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.01)  # until the server's session knows the subscription
+        probe.undeclare()
         remote = RemoteParticipant.at("lag", endpoint, run_id="r7", timeout_s=5.0)
         remote.setup(0.0, {})
         remote.set_inputs({"u": 1.0})
