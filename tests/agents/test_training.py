@@ -106,3 +106,14 @@ def test_cosim_evaluate_cli_prints_the_result_line():
     assert last.startswith("RESULT success_rate=") and "episodes=5 " in last
     rate = float(last.split()[1].split("=")[1])
     assert rate >= 0.8
+
+
+def test_acrl_run_trains_one_agent_from_k_processes(tmp_path):
+    data = {"name": "tiny_acrl", "algo": "acrl", "env": "PSMSingleActuationSimple-v0",
+            "env_kwargs": {"max_steps": 6}, "episodes": 2, "acrl": {"k": 2, "episodes_per_env": 2},
+            "eval": {"episodes": 1, "every": 100, "final_episodes": 2}, "output_dir": str(tmp_path / "a")}
+    summary = run_training(load_train_config(write(tmp_path, data)), progress=False)
+    rows = list(csv.DictReader((tmp_path / "a" / "log.csv").open()))
+    assert len(rows) == 4 and sorted({r["env"] for r in rows}) == ["0", "1"]
+    assert any("acrl k=2" in n for n in summary.notes)
+    assert load_policy(summary.policy_dir).algo == "acrl"
