@@ -67,24 +67,34 @@ def build_bed(n: int, side_m: float, settle_steps: int) -> Path:
     return path
 
 
-def timed(path: Path, full: bool, steps: int, repeats: int) -> tuple[float, int]:
-    """Best-of-repeats particle-steps per second on the cached bed; also our bytes per particle."""
-    best = 0.0
+def timed(path: Path, full: bool, steps: int, repeats: int, parallel: bool | None) -> dict:
+    """Best-of-repeats particle-steps per second (wall clock and process CPU time) on the bed."""
+    best, best_cpu, chose = 0.0, 0.0, set()
     for _ in range(repeats):
         sim = dem.Simulation.load(path)
+        sim.parallel = parallel
         if full:
             sim._materials = materials(True)
-        sim.step(10)  # compile / warm up outside the timing
-        t0 = time.perf_counter()
+        sim.step(70)  # compile, warm up and (parallel=None) time serial against parallel
+        t0, c0 = time.perf_counter(), time.process_time()
         sim.step(steps)
-        best = max(best, sim.n * steps / (time.perf_counter() - t0))
-    return best, sim.memory_bytes() // sim.n
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        best = max(best, sim.n * steps / wall)
+        best_cpu = max(best_cpu, sim.n * steps / cpu)
+        chose.add("parallel" if sim._kern.parallel else "serial")
+    return {"psps": best, "psps_cpu": best_cpu, "bpp": sim.memory_bytes() // sim.n,
+            "kernels": "/".join(sorted(chose))}
 
 
 def lammps_psps(steps: int, settle: int) -> tuple[float, str]:
     try:
+        import ctypes
+
+        lib = Path(sys.prefix) / "lib" / "libmpi.so.12"  # the mpich wheel's library, not on the loader path
+        if lib.exists():
+            ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
         from lammps import lammps
-    except ImportError:
+    except (ImportError, OSError):
         return 0.0, "absent"
     lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-var", "NSTEPS", "0", "-var", "NSETTLE",
                           str(settle)])
@@ -93,9 +103,11 @@ def lammps_psps(steps: int, settle: int) -> tuple[float, str]:
         os.chdir(tmp)
         try:
             lmp.file(str(LAMMPS_IN))
-            t0 = time.perf_counter()
-            lmp.command(f"run {steps}")
-            wall = time.perf_counter() - t0
+            wall = math.inf
+            for _ in range(2):  # best of two, like ours
+                t0 = time.perf_counter()
+                lmp.command(f"run {steps}")
+                wall = min(wall, time.perf_counter() - t0)
         finally:
             os.chdir(cwd)
     n = lmp.get_natoms()
@@ -109,23 +121,33 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--settle", type=int, default=15000)
+    ap.add_argument("--settle-50k", type=int, default=8000)
     ap.add_argument("--no-50k", action="store_true")
+    ap.add_argument("--kernels", choices=["auto", "serial", "parallel"], default="auto",
+                    help="auto: the simulation times both and keeps the faster (the default)")
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
-    print(f"threads {numba.get_num_threads()} ({numba.threading_layer() if False else 'numba'}), "
+    load = os.getloadavg()[0]
+    print(f"threads {numba.get_num_threads()}, load average {load:.1f} on {os.cpu_count()} cores, "
           f"dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
     bed5 = build_bed(5000, 0.1, args.settle)
-    psps5, bpp = timed(bed5, False, args.steps, args.repeats)
-    print(f"5k  Hertz-Mindlin + history       {psps5:.3e} particle-steps/s", flush=True)
-    psps5f, _ = timed(bed5, True, args.steps, args.repeats)
-    print(f"5k  + EPSD2 rolling + SJKR        {psps5f:.3e} particle-steps/s", flush=True)
+    par = None if args.kernels == "auto" else args.kernels == "parallel"
+    r5 = timed(bed5, False, args.steps, args.repeats, par)
+    print(f"5k  Hertz-Mindlin + history   {r5['psps']:.3e} particle-steps/s wall ({r5['kernels']}), "
+          f"{r5['psps_cpu']:.3e} per CPU second", flush=True)
+    r5f = timed(bed5, True, args.steps, args.repeats, par)
+    print(f"5k  + EPSD2 rolling + SJKR    {r5f['psps']:.3e} particle-steps/s wall ({r5f['kernels']}), "
+          f"{r5f['psps_cpu']:.3e} per CPU second", flush=True)
+    psps5, psps5f, bpp = r5["psps"], r5f["psps"], r5["bpp"]
     psps50 = 0.0
     if not args.no_50k:
-        bed50 = build_bed(50000, 0.1 * math.sqrt(10), args.settle)
-        psps50, bpp = timed(bed50, False, args.steps // 2, max(1, args.repeats - 1))
-        print(f"50k Hertz-Mindlin + history       {psps50:.3e} particle-steps/s "
-              f"({psps50 / psps5:.2f} of the 5k rate)", flush=True)
+        bed50 = build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k)
+        r50 = timed(bed50, False, args.steps // 2, max(1, args.repeats - 1), par)
+        psps50, bpp = r50["psps"], r50["bpp"]
+        print(f"50k Hertz-Mindlin + history   {psps50:.3e} particle-steps/s wall ({r50['kernels']}), "
+              f"{r50['psps_cpu']:.3e} per CPU second; per particle {psps50 / psps5:.2f} of the 5k rate",
+              flush=True)
     print(f"memory: {bpp} bytes per particle (state, neighbour rows, history, force buffers)")
     lam, version = lammps_psps(args.steps, args.settle)
     if lam:

@@ -16,8 +16,8 @@ import numpy as np
 from dem.errors import DemError
 
 # Column layout of Materials.pair_table() (T, T, NPAIR), read by the kernels.
-P_ESTAR, P_GSTAR, P_BETA, P_MU, P_MUR, P_CED, P_COR = range(7)
-NPAIR = 7
+P_ESTAR, P_GSTAR, P_BETA, P_MU, P_MUR, P_CED, P_COR, P_SQRT_2E, P_SQRT_8G = range(9)
+NPAIR = 9  # the last two: sqrt(2 E*) and sqrt(8 G*), precomputed for the damping terms
 
 # Reference Table 4.2 (PSM): Y = 5e6 Pa, nu = 0.3, e = 0.055, dt = 5e-5 s; COF and CORF per pair.
 TABLE_4_2 = {
@@ -127,7 +127,7 @@ class Materials:
         return self.pair_table()[i, j]
 
     def pair_table(self) -> np.ndarray:
-        """Dense (T, T, NPAIR) float64 table: E*, G*, beta, mu, mu_r, cohesion, e."""
+        """Dense (T, T, NPAIR) float64 table: E*, G*, beta, mu, mu_r, cohesion, e, sqrt(2E*), sqrt(8G*)."""
         if self._table is None:
             n = len(self.types)
             if n == 0:
@@ -142,6 +142,8 @@ class Materials:
                     t[i, j, P_GSTAR] = 1.0 / (2 * (2 - na) * (1 + na) / ea + 2 * (2 - nb) * (1 + nb) / eb)
                     t[i, j, P_BETA] = cor_beta(cor)
                     t[i, j, P_MU], t[i, j, P_MUR], t[i, j, P_CED], t[i, j, P_COR] = cof, corf, ced, cor
+                    t[i, j, P_SQRT_2E] = math.sqrt(2.0 * t[i, j, P_ESTAR])
+                    t[i, j, P_SQRT_8G] = math.sqrt(8.0 * t[i, j, P_GSTAR])
             self._table = t
         return self._table
 

@@ -20,7 +20,7 @@ from numba import njit
 SQRT_5_6 = math.sqrt(5.0 / 6.0)
 
 
-@njit(cache=True)
+@njit(inline="always", cache=True)
 def contact_law(nx, ny, nz, delta, vx, vy, vz, wx, wy, wz, reff, meff,
                 estar, gstar, beta, mu, mu_r, ced, area,
                 sx, sy, sz, rx, ry, rz, dt, rolling):  # pragma: no cover - compiled
@@ -36,6 +36,16 @@ def contact_law(nx, ny, nz, delta, vx, vy, vz, wx, wy, wz, reff, meff,
     along n (N, cohesion included), the tangential force on i (N), the rolling torque on i
     (N m) and the updated histories. The caller adds the lever-arm torque -r_i n x F_t.
     """
+    return contact_law_pre(nx, ny, nz, delta, vx, vy, vz, wx, wy, wz, reff, meff, estar, gstar,
+                           math.sqrt(2.0 * estar), math.sqrt(8.0 * gstar), beta, mu, mu_r, ced, area,
+                           sx, sy, sz, rx, ry, rz, dt, rolling)
+
+
+@njit(inline="always", cache=True)
+def contact_law_pre(nx, ny, nz, delta, vx, vy, vz, wx, wy, wz, reff, meff, estar, gstar, sqrt_2e,
+                    sqrt_8g, beta, mu, mu_r, ced, area, sx, sy, sz, rx, ry, rz, dt,
+                    rolling):  # pragma: no cover - compiled
+    """contact_law with sqrt(2 E*) and sqrt(8 G*) precomputed (materials columns P_SQRT_*)."""
     vn = vx * nx + vy * ny + vz * nz
     vtx = vx - vn * nx
     vty = vy - vn * ny
@@ -45,8 +55,8 @@ def contact_law(nx, ny, nz, delta, vx, vy, vz, wx, wy, wz, reff, meff,
     c = -2.0 * SQRT_5_6 * beta * q
     kn = 4.0 / 3.0 * estar * sq
     kt = 8.0 * gstar * sq
-    gn = c * math.sqrt(2.0 * estar)
-    gt = c * math.sqrt(8.0 * gstar)
+    gn = c * sqrt_2e
+    gt = c * sqrt_8g
     fn = kn * delta - gn * vn
     # tangential spring: integrate, keep on the tangent plane, cap by Coulomb
     sx += vtx * dt

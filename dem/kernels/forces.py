@@ -11,10 +11,10 @@ import math
 
 from numba import njit, prange
 
-from dem.kernels.contact_law import contact_law
+from dem.kernels.contact_law import contact_law_pre
 from dem.kernels.variants import serial_copy
 
-P_ESTAR, P_GSTAR, P_BETA, P_MU, P_MUR, P_CED = 0, 1, 2, 3, 4, 5
+P_ESTAR, P_GSTAR, P_BETA, P_MU, P_MUR, P_CED, P_SQRT_2E, P_SQRT_8G = 0, 1, 2, 3, 4, 5, 7, 8
 
 # wall table columns (one row per built-in wall)
 W_KIND, W_MTYPE, W_P, W_N, W_V, W_R, W_OMEGA, W_LO, W_HI, W_ACTIVE = 0, 1, 2, 5, 8, 11, 12, 13, 14, 15
@@ -23,7 +23,7 @@ KIND_PLANE, KIND_CYL_IN, KIND_CYL_OUT = 0, 1, 2
 FROZEN, BODY_MEMBER = 1, 2
 
 
-@njit(parallel=True, cache=True, nogil=True)
+@njit(parallel=True, cache=True, nogil=True, fastmath=True)
 def pair_forces(x, v, omega, radius, mass, mtype, nbr, cnt, ht, hr, pp, dt, rolling, cohesion,
                 fbuf, tbuf):  # pragma: no cover - compiled
     """Contact forces of every listed pair into fbuf/tbuf (nchunks, N, 3); updates the history."""
@@ -77,11 +77,11 @@ def pair_forces(x, v, omega, radius, mass, mtype, nbr, cnt, ht, hr, pp, dt, roll
                     # overlap-circle radius^2 = (4 d^2 r_i^2 - (d^2 - r_j^2 + r_i^2)^2) / (4 d^2)
                     t0 = d2 - rj * rj + ri * ri
                     area = math.pi * max(ri * ri - t0 * t0 / (4.0 * d2), 0.0)
-                fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law(
+                fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law_pre(
                     nx, ny, nz, rsum - dist, vrx, vry, vrz,
                     wix - omega[j, 0], wiy - omega[j, 1], wiz - omega[j, 2],
-                    ri * rj / rsum, mi * mj / (mi + mj),
-                    pp[ti, tj, P_ESTAR], pp[ti, tj, P_GSTAR], pp[ti, tj, P_BETA], pp[ti, tj, P_MU],
+                    ri * rj / rsum, mi * mj / (mi + mj), pp[ti, tj, P_ESTAR], pp[ti, tj, P_GSTAR],
+                    pp[ti, tj, P_SQRT_2E], pp[ti, tj, P_SQRT_8G], pp[ti, tj, P_BETA], pp[ti, tj, P_MU],
                     pp[ti, tj, P_MUR], pp[ti, tj, P_CED], area, ht[i, k, 0], ht[i, k, 1], ht[i, k, 2],
                     hr[i, k, 0], hr[i, k, 1], hr[i, k, 2],
                     dt, rolling)
@@ -164,9 +164,10 @@ def wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp, ht, hr, dt, 
     ti = mtype[i]
     tw = int(walls[w, W_MTYPE])
     area = math.pi * (2.0 * ri * delta - delta * delta) if cohesion else 0.0
-    fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law(
+    fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law_pre(
         nx, ny, nz, delta, vrx, vry, vrz, wix - om * ax, wiy - om * ay, wiz - om * az,
-        ri, mass[i], pp[ti, tw, P_ESTAR], pp[ti, tw, P_GSTAR], pp[ti, tw, P_BETA], pp[ti, tw, P_MU],
+        ri, mass[i], pp[ti, tw, P_ESTAR], pp[ti, tw, P_GSTAR], pp[ti, tw, P_SQRT_2E], pp[ti, tw, P_SQRT_8G],
+        pp[ti, tw, P_BETA], pp[ti, tw, P_MU],
         pp[ti, tw, P_MUR], pp[ti, tw, P_CED], area,
         ht[i, w, 0], ht[i, w, 1], ht[i, w, 2], hr[i, w, 0], hr[i, w, 1], hr[i, w, 2], dt, rolling)
     ht[i, w, 0], ht[i, w, 1], ht[i, w, 2] = s0, s1, s2
@@ -177,7 +178,7 @@ def wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp, ht, hr, dt, 
     return fn * nx + ftx, fn * ny + fty, fn * nz + ftz, tx, ty, tz
 
 
-@njit(parallel=True, cache=True, nogil=True)
+@njit(parallel=True, cache=True, nogil=True, fastmath=True)
 def finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
                   walls, wmask, hwt, hwr, pp, gravity, dt, rolling, cohesion, kick):  # pragma: no cover
     """force/torque = sum of pair buffers + built-in walls + m g; then, if kick, v += F dt / 2m.

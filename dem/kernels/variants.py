@@ -14,11 +14,13 @@ from numba import njit
 
 
 def serial_copy(dispatcher, replace: dict | None = None, suffix: str = "_serial"):
-    """A ``njit(cache=True, nogil=True)`` copy of a numba dispatcher's Python function."""
+    """A ``njit(cache=True, nogil=True)`` copy of a numba dispatcher's Python function
+    (``fastmath`` as the original's)."""
     f = dispatcher.py_func
     glb = f.__globals__ if not replace else {**f.__globals__, **replace}
     g = types.FunctionType(f.__code__, glb, f.__name__ + suffix, f.__defaults__, f.__closure__)
     g.__qualname__ = f.__qualname__ + suffix
     g.__module__ = f.__module__
     g.__doc__ = f.__doc__
-    return njit(cache=True, nogil=True)(g)
+    fastmath = dispatcher.targetoptions.get("fastmath", False)
+    return njit(cache=True, nogil=True, fastmath=fastmath)(g)
