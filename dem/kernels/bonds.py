@@ -87,7 +87,7 @@ def bond_coefficients(mass, inertia, bonds, rest, p):
     return coef
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)  # ~1.3x; the slow twin agrees to 1e-10
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def bond_forces(x, v, omega, bonds, rest, coef, hist, broken, p, dt, force, torque):
     """Add the forces and torques of every intact bond into ``force``/``torque`` (N, N m).
 

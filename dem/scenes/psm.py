@@ -13,6 +13,13 @@ bond radius stays the reference's 2.5 mm, and the bond moduli are scaled by d / 
 membrane's stretch stiffness per width (Y pi r_b^2 / d) and bending stiffness per width
 (Y pi r_b^4 / (4 d)) are those of the reference's 5 mm film whatever the sphere size d.
 
+Defaults (chosen for RL speed, see benchmarks/psm_rtf.py): the full 3.5 m span, a 0.4 m
+wide section of the film (10 rows) under the parcel, 40 mm spheres (890 film spheres, 1681
+bonds), dt = 1e-4 s. The transport check gives the same result with 25 mm spheres (2.6x as
+many) and with dt = 5e-5 s: the parcel passes 3.0 m at 6.2-6.3 s in all three. The section
+width is not neutral: the section alone carries the parcel, so a wider section carries a
+heavy parcel more easily (tests/psm/test_transport.py and the issue-4 report).
+
 Scene API for the DEM FMU: ``PsmScene.build(params)``, ``set_effector_pose(i, position,
 velocity)``, ``advance(dt)``, ``parcel_pose()``, ``parcel_velocity()``, ``save_state()`` /
 ``load_state(bytes)``.
@@ -355,6 +362,10 @@ class PsmScene:
         if steps > 0:
             psm_run(steps, *self._packed())
             self.time += steps * self.params.dt_s
+            if not (np.isfinite(self.x).all() and np.isfinite(self.parcels.pos).all()):
+                raise DemError(f"PsmScene.advance: the state became non-finite by t = {self.time:.4f} s "
+                               f"(dt_s = {self.params.dt_s} s); lower dt_s, or move the effectors in "
+                               "steps instead of placing them deep inside the film")
 
     # -- observing --------------------------------------------------------------------------
     def parcel_pose(self, b: int = 0) -> tuple[np.ndarray, np.ndarray]:
