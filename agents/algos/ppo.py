@@ -27,24 +27,34 @@ from torch import nn
 class RelativeFeatures(BaseFeaturesExtractor):
     """Observation plus scaled differences of chosen pairs of its entries.
 
-    For the sub-tasks (unit position, target) the pairs are (3, 0), (4, 1), (5, 2): the network
-    sees ``scale * (target - unit)`` next to the raw six values, so millimetre errors are not
-    lost in metre-sized inputs. No learned parameters; the state itself is unchanged.
+    A pair ``[a, b]`` adds ``scale * (obs[a] - obs[b])``; for the sub-tasks (unit position,
+    target) the pairs (3, 0), (4, 1), (5, 2) give the network the millimetre errors that would be
+    lost in metre-sized inputs. A pair ``[a, b, offset, width]`` adds
+    ``clip((obs[a] - obs[b] - offset) / width, -10, 10)``: with the buffer zone's offset and half
+    edge it is within +-1 exactly when a unit stands in the zone (the master's transport test).
+    No learned parameters; the state itself is unchanged.
     """
 
-    def __init__(self, observation_space: gym.spaces.Box, pairs: list[list[int]], scale: float = 10.0):
+    def __init__(self, observation_space: gym.spaces.Box, pairs: list[list[float]], scale: float = 10.0):
         super().__init__(observation_space, features_dim=int(observation_space.shape[0]) + len(pairs))
-        self.a = torch.as_tensor([p[0] for p in pairs])
-        self.b = torch.as_tensor([p[1] for p in pairs])
+        self.a = torch.as_tensor([int(p[0]) for p in pairs])
+        self.b = torch.as_tensor([int(p[1]) for p in pairs])
+        self.offset = torch.as_tensor([float(p[2]) if len(p) > 2 else 0.0 for p in pairs])
+        self.width = torch.as_tensor([float(p[3]) if len(p) > 3 else 1.0 / scale for p in pairs])
+        self.clip = torch.as_tensor([len(p) > 3 for p in pairs])
         self.scale = float(scale)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        diff = (obs[:, self.a] - obs[:, self.b]) * self.scale
+        diff = (obs[:, self.a] - obs[:, self.b] - self.offset) / self.width
+        diff = torch.where(self.clip, diff.clamp(-10.0, 10.0), diff)
         return torch.cat([obs, diff], dim=1)
 
 
 SUBTASK_PAIRS = [[3, 0], [4, 1], [5, 2]]
-MASTER_PAIRS = [[6, 0], [7, 1], [8, 2], [6, 3], [7, 4], [8, 5], [3, 0]]
+# unit k's offset from its transport position (parcel - 300 mm) in buffer half-edges (15, 5, 15 mm),
+# and the units' gap in X from the collision distance (500 mm) in 100 mm
+MASTER_PAIRS = [[6, 0, 0.3, 0.015], [7, 1, 0.0, 0.005], [8, 2, 0.0, 0.015],
+                [6, 3, 0.3, 0.015], [7, 4, 0.0, 0.005], [8, 5, 0.0, 0.015], [3, 0, 0.5, 0.1]]
 
 
 @dataclass
