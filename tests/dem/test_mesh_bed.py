@@ -13,9 +13,9 @@ from dem.geometry import stl_shapes
 from dem.geometry.mesh import TriangleMesh
 from dem.simulation import Simulation
 
-LO, HI = (0.0, 0.0, 0.0), (0.04, 0.04, 0.12)
+LO, HI = (0.0, 0.0, 0.0), (0.03, 0.03, 0.12)
 R = 0.002  # m
-STEPS = 7000
+STEPS = 8000
 DT = 3e-5  # s; about 6% of the Rayleigh time (soft, so the bed settles in few steps)
 
 
@@ -25,7 +25,7 @@ def _settled(use_mesh: bool) -> tuple[Simulation, TriangleMesh | None]:
     sim = Simulation(dt=DT, materials=mat)
     rng = np.random.default_rng(11)
     # a loose random packing (volume fraction ~0.3) just above the floor: a short fall, no lattice collapse
-    x, r = insertion.random_in_box((0.0, 0.0, 0.0), (0.04, 0.04, 0.06), rng.uniform(0.95 * R, 1.05 * R, 700),
+    x, r = insertion.random_in_box((0.0, 0.0, 0.0), (0.03, 0.03, 0.06), rng.uniform(0.95 * R, 1.05 * R, 400),
                                    seed=11)
     sim.add_particles(x, r)
     mesh = None
@@ -51,12 +51,12 @@ def _height(sim: Simulation) -> float:
 def test_mesh_box_and_planes_settle_to_the_same_bed_height(beds):
     (planes, _), (meshed, _) = beds
     n = planes.n
-    assert n == meshed.n > 650  # the random packing placed most of the 700
+    assert n == meshed.n > 370  # the random packing placed most of the 400
     for sim in (planes, meshed):
         m = float(np.mean(sim.state.mass))
         ke_t = sim.state.kinetic_energy()[0]
         assert ke_t / (n * m * 9.81 * 2 * R) < 1e-4  # settled: kinetic energy << one diameter of drop
-        assert np.all(sim.state.x[:, :2] > 0) and np.all(sim.state.x[:, :2] < 0.04)  # nobody escaped
+        assert np.all(sim.state.x[:, :2] > 0) and np.all(sim.state.x[:, :2] < 0.03)  # nobody escaped
     h_planes, h_mesh = _height(planes), _height(meshed)
     assert 0.02 < h_planes < 0.05  # a bed of about 9 layers
     assert h_mesh == pytest.approx(h_planes, rel=0.01)
