@@ -175,3 +175,29 @@ def test_kernel_matches_slow_twin():
     assert np.allclose(f, f2, rtol=1e-10, atol=1e-12 * np.abs(f2).max())
     assert np.allclose(t, t2, rtol=1e-10, atol=1e-12 * np.abs(t2).max())
     assert np.allclose(b.hist[:, :7], h2[:, :7], rtol=1e-10, atol=1e-15)
+
+
+def test_bonds_as_an_interaction_of_the_engine():
+    """A BondSet attached to a Simulation: a stretched pair oscillates with the analytic period."""
+    from dem.materials import single
+    from dem.simulation import Simulation
+
+    mat = single(youngs_modulus_pa=5e6, poisson_ratio=0.3, density_kg_m3=RHO)
+    sim = Simulation(dt=1e-6, materials=mat, gravity=(0.0, 0.0, 0.0))
+    x = np.array([[0.0, 0.0, 0.0], [2 * R + 3e-5, 0.0, 0.0]])  # 30 um apart: never in contact
+    sim.add_particles(x, R, "particle")
+    bonds = BondSet.between_neighbours(x, np.full(2, R), MODEL)
+    sim.add_interaction(bonds)
+    sim.state.x[1, 0] += 1e-5
+    k = MODEL.youngs_modulus_pa * math.pi * MODEL.radius_m**2 / bonds.rest[0]
+    period = 2 * math.pi * math.sqrt(sim.state.mass[0] / 2 / k)
+    gaps = []
+    for _ in range(int(2 * period / 1e-6)):
+        sim.step(1)
+        gaps.append(sim.state.x[1, 0] - sim.state.x[0, 0] - bonds.rest[0])
+    gaps = np.array(gaps)
+    up = np.nonzero((gaps[:-1] < 0) & (gaps[1:] >= 0))[0]
+    assert len(up) >= 2
+    assert (up[-1] - up[0]) / (len(up) - 1) * 1e-6 == pytest.approx(period, rel=5e-3)
+    state = bonds.state_dict()
+    assert state["hist"].shape == (1, 9) and state["broken"].sum() == 0
