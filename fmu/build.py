@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -61,10 +62,9 @@ def _sources() -> dict[str, FmuSource]:
 FMU_SOURCES: dict[str, FmuSource] = _sources()
 """The FMUs of the project, by name; ``cosim build-fmus`` builds all of them."""
 
-# Model options: both FMUs keep their whole state (the DEM FMU a checkpoint) in FMI
-# get/set FMU state, serialisable so a state can cross a process boundary over zenoh.
-_FMI2_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
-_FMI3_OPTIONS = {"canGetAndSetFMUState": True, "canSerializeFMUState": True}
+# Every FMU here keeps its whole state (the DEM FMU a checkpoint) in FMI get/set FMU
+# state, serialisable so a state can cross a process boundary over zenoh: hence the
+# builder's --handle-state --serialize-state in _run_builder.
 
 
 def resolve_source(name_or_source: str | Path) -> FmuSource:
@@ -140,31 +140,25 @@ def build_fmu(name_or_source: str | Path, out_dir: Path | None = None, force: bo
 
 
 def _run_builder(source: FmuSource, script: Path, dest: Path) -> Path:
-    """Call pythonfmu(3)'s builder on a staged script and undo its import side effects."""
-    module = script.stem
-    saved_path = list(sys.path)
-    saved_module = sys.modules.pop(module, None)
+    """Run pythonfmu(3)'s builder on a staged script in a fresh interpreter.
+
+    Not in this one: a pythonfmu FMU that ran here earlier has put the copy of pythonfmu
+    inside its resources (which lacks the wrapper binaries) first on ``sys.path``, and a
+    build through that copy silently makes an FMU with no ``binaries/`` folder.
+    """
+    tool = "pythonfmu3" if source.fmi_version == "3.0" else "pythonfmu"
     dest.mkdir(parents=True)
-    try:
-        if source.fmi_version == "3.0":
-            from pythonfmu3.builder import FmuBuilder as Fmu3Builder
-
-            return Path(Fmu3Builder.build_FMU(script, dest=dest, **_FMI3_OPTIONS))
-        from pythonfmu.builder import FmuBuilder
-
-        return Path(FmuBuilder.build_FMU(script, dest=dest / f"{source.name}.fmu", **_FMI2_OPTIONS))
-    except CosimError:
-        raise
-    except Exception as exc:  # the builder raises anything from ValueError to ImportError
+    cmd = [sys.executable, "-m", tool, "build", "-f", str(script), "-d", str(dest),
+           "--handle-state", "--serialize-state"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=dest, timeout=300)
+    built = sorted(dest.glob("*.fmu"))
+    if proc.returncode != 0 or len(built) != 1:
+        tail = " | ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
         raise FmuBuildError(
-            f"{source.script}: pythonfmu could not build FMU '{source.name}': "
-            f"{type(exc).__name__}: {exc}. Import the script in Python to see the full traceback."
-        ) from exc
-    finally:
-        sys.path[:] = saved_path
-        sys.modules.pop(module, None)
-        if saved_module is not None:
-            sys.modules[module] = saved_module
+            f"{source.script}: {tool} could not build FMU '{source.name}': {tail}. "
+            "Import the script in Python to see the full traceback."
+        )
+    return built[0]
 
 
 def build_all(out_dir: Path | None = None, force: bool = False,
