@@ -26,7 +26,7 @@ from dem.materials import Materials
 from dem.state import FROZEN, ParticleState
 from dem.timestep import check_timestep
 
-K_START = 16  # neighbour row width; grows on overflow (polydisperse beds)
+K_START = 12  # neighbour row width (a settled monodisperse bed needs <= 11); grows on overflow
 PARALLEL_MIN = 1000  # below this many particles the serial kernels are faster (thread wake-up)
 PROBE_EVERY_S = 30.0  # wall-clock seconds between serial/parallel timing probes (parallel=None)
 
@@ -310,7 +310,8 @@ class Simulation:
                            self._fbuf, self._tbuf)
         self._kern.finish_forces(st.x, st.v, st.omega, st.force, st.torque, st.radius, st.mass, st.inertia,
                              st.mtype, st.flags, self._fbuf, self._tbuf, self._wall_table, self._wmask[:n],
-                             self._hwt[:n], self._hwr[:n], pp, self.gravity, dt, rolling, coh, kick)
+                             self._hwt[:n], self._hwr[:n], pp, self.gravity, dt, rolling, coh, kick, False,
+                             self._x0[:n])
 
     def _python_forces(self) -> None:
         for g in self.geometries:
@@ -333,7 +334,7 @@ class Simulation:
                 self._python_step()
             return
         done = 0
-        if self.parallel is None and self.n >= PARALLEL_MIN and n >= 60 and \
+        if self.parallel is None and self.n >= PARALLEL_MIN and n >= 9 and \
                 time.monotonic() - self._probed_at > PROBE_EVERY_S:
             done = self._probe(min(20, n // 3))
         self._advance(n - done)

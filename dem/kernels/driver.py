@@ -64,8 +64,8 @@ def advance(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, fl
     """Run up to nsteps velocity-Verlet steps; returns (steps completed, status)."""
     n = x.shape[0]
     half2 = 0.25 * skin * skin
+    d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
     for s in range(nsteps):
-        d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
         move_walls(walls, dt)  # walls at t + dt too, before the forces
         moved = d2 > half2 or wall_shift(walls, wref) > 0.5 * skin
         if (moved or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl,
@@ -74,8 +74,10 @@ def advance(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, fl
         p = ctl[C_PARITY]
         pair_forces(x, v, omega, radius, mass, mtype, nbr2[p, :n], cnt2[p, :n], ht2[p, :n], hr2[p, :n],
                     pp, dt, rolling, cohesion, fbuf, tbuf)
-        finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
-                      walls, wmask[:n], hwt[:n], hwr[:n], pp, gravity, dt, rolling, cohesion, True)
+        # the closing half kick, and (but after the last step) the next step's kick and drift
+        d2 = finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
+                           walls, wmask[:n], hwt[:n], hwr[:n], pp, gravity, dt, rolling, cohesion, True,
+                           s + 1 < nsteps, x0[:n])
     return nsteps, 0
 
 

@@ -178,13 +178,18 @@ def wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp, ht, hr, dt, 
     return fn * nx + ftx, fn * ny + fty, fn * nz + ftz, tx, ty, tz
 
 
-@njit(parallel=True, cache=True, nogil=True, fastmath=True)
+@njit(parallel=True, cache=True, nogil=True)  # no fastmath: its kicks must match integrate.py bitwise
 def finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
-                  walls, wmask, hwt, hwr, pp, gravity, dt, rolling, cohesion, kick):  # pragma: no cover
+                  walls, wmask, hwt, hwr, pp, gravity, dt, rolling, cohesion, kick, drift,
+                  x0):  # pragma: no cover - compiled
     """force/torque = sum of pair buffers + built-in walls + m g; then, if kick, v += F dt / 2m.
 
     Only the walls in bit mask wmask[i] (near particle i at the last list build) are checked.
+    With ``drift`` (and kick) the next step's half kick and drift follow in the same pass (the
+    same arithmetic as integrate.kick_drift); returns the largest squared displacement since
+    x0 then, else 0.
     """
+    dmax = 0.0
     n = x.shape[0]
     nch = fbuf.shape[0]
     nw = walls.shape[0]
@@ -224,6 +229,17 @@ def finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flag
             for d in range(3):
                 v[i, d] += h * force[i, d]
                 omega[i, d] += hw * torque[i, d]
+            if drift:
+                for d in range(3):
+                    v[i, d] += h * force[i, d]
+                    omega[i, d] += hw * torque[i, d]
+                    x[i, d] += dt * v[i, d]
+        if drift:
+            dx = x[i, 0] - x0[i, 0]
+            dy = x[i, 1] - x0[i, 1]
+            dz = x[i, 2] - x0[i, 2]
+            dmax = max(dmax, dx * dx + dy * dy + dz * dz)
+    return dmax
 
 
 @njit(parallel=True, cache=True, nogil=True)
