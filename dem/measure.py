@@ -1,0 +1,186 @@
+"""Angles of repose measured from particle positions (reference 5.4.1, Figs. 5.12 and 5.13).
+
+Static: the heap left by the lifting cylinder is cut into height layers; in each layer the
+outermost particle on each of four sides (+x, -x, +y, -y from the heap's axis) gives one point
+(radial distance, height); a straight line through each side's points gives its slope angle and
+the static angle is the mean of the four sides.
+
+Dynamic: in the rotating drum the free surface is read at both end faces: the particles in a
+slab next to each face, binned along the horizontal, the highest per bin; a line through the
+middle part of that profile gives the surface angle; the result is the mean of both faces.
+
+Stray particles (thrown off the heap, rolling away on the floor) would be "outermost" in their
+layer, so isolated particles (too few neighbours) are dropped first and the line fits reject
+points far off the line (iterated, median absolute deviation).
+Units: m and degrees.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dem.errors import DemError
+
+
+@dataclass(frozen=True)
+class AngleResult:
+    """An angle (deg) and the per-side angles it is the mean of, with the points fitted per side."""
+
+    angle_deg: float
+    sides_deg: tuple[float, ...]
+    points_per_side: tuple[int, ...]
+
+
+def _check_positions(x: np.ndarray, what: str) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise DemError(f"{what}: positions have shape {x.shape}; expected (N, 3) in m")
+    if len(x) < 10:
+        raise DemError(f"{what}: only {len(x)} particles; a heap needs at least 10")
+    if not np.all(np.isfinite(x)):
+        raise DemError(f"{what}: {int(np.sum(~np.isfinite(x)))} non-finite coordinates")
+    return x
+
+
+def connected(x: np.ndarray, radius: np.ndarray | float, min_neighbours: int = 2,
+              gap_factor: float = 1.25) -> np.ndarray:
+    """Mask of particles with at least ``min_neighbours`` others whose centres lie within
+    ``gap_factor * (r_i + r_j)``: isolated strays are False."""
+    from dem.kernels.neighbours import points_query  # compiled; the measurement runs after a DEM run
+
+    x = np.ascontiguousarray(x, dtype=float)
+    r = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=float), (len(x),)))
+    # cut-off centre distance g r_i + g r_j, written as query radius + r_j for a mean-sized r_i
+    query = gap_factor * float(np.mean(r)) + (gap_factor - 1.0) * float(np.mean(r))
+    ptr, _ = points_query(x, r, x, query, 2.0 * (query + float(np.max(r))))
+    count = np.diff(ptr) - 1  # minus itself
+    return count >= min_neighbours
+
+
+def robust_line(u: np.ndarray, v: np.ndarray, iterations: int = 3,
+                k_mad: float = 3.0) -> tuple[float, float, int]:
+    """Least-squares v = a u + b, refitted after dropping points more than k_mad MADs off the line.
+
+    Returns (slope a, intercept b, points kept)."""
+    keep = np.ones(len(u), dtype=bool)
+    a = b = math.nan
+    for _ in range(iterations + 1):
+        if keep.sum() < 2:
+            break
+        a, b = np.polyfit(u[keep], v[keep], 1)
+        res = v - (a * u + b)
+        med = float(np.median(res[keep]))
+        mad = float(np.median(np.abs(res[keep] - med)))
+        new = np.abs(res - med) <= max(k_mad * 1.4826 * mad, 1e-9 * (1.0 + float(np.max(np.abs(v)))))
+        if np.array_equal(new, keep) or new.sum() < 2:
+            break
+        keep = new
+    return float(a), float(b), int(keep.sum())
+
+
+def static_angle(x: np.ndarray, radius: np.ndarray | float, floor_z: float | None = None,
+                 center_xy: tuple[float, float] | None = None, layer_m: float | None = None,
+                 trim: float = 0.15, min_neighbours: int = 2) -> AngleResult:
+    """Static angle of repose (deg) of a heap on a horizontal floor, z up (Fig. 5.12).
+
+    ``floor_z`` defaults to the lowest particle; ``center_xy`` to the x-y of the highest part of
+    the heap; ``layer_m`` to two mean diameters. The lowest and highest ``trim`` fraction of the
+    heap height are not fitted (the toe spreads, the top is rounded).
+    """
+    x = _check_positions(x, "static_angle")
+    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
+    ok = connected(x, r, min_neighbours)
+    if ok.sum() < 10:
+        raise DemError(f"static_angle: only {int(ok.sum())} of {len(x)} particles touch others; no heap")
+    x, r = x[ok], r[ok]
+    z0 = float(np.min(x[:, 2] - r)) if floor_z is None else float(floor_z)
+    h = x[:, 2] - z0
+    top = float(np.max(h))
+    if center_xy is None:
+        upper = h > 0.8 * top
+        center_xy = (float(np.mean(x[upper, 0])), float(np.mean(x[upper, 1])))
+    lo, hi = trim * top, (1.0 - trim) * top
+    layer = min(4.0 * float(np.mean(r)), (hi - lo) / 8.0) if layer_m is None else float(layer_m)
+    edges = np.arange(lo, hi + 1e-12, layer)
+    if len(edges) < 4:
+        raise DemError(f"static_angle: heap height {top * 1e3:.1f} mm gives {len(edges) - 1} layers of "
+                       f"{layer * 1e3:.1f} mm; pass a smaller layer_m")
+    d = x[:, :2] - np.asarray(center_xy)
+    sides = ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0))
+    angles, counts = [], []
+    for axis, sign in sides:
+        pts_u, pts_v = [], []
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            inl = (h >= a) & (h < b)
+            if not np.any(inl):
+                continue
+            k = np.argmax(sign * d[inl, axis])
+            pts_u.append(float(h[inl][k]))
+            pts_v.append(float(sign * d[inl, axis][k] + r[inl][k]))  # the heap's surface, not the centre
+        if len(pts_u) < 3:
+            continue
+        slope, _, n = robust_line(np.array(pts_u), np.array(pts_v))  # radius as a function of height
+        angles.append(math.degrees(math.atan2(1.0, -slope)) if slope < 0 else 90.0)
+        counts.append(n)
+    if not angles:
+        raise DemError("static_angle: no side had three layers with particles")
+    return AngleResult(float(np.mean(angles)), tuple(angles), tuple(counts))
+
+
+def _face_angle(xz: np.ndarray, r: np.ndarray, center_xz: tuple[float, float], drum_radius_m: float,
+                bin_m: float, middle: float) -> tuple[float, int]:
+    """Surface angle (deg, positive rising towards +x) of the particles (x, z) seen at one face."""
+    u = xz[:, 0] - center_xz[0]
+    w = xz[:, 1] - center_xz[1]
+    # the surface spans the chord of the bed: use the middle of the filled width
+    lo, hi = float(np.min(u)), float(np.max(u))
+    span = hi - lo
+    c = 0.5 * (lo + hi)
+    edges = np.arange(c - 0.5 * middle * span, c + 0.5 * middle * span + 1e-12, bin_m)
+    pu, pv = [], []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        inb = (u >= a) & (u < b)
+        if np.any(inb):
+            k = np.argmax(w[inb])
+            pu.append(float(u[inb][k]))
+            pv.append(float(w[inb][k] + r[inb][k]))
+    if len(pu) < 3:
+        return math.nan, len(pu)
+    slope, _, n = robust_line(np.array(pu), np.array(pv))
+    return math.degrees(math.atan(slope)), n
+
+
+def dynamic_angle(x: np.ndarray, radius: np.ndarray | float, center: tuple[float, float, float],
+                  drum_radius_m: float, length_m: float, face_slab_m: float | None = None,
+                  bin_m: float | None = None, middle: float = 0.6, min_neighbours: int = 2) -> AngleResult:
+    """Dynamic angle of repose (deg) in a drum whose axis is y, gravity -z (Fig. 5.13).
+
+    At each end face the particles within ``face_slab_m`` (default three mean diameters) of the
+    face are projected on x-z; the highest per bin of ``bin_m`` (default two diameters) in the
+    ``middle`` fraction of the bed's width are fitted by a line. The angle is the magnitude of the
+    slope angle, averaged over both faces.
+    """
+    x = _check_positions(x, "dynamic_angle")
+    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
+    ok = connected(x, r, min_neighbours)
+    x, r = x[ok], r[ok]
+    dm = 2.0 * float(np.mean(r))
+    slab = 3.0 * dm if face_slab_m is None else float(face_slab_m)
+    bw = 2.0 * dm if bin_m is None else float(bin_m)
+    yc = float(center[1])
+    angles, counts = [], []
+    for face in (yc - 0.5 * length_m, yc + 0.5 * length_m):
+        near = np.abs(x[:, 1] - face) <= slab
+        if near.sum() < 10:
+            continue
+        a, n = _face_angle(x[near][:, [0, 2]], r[near], (center[0], center[2]), drum_radius_m, bw, middle)
+        if math.isfinite(a):
+            angles.append(abs(a))
+            counts.append(n)
+    if not angles:
+        raise DemError("dynamic_angle: fewer than 10 particles near either end face; is the drum filled "
+                       "and are center/length_m those of the drum?")
+    return AngleResult(float(np.mean(angles)), tuple(angles), tuple(counts))
