@@ -14,6 +14,10 @@ schedule:
   algo: ppo
   complex_env: PSMSingleActuationComplex-v0
   complex_target_success: 0.5
+  # The reference's 5000 episodes per attempt (the default) took ~8 minutes for [9, 9] here, most of
+  # them a few steps long; 1500 keeps the session's budget while covering what the 64-64 network
+  # needed (600 episodes).
+  simple_max_episodes: 1500
 ppo:
   preset: small_master
   total_steps: 5000000

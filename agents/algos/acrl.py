@@ -93,22 +93,18 @@ def train_acrl(agent: A2CERAgent, spec: EnvSpec, k: int, episodes_per_env: int, 
                learn: bool = True, on_episode: Callable[[EpisodeLog], bool | None] | None = None,
                max_steps_total: int | None = None) -> ACRLStats:
     """Run Algorithm 4 with ``k`` environment processes; returns throughput and episode logs."""
-    ctx = mp.get_context("spawn")  # fresh interpreters: no forked threads or locks of the parent
-    pipes, procs = [], []
-    for _ in range(k):
-        parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_worker, args=(child, spec), daemon=True)
-        proc.start()
-        pipes.append(parent)
-        procs.append(proc)
+    pipes, procs = _start_workers(spec, k)
     stats = ACRLStats()
     t0 = time.perf_counter()
     last: dict[int, tuple[np.ndarray, int]] = {}
-    ret = [0.0] * k
-    length = [0] * k
-    done_eps = [0] * k
+    ret, length, done_eps = [0.0] * k, [0] * k, [0] * k
     live = set(range(k))
     stop = False  # set when on_episode asks to stop: every environment is closed as it reports
+
+    def close(i: int) -> None:
+        pipes[i].send(("close", None))
+        live.discard(i)
+
     try:
         for conn in pipes:  # start-up barrier: the clock starts when every environment exists
             conn.recv()
@@ -116,35 +112,30 @@ def train_acrl(agent: A2CERAgent, spec: EnvSpec, k: int, episodes_per_env: int, 
         for i, conn in enumerate(pipes):
             conn.send(("reset", seed + i * 100_000))
         while live:
-            for conn in wait([pipes[i] for i in live]):
+            for conn in wait([pipes[i] for i in live]):  # whichever environment is ready
                 i = pipes.index(conn)
                 kind, obs, reward, terminated, truncated, info = conn.recv()
                 if stop:
-                    conn.send(("close", None))
-                    live.discard(i)
+                    close(i)
                     continue
                 if kind == "step":
                     prev_obs, action = last[i]
                     stats.env_steps += 1
                     ret[i] += reward
                     length[i] += 1
-                    if learn:
+                    if learn:  # one update after every step of every environment
                         agent.observe(prev_obs, action, reward, obs, terminated)
                     if max_steps_total is not None and stats.env_steps >= max_steps_total:
-                        conn.send(("close", None))
-                        live.discard(i)
+                        close(i)
                         continue
                     if terminated or truncated:
-                        log = EpisodeLog(episode=len(stats.episodes), ret=ret[i], length=length[i],
-                                         success=info["success"], env=i)
+                        log = EpisodeLog(len(stats.episodes), ret[i], length[i], info["success"], env=i)
                         stats.episodes.append(log)
-                        if on_episode is not None and on_episode(log):
-                            stop = True
+                        stop = bool(on_episode is not None and on_episode(log))
                         done_eps[i] += 1
                         ret[i], length[i] = 0.0, 0
                         if done_eps[i] >= episodes_per_env:
-                            conn.send(("close", None))
-                            live.discard(i)
+                            close(i)
                         else:
                             conn.send(("reset", seed + i * 100_000 + done_eps[i]))
                         continue
@@ -153,10 +144,26 @@ def train_acrl(agent: A2CERAgent, spec: EnvSpec, k: int, episodes_per_env: int, 
                 conn.send(("step", action))
     finally:
         stats.wall_s = time.perf_counter() - t0
-        for i in live:
-            pipes[i].send(("close", None))
-        for proc in procs:
-            proc.join(timeout=10)
-            if proc.is_alive():
-                proc.terminate()
+        _stop_workers(pipes, procs, live)
     return stats
+
+
+def _start_workers(spec: EnvSpec, k: int) -> tuple[list[Connection], list]:
+    ctx = mp.get_context("spawn")  # fresh interpreters: no forked threads or locks of the parent
+    pipes, procs = [], []
+    for _ in range(k):
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_worker, args=(child, spec), daemon=True)
+        proc.start()
+        pipes.append(parent)
+        procs.append(proc)
+    return pipes, procs
+
+
+def _stop_workers(pipes: list[Connection], procs: list, live: set[int]) -> None:
+    for i in list(live):
+        pipes[i].send(("close", None))
+    for proc in procs:
+        proc.join(timeout=10)
+        if proc.is_alive():
+            proc.terminate()
