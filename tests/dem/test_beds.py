@@ -1,18 +1,13 @@
-"""Bulk checks: a mesh box settles a bed like the equivalent planes; a pour with rolling
-friction builds a steeper heap than one without (a trend check)."""
+"""Bulk check: a pour with rolling friction builds a steeper heap than one without (a trend
+check). The mesh-box-versus-planes bed height is tests/dem/test_mesh_bed.py (by "mesh")."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 import dem
-from dem.geometry.mesh import add_mesh
-from dem.geometry.stl_shapes import box
-from dem.insertion import Pour, RadiusDistribution, random_in_box
+from dem.insertion import Pour, RadiusDistribution
 from dem.materials import Materials
-
-SIDE, HEIGHT = 0.02, 0.02  # m
 
 
 def _materials(mu_r=0.0):
@@ -20,27 +15,6 @@ def _materials(mu_r=0.0):
     m.add_type("p", 5e6, 0.3, 2500.0)
     m.add_type("wall", 5e6, 0.3, 2500.0)
     return m
-
-
-def _settled_height(walls: str) -> float:
-    sim = dem.Simulation(dt=3e-5, materials=_materials(), parallel=False)
-    if walls == "planes":
-        sim.add_box((0, 0, 0), (SIDE, SIDE, HEIGHT), "wall")
-    else:
-        add_mesh(sim, box((0, 0, 0), (SIDE, SIDE, HEIGHT), open_top=True), material_type="wall")
-    x, r = random_in_box((0, 0, 0), (SIDE, SIDE, 0.015), np.full(120, 1.5e-3), seed=11)
-    sim.add_particles(x, r, 0)
-    sim.run(0.25)
-    mass = float(sim.state.mass[0])
-    assert sim.state.kinetic_energy()[0] < len(r) * 0.5 * mass * 3e-3**2  # settled: rms speed < 3 mm/s
-    return float(np.mean(sim.state.x[:, 2]))
-
-
-def test_mesh_box_and_planes_settle_to_the_same_bed_height():
-    h_planes = _settled_height("planes")
-    h_mesh = _settled_height("mesh")
-    assert 2e-3 < h_planes < 0.01  # a real bed a few layers deep
-    assert h_mesh == pytest.approx(h_planes, rel=0.01)
 
 
 def _heap_slope(mu_r: float) -> float:
