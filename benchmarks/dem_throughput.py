@@ -67,26 +67,22 @@ def build_bed(n: int, side_m: float, settle_steps: int) -> Path:
     return path
 
 
-def timed(path: Path, full: bool, steps: int, repeats: int, parallel: bool | None) -> dict:
-    """Best-of-repeats particle-steps per second (wall clock and process CPU time) on the bed."""
-    best, best_cpu, chose = 0.0, 0.0, set()
-    for _ in range(repeats):
-        sim = dem.Simulation.load(path)
-        sim.parallel = parallel
-        if full:
-            sim._materials = materials(True)
-        sim.step(70)  # compile, warm up and (parallel=None) time serial against parallel
-        t0, c0 = time.perf_counter(), time.process_time()
-        sim.step(steps)
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        best = max(best, sim.n * steps / wall)
-        best_cpu = max(best_cpu, sim.n * steps / cpu)
-        chose.add("parallel" if sim._kern.parallel else "serial")
-    return {"psps": best, "psps_cpu": best_cpu, "bpp": sim.memory_bytes() // sim.n,
-            "kernels": "/".join(sorted(chose))}
+def timed(path: Path, full: bool, steps: int, parallel: bool | None) -> dict:
+    """One timed run on the cached bed: particle-steps per second (wall clock, process CPU time)."""
+    sim = dem.Simulation.load(path)
+    sim.parallel = parallel
+    if full:
+        sim._materials = materials(True)
+    sim.step(70)  # compile, warm up and (parallel=None) time serial against parallel
+    t0, c0 = time.perf_counter(), time.process_time()
+    sim.step(steps)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"psps": sim.n * steps / wall, "psps_cpu": sim.n * steps / cpu, "bpp": sim.memory_bytes() // sim.n,
+            "kernels": "parallel" if sim._kern.parallel else "serial"}
 
 
-def lammps_psps(steps: int, settle: int) -> tuple[float, str]:
+def lammps_setup(settle: int):
+    """The LAMMPS input with its bed settled, or None when the wheel is absent."""
     try:
         import ctypes
 
@@ -95,25 +91,25 @@ def lammps_psps(steps: int, settle: int) -> tuple[float, str]:
             ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
         from lammps import lammps
     except (ImportError, OSError):
-        return 0.0, "absent"
+        return None
     lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-var", "NSTEPS", "0", "-var", "NSETTLE",
                           str(settle)])
     cwd = os.getcwd()
     with tempfile.TemporaryDirectory() as tmp:
         os.chdir(tmp)
         try:
+            t0 = time.perf_counter()
             lmp.file(str(LAMMPS_IN))
-            wall = math.inf
-            for _ in range(2):  # best of two, like ours
-                t0 = time.perf_counter()
-                lmp.command(f"run {steps}")
-                wall = min(wall, time.perf_counter() - t0)
+            print(f"  LAMMPS settled its bed in {time.perf_counter() - t0:.1f} s", flush=True)
         finally:
             os.chdir(cwd)
-    n = lmp.get_natoms()
-    version = str(lmp.version())
-    lmp.close()
-    return n * steps / wall, version
+    return lmp
+
+
+def lammps_run(lmp, steps: int) -> float:
+    t0 = time.perf_counter()
+    lmp.command(f"run {steps}")
+    return lmp.get_natoms() * steps / (time.perf_counter() - t0)
 
 
 def main() -> None:
@@ -121,7 +117,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--settle", type=int, default=15000)
-    ap.add_argument("--settle-50k", type=int, default=8000)
+    ap.add_argument("--settle-50k", type=int, default=15000)
     ap.add_argument("--no-50k", action="store_true")
     ap.add_argument("--kernels", choices=["auto", "serial", "parallel"], default="auto",
                     help="auto: the simulation times both and keeps the faster (the default)")
@@ -132,27 +128,41 @@ def main() -> None:
     print(f"threads {numba.get_num_threads()}, load average {load:.1f} on {os.cpu_count()} cores, "
           f"dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
     bed5 = build_bed(5000, 0.1, args.settle)
+    bed50 = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k)
+    lmp = lammps_setup(args.settle)
     par = None if args.kernels == "auto" else args.kernels == "parallel"
-    r5 = timed(bed5, False, args.steps, args.repeats, par)
-    print(f"5k  Hertz-Mindlin + history   {r5['psps']:.3e} particle-steps/s wall ({r5['kernels']}), "
-          f"{r5['psps_cpu']:.3e} per CPU second", flush=True)
-    r5f = timed(bed5, True, args.steps, args.repeats, par)
-    print(f"5k  + EPSD2 rolling + SJKR    {r5f['psps']:.3e} particle-steps/s wall ({r5f['kernels']}), "
-          f"{r5f['psps_cpu']:.3e} per CPU second", flush=True)
-    psps5, psps5f, bpp = r5["psps"], r5f["psps"], r5["bpp"]
-    psps50 = 0.0
-    if not args.no_50k:
-        bed50 = build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k)
-        r50 = timed(bed50, False, args.steps // 2, max(1, args.repeats - 1), par)
-        psps50, bpp = r50["psps"], r50["bpp"]
-        print(f"50k Hertz-Mindlin + history   {psps50:.3e} particle-steps/s wall ({r50['kernels']}), "
-              f"{r50['psps_cpu']:.3e} per CPU second; per particle {psps50 / psps5:.2f} of the 5k rate",
-              flush=True)
+    # rounds interleave ours and LAMMPS, so a neighbour's load hits both alike; best of the rounds
+    best: dict[str, dict] = {}
+    for rnd in range(args.repeats):
+        runs = {"5k": (bed5, False, args.steps), "5k_full": (bed5, True, args.steps)}
+        if bed50 is not None:
+            runs["50k"] = (bed50, False, args.steps // 2)
+        for key, (bed, full, steps) in runs.items():
+            r = timed(bed, full, steps, par)
+            if key not in best or r["psps"] > best[key]["psps"]:
+                best[key] = r
+        if lmp is not None:
+            lam = lammps_run(lmp, args.steps)
+            best["lammps"] = {"psps": max(lam, best.get("lammps", {"psps": 0.0})["psps"])}
+        print(f"  round {rnd + 1}: " + ", ".join(f"{k} {v['psps']:.3g}" for k, v in best.items()), flush=True)
+    labels = {"5k": "5k  Hertz-Mindlin + history ", "5k_full": "5k  + EPSD2 rolling + SJKR  ",
+              "50k": "50k Hertz-Mindlin + history "}
+    for key, label in labels.items():
+        if key in best:
+            r = best[key]
+            print(f"{label} {r['psps']:.3e} particle-steps/s wall ({r['kernels']}), "
+                  f"{r['psps_cpu']:.3e} per CPU second")
+    psps5, psps5f = best["5k"]["psps"], best["5k_full"]["psps"]
+    psps50 = best["50k"]["psps"] if "50k" in best else 0.0
+    bpp = best["50k" if "50k" in best else "5k"]["bpp"]
+    if psps50:
+        print(f"50k per-particle rate / 5k: {psps50 / psps5:.2f}")
     print(f"memory: {bpp} bytes per particle (state, neighbour rows, history, force buffers)")
-    lam, version = lammps_psps(args.steps, args.settle)
+    lam = best.get("lammps", {"psps": 0.0})["psps"]
     if lam:
-        print(f"LAMMPS {version} gran/hertz/history, 1 rank: {lam:.3e} particle-steps/s; "
+        print(f"LAMMPS {lmp.version()} gran/hertz/history, 1 MPI rank: {lam:.3e} particle-steps/s wall; "
               f"ours/LAMMPS = {psps5 / lam:.2f}")
+        lmp.close()
     else:
         print("LAMMPS: the `lammps` module is not installed (pip install 'lammps[mpi]' mpi4py)")
     print(f"BENCH psps_5k={psps5:.4g} psps_5k_full={psps5f:.4g} psps_50k={psps50:.4g} lammps_psps={lam:.4g} "

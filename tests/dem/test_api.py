@@ -11,17 +11,23 @@ from dem.insertion import RadiusDistribution, lattice, random_in_box
 from dem.materials import TABLE_4_2, TABLE_5_2, Materials, single
 
 
+def _overlapping_pairs(x: np.ndarray, r: np.ndarray) -> int:
+    d = np.linalg.norm(x[:, None] - x[None], axis=2)
+    return int(np.sum(np.triu(d < r[:, None] + r[None], 1)))
+
+
 def test_random_packing_does_not_overlap_and_respects_existing_spheres():
     radii = RadiusDistribution("normal", low=1e-3, high=2e-3, mean=1.5e-3, std=3e-4).sample(
         400, np.random.default_rng(0))
     assert radii.min() >= 1e-3 and radii.max() <= 2e-3 and abs(radii.mean() - 1.5e-3) < 1e-4
     x, r = random_in_box((0, 0, 0), (0.05, 0.05, 0.05), radii, seed=1)
     assert len(r) == 400
-    assert not naive_pairs_within(x, r, 0.0)  # no overlapping pair
+    assert _overlapping_pairs(x, r) == 0
+    assert naive_pairs_within(x[:80], r[:80], 0.0) == set()  # the slow twin agrees on a sample
     assert np.all(x - r[:, None] >= 0) and np.all(x + r[:, None] <= 0.05)
     x2, r2 = random_in_box((0, 0, 0), (0.05, 0.05, 0.05), np.full(100, 1.5e-3), x, r, seed=2)
     both_x, both_r = np.vstack([x, x2]), np.concatenate([r, r2])
-    assert len(r2) == 100 and not naive_pairs_within(both_x, both_r, 0.0)
+    assert len(r2) == 100 and _overlapping_pairs(both_x, both_r) == 0
 
 
 def test_lattice_and_discrete_radii():
