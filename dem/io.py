@@ -31,7 +31,7 @@ def _blob(obj) -> np.ndarray:
 
 
 def save_checkpoint(sim, path) -> None:
-    path = Path(path)
+    """Write to a path (atomically) or to a binary file object (e.g. io.BytesIO, for FMU states)."""
     st, n = sim.state, sim.state.n
     order = [("wall", sim.walls.index(g)) if g in sim.walls else ("python", type(g).__name__)
              for g in sim.geometries]
@@ -49,6 +49,10 @@ def save_checkpoint(sim, path) -> None:
                   gravity=sim.gravity, meta=np.array(json.dumps(meta)),
                   geom_state=_blob([g.state_dict() for g in pygeoms]),
                   inter_state=_blob([i.state_dict() for i in sim.interactions]))
+    if hasattr(path, "write"):
+        np.savez(path, **arrays)
+        return
+    path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, **arrays)
     os.replace(tmp, path)  # a crash mid-write never leaves a truncated checkpoint
@@ -64,9 +68,10 @@ def _wall_from_row(row: np.ndarray, name: str) -> AnalyticWall:
 
 
 def load_checkpoint(cls, path, geometries: Sequence = (), interactions: Sequence = (), threads=None):
-    path = Path(path)
-    if not path.exists():
-        raise DemError(f"{path}: no such checkpoint; write one with sim.save(path)")
+    if not hasattr(path, "read"):
+        path = Path(path)
+        if not path.exists():
+            raise DemError(f"{path}: no such checkpoint; write one with sim.save(path)")
     with np.load(path, allow_pickle=False) as z:
         data = {k: z[k] for k in z.files}
     meta = json.loads(str(data["meta"]))

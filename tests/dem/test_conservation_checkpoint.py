@@ -105,6 +105,19 @@ def test_serial_and_parallel_kernels_agree_bitwise():
     assert np.max(np.abs(a.state.force)) > 0
 
 
+def test_checkpoint_to_bytes_round_trip():
+    import io
+
+    sim = _scene()
+    sim.step(50)
+    buf = io.BytesIO()
+    sim.save(buf)
+    again = dem.Simulation.load(io.BytesIO(buf.getvalue()))
+    sim.step(50)
+    again.step(50)
+    assert np.array_equal(again.state.x, sim.state.x) and again.time == sim.time
+
+
 def test_load_reports_what_is_missing(tmp_path):
     with pytest.raises(dem.DemError, match="no such checkpoint"):
         dem.Simulation.load(tmp_path / "nope.npz")
