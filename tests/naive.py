@@ -144,11 +144,29 @@ def closest_point_triangle_naive(p, a, b, c):
     return best[1], best[2]
 
 
+def _closest_there_for_all(p, kind, what, vertices, faces):
+    """Every triangle holding edge/corner ``what`` finds its closest point to p on it."""
+    for ia, ib, ic in np.asarray(faces):
+        corners = (int(ia), int(ib), int(ic))
+        holds = what <= set(corners) if kind == "e" else what in corners
+        if not holds:
+            continue
+        _, region = closest_point_triangle_naive(p, vertices[ia], vertices[ib], vertices[ic])
+        if kind == "e":
+            k = region - 4
+            if region < 4 or frozenset((corners[k], corners[(k + 1) % 3])) != what:
+                return False
+        elif not (1 <= region <= 3 and corners[region - 1] == what):
+            return False
+    return True
+
+
 def mesh_contacts_naive(x, radius, vertices, faces):
     """Per particle, the set of touched mesh features after de-duplication, by brute force.
 
-    A feature is ("f", triangle), ("e", frozenset of 2 vertices) or ("v", vertex). Rule: an
-    edge is dropped if a touched face holds it, a corner if a touched face or edge holds it;
+    A feature is ("f", triangle), ("e", frozenset of 2 vertices) or ("v", vertex). Rule: a
+    face is a contact; an edge or corner only if every triangle of the mesh holding it has its
+    closest point on that edge or at that corner (checked over all triangles, touched or not);
     a feature touched through several triangles counts once.
     """
     out = []
@@ -166,14 +184,9 @@ def mesh_contacts_naive(x, radius, vertices, faces):
             else:
                 k = region - 4
                 touched.add(("e", frozenset((corners[k], corners[(k + 1) % 3]))))
-        faces_touched = [set(int(v) for v in faces[t]) for kind, t in touched if kind == "f"]
-        edges_touched = [e for kind, e in touched if kind == "e"]
         kept = set()
         for kind, what in touched:
-            if kind == "e" and any(what <= f for f in faces_touched):
-                continue
-            held = any(what in f for f in faces_touched) or any(what in e for e in edges_touched)
-            if kind == "v" and held:
+            if kind != "f" and not _closest_there_for_all(p, kind, what, vertices, faces):
                 continue
             kept.add((kind, what))
         out.append(kept)

@@ -340,7 +340,7 @@ class TriangleMesh(Geometry):
 
     def add_forces(self, sim: Simulation) -> None:
         """Add the contact forces of this mesh to the particles; sets ``force`` and ``torque``."""
-        from dem.kernels.mesh_contact import CHUNK, mesh_forces, mesh_forces_serial
+        from dem.kernels.mesh_contact import CHUNK, MAX_CANDIDATES, mesh_forces, mesh_forces_serial
         from dem.simulation import PARALLEL_MIN
 
         st = sim.state
@@ -384,13 +384,16 @@ class TriangleMesh(Geometry):
         if bad:
             self.overflow_count += bad
             warnings.warn(f"mesh '{self.name}': {bad} particle(s) touch more triangles than the kernel "
-                          "keeps (32 candidates, 8 with history); coarsen the mesh or use larger particles",
-                          DemWarning, stacklevel=2)
+                          f"keeps ({MAX_CANDIDATES} candidates, {SLOTS} contacts with history); some "
+                          "contacts were left out: coarsen the mesh (triangles not much smaller than "
+                          "the particles)", DemWarning, stacklevel=2)
 
     def kept_contacts(self, x: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """(particle, triangle, region) of the contacts spheres (x, radius) would have now.
 
         Region: 0 face, 1-3 corner A-C, 4-6 edge AB, BC, CA of the triangle (mesh_geom codes).
+        A sphere with more candidate triangles than the kernel keeps is not flagged here (the
+        force kernel warns).
         """
         from dem.kernels.mesh_contact import MAX_CANDIDATES, kept_contacts
 

@@ -5,11 +5,10 @@ For each particle (in parallel, fixed chunks so sums are bitwise reproducible):
 1. its centre is taken into the mesh's body frame, the grid cell gives the candidate
    triangles (dem/kernels/mesh_geom.py); every triangle closer than the radius is a
    candidate, with the region of its closest point (face, edge, corner);
-2. de-duplication, the standard rule: a face contact is kept; an edge contact is dropped
-   when a face contact of a triangle holding that edge exists, or the same edge was
-   already taken from the other triangle; a corner contact is dropped when a face or edge
-   contact holding that corner exists, or the corner was already taken. A sphere on the
-   shared edge of two coplanar triangles thus feels one contact, not two;
+2. de-duplication by the Voronoi rule (``dedupe``): a face region is a contact; an edge or
+   corner is one only if every triangle holding it finds its closest point there too, and
+   then once. A sphere on the shared edge of two coplanar triangles, or pressed into a
+   finely tessellated plane or convex shape, thus feels one contact, not several;
 3. the history (tangential spring, rolling torque) is keyed by (particle, triangle) and
    kept in fixed slots per particle, double-buffered; a new contact without history takes
    over the released history of an adjacent triangle (sharing a corner, normals within 30
@@ -34,16 +33,11 @@ from dem.kernels.variants import serial_copy
 from dem.materials import P_BETA, P_CED, P_ESTAR, P_GSTAR, P_MU, P_MUR
 
 CHUNK = 256  # particles per parallel task (fixed: the mesh force sum does not depend on threads)
-MAX_CANDIDATES = 32  # triangles closer than the radius, before de-duplication
+MAX_CANDIDATES = 64  # triangles closer than the radius, before de-duplication
 TRANSFER_COS = 0.866  # cos 30 deg: how far apart two faces' normals may be for a history transfer
 NHIST = 6  # history per contact: tangential spring (3, m), rolling torque (3, N m)
 # overflow codes (bit flags per particle)
 OVER_CANDIDATES, OVER_SLOTS = 1, 2
-
-
-@nb.njit(inline="always", cache=True, nogil=True)
-def _edge_has(edge_verts, e, v):
-    return edge_verts[e, 0] == v or edge_verts[e, 1] == v
 
 
 @nb.njit(inline="always", cache=True, nogil=True)
@@ -58,7 +52,16 @@ def _tri_has_vertex(faces, t, v):
 
 @nb.njit(cache=True, nogil=True)
 def dedupe(cand_tri, cand_reg, count, faces, tri_edges, edge_verts, keep):
-    """Mark in ``keep`` which of ``count`` candidates survive the face > edge > corner rule."""
+    """Mark in ``keep`` which of ``count`` candidates are contacts (the Voronoi rule).
+
+    A face region is always a contact. An edge (corner) is one only if every other candidate
+    triangle holding it also finds its closest point on that very edge (corner): the centre
+    then lies in the feature's Voronoi region and the feature is a local nearest point of the
+    surface; it is counted once, from the first such triangle. Otherwise a closer face or
+    edge of a neighbour is the contact (on a flat or convex patch, a far triangle's rim is
+    never a second contact). Every triangle holding a touched edge or corner is itself
+    closer than the radius, so it is a candidate: the test needs no mesh walk.
+    """
     for k in range(count):
         t, reg = cand_tri[k], cand_reg[k]
         keep[k] = True
@@ -68,18 +71,19 @@ def dedupe(cand_tri, cand_reg, count, faces, tri_edges, edge_verts, keep):
             e = tri_edges[t, reg - EDGE_AB]
             for m in range(count):
                 tm, rm = cand_tri[m], cand_reg[m]
-                face_holds = rm == FACE and _tri_has_edge(tri_edges, tm, e)
-                taken = m < k and rm >= EDGE_AB and tri_edges[tm, rm - EDGE_AB] == e
-                if face_holds or taken:
+                if m == k or not _tri_has_edge(tri_edges, tm, e):
+                    continue
+                same = rm >= EDGE_AB and tri_edges[tm, rm - EDGE_AB] == e
+                if not same or m < k:  # a closer feature of the neighbour, or already counted
                     keep[k] = False
         else:
             gv = faces[t, reg - 1]
             for m in range(count):
                 tm, rm = cand_tri[m], cand_reg[m]
-                face_holds = rm == FACE and _tri_has_vertex(faces, tm, gv)
-                edge_holds = rm >= EDGE_AB and _edge_has(edge_verts, tri_edges[tm, rm - EDGE_AB], gv)
-                taken = m < k and 1 <= rm <= VERTEX_C and faces[tm, rm - 1] == gv
-                if face_holds or edge_holds or taken:
+                if m == k or not _tri_has_vertex(faces, tm, gv):
+                    continue
+                same = 1 <= rm <= VERTEX_C and faces[tm, rm - 1] == gv
+                if not same or m < k:
                     keep[k] = False
 
 

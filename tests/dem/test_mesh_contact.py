@@ -298,3 +298,15 @@ def test_forces_on_a_moving_rotating_mesh_match_the_slow_twin(parallel):
     assert np.allclose(st.torque, torque, rtol=0, atol=1e-9 * np.abs(torque).max())
     assert np.allclose(mesh.force, f_mesh, rtol=0, atol=1e-9 * np.abs(force).max())
     assert np.allclose(mesh.torque, t_mesh, rtol=0, atol=1e-9 * np.abs(t_mesh).max())
+
+
+def test_a_mesh_far_finer_than_the_particles_warns():
+    from dem.errors import DemWarning
+
+    sim = Simulation(dt=1e-6, materials=_mat(), gravity=(0, 0, 0))
+    sim.add_particles([[0.0, 0.0, 0.0019]], 0.002)  # sunk 0.1 mm into 0.1 mm squares: ~250 triangles
+    mesh = TriangleMesh(*stl_shapes.rectangle((0, 0, 0), (0.01, 0.01), nx=100, ny=100), material_type=1)
+    sim.add_geometry(mesh)
+    with pytest.warns(DemWarning, match="touch more triangles than the kernel keeps"):
+        sim.step(1)
+    assert mesh.overflow_count >= 1

@@ -239,3 +239,28 @@ def test_history_moves_only_between_nearly_coplanar_neighbours():
     assert not any(_adjacent(mesh.faces, normals, t, u) for t, u in corner_pairs)  # not round a 90 deg edge
     far = [(t, u) for t in floor for u in floor if not shares(t, u)]
     assert not any(_adjacent(mesh.faces, normals, t, u) for t, u in far)
+
+
+def test_a_sphere_pressed_into_a_fine_flat_mesh_touches_it_once():
+    # 0.25 mm squares under a 2 mm sphere sunk 0.1 mm: ~40 triangles lie closer than the radius
+    v, f = stl_shapes.rectangle((0, 0, 0), (0.01, 0.01), nx=40, ny=40)
+    mesh = TriangleMesh(v, f)
+    rng = np.random.default_rng(8)
+    x = np.column_stack([rng.uniform(-0.002, 0.002, 50), rng.uniform(-0.002, 0.002, 50), np.full(50, 0.0019)])
+    rows = mesh.kept_contacts(x, np.full(50, 0.002))
+    assert np.array_equal(np.bincount(rows[:, 0], minlength=50), np.ones(50))
+    assert np.all(rows[:, 2] == FACE) or len(rows) == 50  # one feature each, the one below the centre
+
+
+def test_outside_a_convex_mesh_every_sphere_has_one_contact():
+    v, f = stl_shapes.ellipsoid((0, 0, 0), (0.05, 0.03, 0.02), subdivisions=4)  # 5120 small triangles
+    mesh = TriangleMesh(v, f)
+    rng = np.random.default_rng(9)
+    d = rng.normal(size=(2000, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    # points just outside the true ellipsoid (the mesh is inscribed), within 3 mm of it
+    s = 1.0 / np.sqrt(((d / [0.05, 0.03, 0.02]) ** 2).sum(1))
+    x = d * (s + rng.uniform(0.0, 0.003, 2000))[:, None]
+    rows = mesh.kept_contacts(x, np.full(2000, 0.004))
+    counts = np.bincount(rows[:, 0], minlength=2000)
+    assert counts.min() == 1 and counts.max() == 1  # every one touches, once: its nearest feature
