@@ -46,3 +46,12 @@ def check_timestep(dt_s: float, radius_m: np.ndarray, mtype: np.ndarray, materia
                       f"(safe: below {fraction:.0%}); use dt <= {fraction * t_min:.3g} s or softer/larger "
                       "particles", DemWarning, stacklevel=3)
     return t_min
+
+
+def recommended_dt(radius_m: np.ndarray, mtype: np.ndarray, materials,
+                   fraction: float = SAFE_FRACTION) -> float:
+    """``fraction`` of the smallest Rayleigh time over the particle types present (s)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DemWarning)
+        t_min = check_timestep(math.inf, np.asarray(radius_m), np.asarray(mtype), materials, fraction)
+    return fraction * t_min

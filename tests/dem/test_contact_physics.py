@@ -170,5 +170,17 @@ def test_rayleigh_warning_names_the_safe_step():
         sim2.step(1)
 
 
+def test_recommended_dt_is_a_fifth_of_the_rayleigh_time():
+    from dem.timestep import rayleigh_time, recommended_dt
+
+    m = Materials()
+    m.add_type("small", 5e6, 0.3, 2500.0)
+    m.add_type("stiff", 5e7, 0.3, 2500.0)
+    t_small = rayleigh_time(1e-3, 2500.0, 5e6, 0.3)
+    assert t_small == pytest.approx(math.pi * 1e-3 * math.sqrt(2500 / (5e6 / 2.6)) / (0.1631 * 0.3 + 0.8766))
+    dt = recommended_dt(np.array([1e-3, 3e-3]), np.array([0, 1]), m)
+    assert dt == pytest.approx(0.2 * min(t_small, rayleigh_time(3e-3, 2500.0, 5e7, 0.3)))
+
+
 def test_hertz_time_helper_matches_chung_ooi():
     assert hertz_time(0.01, 4000.0, 380e9, 0.23, 20.0) == pytest.approx(2.022e-5, rel=2e-3)
