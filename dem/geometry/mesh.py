@@ -14,6 +14,11 @@ rotation. Python may change the motion between steps in three ways:
 The wall velocity at a contact point c, v + omega x (c - origin), enters damping and
 friction. After each step ``force`` (N) and ``torque`` (N m, about the origin) hold the total
 contact load on the mesh. Contacts are computed by dem/kernels/mesh_contact.py.
+
+Meshing: on flat and convex parts any tessellation gives one contact per sphere; in a concave
+fold (inside a drum, a box corner) each facet the sphere presses is a contact of its own, as in
+LIGGGHTS, so keep the facets there larger than the contact patch (the drum of 210 mm with 48
+facets of 14 mm is fine for millimetre spheres).
 """
 
 from __future__ import annotations
@@ -458,6 +463,11 @@ class TriangleMesh(Geometry):
         self._ensure_history(n)
         self._parity = 0
         self._hist_n[0], self._hist_tri[0], self._hist[0] = state["hist_n"], state["hist_tri"], state["hist"]
+        if bool(state["has_function"]) and self._function is None:
+            warnings.warn(f"mesh '{self.name}': the checkpoint was moving by a motion function, which "
+                          "is code and not saved; pass motion=f when building the mesh for Simulation.load, "
+                          "or call set_motion_function(f) (until then it keeps its last velocities)",
+                          DemWarning, stacklevel=2)
 
     def write_vtk(self, path: str | Path, *, binary: bool = True) -> Path:
         """The mesh at its current pose as .vtp (cell data: triangle normal) or .stl."""

@@ -12,7 +12,7 @@ import pytest
 from naive import naive_mesh_forces
 
 from dem import materials
-from dem.errors import DemError
+from dem.errors import DemError, DemWarning
 from dem.geometry import stl_shapes
 from dem.geometry.mesh import TriangleMesh, add_mesh, rotation_matrix
 from dem.simulation import Simulation
@@ -301,8 +301,6 @@ def test_forces_on_a_moving_rotating_mesh_match_the_slow_twin(parallel):
 
 
 def test_a_mesh_far_finer_than_the_particles_warns():
-    from dem.errors import DemWarning
-
     sim = Simulation(dt=1e-6, materials=_mat(), gravity=(0, 0, 0))
     sim.add_particles([[0.0, 0.0, 0.0019]], 0.002)  # sunk 0.1 mm into 0.1 mm squares: ~250 triangles
     mesh = TriangleMesh(*stl_shapes.rectangle((0, 0, 0), (0.01, 0.01), nx=100, ny=100), material_type=1)
@@ -310,3 +308,32 @@ def test_a_mesh_far_finer_than_the_particles_warns():
     with pytest.warns(DemWarning, match="touch more triangles than the kernel keeps"):
         sim.step(1)
     assert mesh.overflow_count >= 1
+
+
+def test_checkpoint_with_a_motion_function_continues_bitwise(tmp_path):
+    def press(t):  # a plate coming down at 5 cm/s onto a sphere on the floor, turning at 2 rad/s
+        return np.array([0.0, 0.0, 0.0101 - 0.05 * t]), rotation_matrix((0, 0, 1), 2.0 * t)
+
+    def build(motion=press):
+        sim = Simulation(dt=5e-6, materials=_mat(cof=0.5, cor=0.5, corf=0.1))
+        sim.add_plane((0, 0, 0), (0, 0, 1), 1)
+        sim.add_particles([[0.004, 0.0, 0.005]], 0.005)
+        plate = TriangleMesh(*stl_shapes.rectangle((0, 0, 0), (0.04, 0.04), nx=2, ny=2), material_type=1,
+                             origin=(0, 0, 0), motion=motion)
+        sim.add_geometry(plate)
+        return sim, plate
+
+    ref, ref_plate = build()
+    ref.step(1200)
+    sim, plate = build()
+    sim.step(600)
+    assert plate.n_contacts == 1 and abs(plate.force[2]) > 0  # pressing at the save
+    sim.save(tmp_path / "ck.npz")
+    _, fresh = build()
+    back = Simulation.load(tmp_path / "ck.npz", geometries=[fresh])
+    back.step(600)
+    assert np.array_equal(back.state.x, ref.state.x) and np.array_equal(back.state.omega, ref.state.omega)
+    assert np.array_equal(fresh.vertices, ref_plate.vertices)
+    _, bare = build(motion=None)
+    with pytest.warns(DemWarning, match="moving by a motion function"):
+        Simulation.load(tmp_path / "ck.npz", geometries=[bare])
