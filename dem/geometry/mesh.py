@@ -168,6 +168,7 @@ class TriangleMesh(Geometry):
         self._verts_b = np.ascontiguousarray(v - o)
         self._origin = o.copy()
         self._q = np.array([1.0, 0.0, 0.0, 0.0])
+        self._rot, self._rot_of = np.eye(3), self._q
         self._vel = np.zeros(3)
         self._omega = np.zeros(3)
         self._function: MotionFunction | None = None
@@ -224,7 +225,12 @@ class TriangleMesh(Geometry):
     @property
     def rotation(self) -> np.ndarray:
         """Body-to-world rotation matrix (identity as loaded)."""
-        return quat_to_matrix(self._q)
+        return self._matrix().copy()
+
+    def _matrix(self) -> np.ndarray:
+        if self._rot_of is not self._q:  # every change of the pose assigns a new quaternion array
+            self._rot, self._rot_of = quat_to_matrix(self._q), self._q
+        return self._rot
 
     @property
     def velocity(self) -> np.ndarray:
@@ -306,9 +312,16 @@ class TriangleMesh(Geometry):
             self._segment = None
             return
         self._origin = self._origin + self._vel * dt_s
-        if np.any(self._omega):
-            self._q = quat_mul(quat_from_rotvec(self._omega * dt_s), self._q)
-            self._q /= np.linalg.norm(self._q)
+        wx, wy, wz = (float(c) * dt_s for c in self._omega)
+        angle = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if angle > 0.0:  # q <- exp(omega dt / 2) q, on floats (this runs every step)
+            s = math.sin(0.5 * angle) / angle
+            a0, a1, a2, a3 = math.cos(0.5 * angle), s * wx, s * wy, s * wz
+            b0, b1, b2, b3 = (float(c) for c in self._q)
+            q = (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3, a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+                 a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1, a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
+            norm = math.sqrt(sum(c * c for c in q))
+            self._q = np.array([c / norm for c in q])
         if self._segment is not None:
             self._segment = (self._segment[0], self._segment[1], self._segment[2] - dt_s)
 
@@ -367,7 +380,7 @@ class TriangleMesh(Geometry):
                                f"({table.shape[0]} types); add it with Materials.add_type")
             self._table, self._rolling = table, bool(np.any(table[:, :, P_MUR] > 0))
         lo, h, dims, start, tris = self._grid  # type: ignore[misc]
-        pose = np.concatenate([self._origin, self.rotation.ravel()])
+        pose = np.concatenate([self._origin, self._matrix().ravel()])
         motion = np.concatenate([self._vel, self._omega])
         p, q = self._parity, 1 - self._parity
         nch = (n + CHUNK - 1) // CHUNK
