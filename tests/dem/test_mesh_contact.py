@@ -337,3 +337,36 @@ def test_checkpoint_with_a_motion_function_continues_bitwise(tmp_path):
     _, bare = build(motion=None)
     with pytest.warns(DemWarning, match="moving by a motion function"):
         Simulation.load(tmp_path / "ck.npz", geometries=[bare])
+
+
+def test_a_rotating_mesh_drum_carries_a_sphere_like_the_analytic_drum():
+    # the drum of reference 5.4.1 (210 mm, 10 rpm, axis y) as 96 facets whose apothem is the radius
+    n_seg, radius, rpm, r = 96, 0.105, 10.0, 0.004
+    w = rpm * 2.0 * math.pi / 60.0
+    v, f = stl_shapes.cylinder(radius / math.cos(math.pi / n_seg), -0.05, 0.05, segments=n_seg)
+    # axis z -> y, and a facet centre (local angle pi / n) turned to the bottom (-z)
+    turn = rotation_matrix((0, 0, 1), -math.pi / 2 - math.pi / n_seg)
+    pose = rotation_matrix((1, 0, 0), -math.pi / 2) @ turn
+    mat = _mat(cof=0.8, cor=0.3)
+    sims = []
+    for kind in ("cylinder", "mesh"):
+        sim = Simulation(dt=5e-6, materials=mat)
+        sim.add_particles([[0.0, 0.0, -radius + r - 2e-6]], r)
+        if kind == "cylinder":
+            sim.add_cylinder((0, 0, 0), (0, 1, 0), radius, 1, inside=True, omega_rad_s=w)
+        else:
+            drum = TriangleMesh(v, f, material_type=1, origin=(0, 0, 0))
+            drum.set_pose((0, 0, 0), pose)
+            drum.set_motion(angular_velocity=(0.0, w, 0.0))
+            sim.add_geometry(drum)
+            assert drum.vertices[:, 2].min() == pytest.approx(-radius, rel=1e-12)  # a flat bottom facet
+        sims.append(sim)
+    for sim in sims:
+        sim.step(1600)  # 8 ms: dragged along by friction until it rolls (after ~4 ms)
+    a, b = sims
+    # the wall moves at omega x r = -w R x at the bottom; the sphere rolls at 2/7 of it, as on a belt
+    assert a.state.v[0, 0] == pytest.approx(-2.0 / 7.0 * w * radius, rel=0.05)
+    # the same to within the faceting: the facet under the sphere has turned with the drum by
+    # w t = 8 mrad where the cylinder's normal at the sphere has turned by ~2 mrad
+    assert np.allclose(b.state.v[0], a.state.v[0], rtol=0, atol=0.007 * w * radius)
+    assert np.allclose(b.state.x[0], a.state.x[0], rtol=0, atol=4e-6)
