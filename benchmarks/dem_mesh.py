@@ -88,26 +88,28 @@ def make_sim(bed: dict[str, np.ndarray], walls: str, tiles: int = 1
 
 
 def whole_steps(bed, walls: str, steps: int, repeats: int) -> float:
+    """Best particle-steps per second over blocks of 50 steps (the machine is shared: best-of-N)."""
     best = 0.0
     for _ in range(repeats):
         sim, _ = make_sim(bed, walls)
         sim.step(10)  # compile and warm up outside the timing
-        t0 = time.perf_counter()
-        sim.step(steps)
-        best = max(best, sim.n * steps / (time.perf_counter() - t0))
+        for _ in range(max(steps // 50, 1)):
+            t0 = time.perf_counter()
+            sim.step(50)
+            best = max(best, sim.n * 50 / (time.perf_counter() - t0))
     return best
 
 
-def kernel_ns(sim: Simulation, mesh: TriangleMesh, calls: int, repeats: int) -> float:
-    """Best-of-repeats ns per particle of one mesh.add_forces (forces accumulate; harmless here)."""
+def kernel_ns(sim: Simulation, mesh: TriangleMesh, calls: int, parallel: bool | None = None) -> float:
+    """Fastest single mesh.add_forces of ``calls``, ns per particle (forces accumulate; harmless)."""
+    sim.parallel = parallel
     sim.compute_forces()
     mesh.add_forces(sim)
     best = float("inf")
-    for _ in range(repeats):
+    for _ in range(calls):
         t0 = time.perf_counter()
-        for _ in range(calls):
-            mesh.add_forces(sim)
-        best = min(best, (time.perf_counter() - t0) / calls)
+        mesh.add_forces(sim)
+        best = min(best, time.perf_counter() - t0)
     return best / sim.n * 1e9
 
 
@@ -134,21 +136,26 @@ def main() -> None:
     psps = {w: whole_steps(bed, w, args.steps, args.repeats) for w in ("planes", "mesh10", "mesh4000")}
     for w, p in psps.items():
         print(f"5k bed, {w:>8}: {p:.3e} particle-steps/s ({p / psps['planes']:.2f} of the planes' rate)")
+    calls = 40 * args.repeats
     sim, box = make_sim(bed, "mesh10")
-    ns_box10 = kernel_ns(sim, box, 50, args.repeats)
+    ns_box10 = kernel_ns(sim, box, calls)
+    ns_box10_serial = kernel_ns(sim, box, calls, parallel=False)
+    print(f"mesh kernel, 5k bed, box of 10 triangles: {ns_box10:.1f} ns/particle "
+          f"({ns_box10_serial:.1f} on one thread; {box.n_contacts} contacts)")
     eff = effector(sim)
-    ns_eff = kernel_ns(sim, eff, 50, args.repeats)
-    print(f"mesh kernel, 5k bed: box of 10 triangles {ns_box10:.1f} ns/particle, "
-          f"effector of 1280 triangles {ns_eff:.1f} ns/particle ({eff.n_contacts} contacts)")
+    ns_eff = kernel_ns(sim, eff, calls)
+    print(f"mesh kernel, 5k bed, effector of 1280 triangles: {ns_eff:.1f} ns/particle "
+          f"({eff.n_contacts} contacts)")
     sim4, box4 = make_sim(bed, "mesh4000")
-    ns_box4000 = kernel_ns(sim4, box4, 50, args.repeats)
+    ns_box4000 = kernel_ns(sim4, box4, calls)
     big, big_box = make_sim(bed, "mesh10", tiles=3)
-    ns_big = kernel_ns(big, big_box, 20, args.repeats)
+    ns_big = kernel_ns(big, big_box, max(calls // 4, 5))
     print(f"mesh kernel: box of 4000 triangles {ns_box4000:.1f} ns/particle; 45k bed, box of 10 triangles "
           f"{ns_big:.1f} ns/particle ({ns_big / ns_box10:.2f} of the 5k cost per particle)")
     print(f"BENCH psps_5k_planes={psps['planes']:.4g} psps_5k_mesh10={psps['mesh10']:.4g} "
           f"psps_5k_mesh4000={psps['mesh4000']:.4g} ratio_mesh_planes={psps['mesh10'] / psps['planes']:.3g} "
-          f"kernel_ns_box10={ns_box10:.3g} kernel_ns_box4000={ns_box4000:.3g} "
+          f"kernel_ns_box10={ns_box10:.3g} kernel_ns_box10_1thread={ns_box10_serial:.3g} "
+          f"kernel_ns_box4000={ns_box4000:.3g} "
           f"kernel_ns_effector={ns_eff:.3g} kernel_ns_45k={ns_big:.3g}")
 
 
