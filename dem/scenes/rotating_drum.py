@@ -1,0 +1,119 @@
+"""The rotating-drum test of the dynamic angle of repose (reference 5.4.1, Fig. 5.11).
+
+A painted drum (210 mm diameter, 10 rpm, axis y) with two end faces turning with it is filled
+once and the settled bed cached as a checkpoint. Each evaluation restores it, sets the
+calibration parameters, turns the drum until the flow is steady and measures the surface angle
+at both end faces (dem.measure.dynamic_angle), averaged over a few snapshots.
+
+For speed the drum is shorter than the reference's 275 mm (``length_m``, default 60 mm, about
+six particle diameters): the end faces, where the angle is read, are kept; what is lost is the
+bulk in the middle. SI units.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dem.calibration_materials import BulkMaterial, apply, materials
+from dem.errors import DemError
+from dem.insertion import random_in_box
+from dem.measure import dynamic_angle
+from dem.scenes.lifting_cylinder import CACHE_DIR, FILL_PARAMS, cache_key, settle
+from dem.simulation import Simulation
+
+
+@dataclass(frozen=True)
+class RotatingDrumConfig:
+    """Geometry and run lengths (defaults: the reference's drum, shortened; see the module doc)."""
+
+    diameter_m: float = 0.210
+    length_m: float = 0.060
+    rpm: float = 10.0
+    fill_fraction: float = 0.3
+    """Share of the drum's cross-section filled (by bed height before turning)."""
+    dt_s: float = 5e-5
+    spin_up_s: float = 1.5
+    """Turning before the first snapshot (a quarter turn at 10 rpm)."""
+    snapshots: int = 5
+    snapshot_every_s: float = 0.2
+    seed: int = 0
+
+
+def _fill_height(radius: float, fraction: float) -> float:
+    """Height h of a circular segment of the given area fraction (bisection)."""
+    lo, hi = 0.0, 2 * radius
+    for _ in range(60):
+        h = 0.5 * (lo + hi)
+        d = radius - h
+        area = radius**2 * math.acos(d / radius) - d * math.sqrt(max(radius**2 - d * d, 0.0))
+        lo, hi = (h, hi) if area < fraction * math.pi * radius**2 else (lo, h)
+    return 0.5 * (lo + hi)
+
+
+class RotatingDrum:
+    """The dynamic scene of one bulk material; ``evaluate(params)`` returns the dynamic angle (deg)."""
+
+    def __init__(self, bulk: BulkMaterial, cfg: RotatingDrumConfig | None = None,
+                 cache_dir: Path = CACHE_DIR):
+        self.bulk, self.cfg = bulk, cfg or RotatingDrumConfig()
+        self.path = Path(cache_dir) / f"{cache_key('rotating_drum', bulk, self.cfg)}.npz"
+        self.n_particles = 0
+
+    def _walls(self) -> Simulation:
+        c = self.cfg
+        rad, half = 0.5 * c.diameter_m, 0.5 * c.length_m
+        sim = Simulation(c.dt_s, materials(self.bulk, FILL_PARAMS), parallel=False)
+        sim.add_cylinder((0, 0, 0), (0, 1, 0), rad, "painted", inside=True, axial_range_m=(-half, half),
+                         name="drum")
+        sim.add_plane((0, -half, 0), (0, 1, 0), "painted", name="face_lo")
+        sim.add_plane((0, half, 0), (0, -1, 0), "painted", name="face_hi")
+        return sim
+
+    def fill(self) -> Simulation:
+        """Fill and settle once (or load the cached checkpoint)."""
+        if self.path.exists():
+            sim = Simulation.load(self.path)
+        else:
+            c, b = self.cfg, self.bulk
+            sim = self._walls()
+            rad, half = 0.5 * c.diameter_m, 0.5 * c.length_m
+            h = _fill_height(rad, c.fill_fraction)
+            vol = c.fill_fraction * math.pi * rad**2 * c.length_m
+            rng = np.random.default_rng(c.seed)
+            n = int(0.62 * vol / (4 / 3 * math.pi * (0.5 * (b.radius_min_m + b.radius_max_m)) ** 3))
+            radii = rng.uniform(b.radius_min_m, b.radius_max_m, 3 * n)
+            lo = (-rad + b.radius_max_m, -half + b.radius_max_m, -rad + b.radius_max_m)
+            hi = (rad - b.radius_max_m, half - b.radius_max_m, -rad + 2.5 * h)
+            x, r = random_in_box(lo, hi, radii, seed=c.seed)
+            inside = np.hypot(x[:, 0], x[:, 2]) < rad - r
+            x, r = x[inside][:n], r[inside][:n]
+            sim.add_particles(x, r, "particle")
+            settle(sim, 1.0)
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            sim.save(self.path)
+        self.n_particles = sim.state.n
+        return sim
+
+    def evaluate(self, params: dict[str, float]) -> float:
+        """Dynamic angle of repose (deg), the mean over the snapshots; 0.0 if none could be measured."""
+        c = self.cfg
+        sim = self.fill()
+        apply(sim, self.bulk, params)
+        om = c.rpm * 2 * math.pi / 60.0
+        walls = {g.name: g for g in sim.geometries}
+        walls["drum"].omega = om
+        walls["face_lo"].omega = om  # the face's normal is +y: the same sense as the drum
+        walls["face_hi"].omega = -om  # normal -y
+        sim.run(c.spin_up_s)
+        angles = []
+        for _ in range(c.snapshots):
+            sim.run(c.snapshot_every_s)
+            with contextlib.suppress(DemError):  # a snapshot without a readable surface is skipped
+                angles.append(dynamic_angle(sim.state.x, sim.state.radius, (0.0, 0.0, 0.0),
+                                            0.5 * c.diameter_m, c.length_m).angle_deg)
+        return float(np.mean(angles)) if angles else 0.0
