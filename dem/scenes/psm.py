@@ -44,7 +44,7 @@ from dem.kernels.bonds_psm import SKIN_M, place_meshes, psm_forces, psm_run, ref
 from dem.materials import TABLE_4_2, Materials
 from dem.scenes.effector import EffectorShape, load_convex_stl, write_effector_stl
 
-SCENE_VERSION = 2  # bump when the initialisation changes: it keys the cache
+SCENE_VERSION = 3  # bump when the initialisation changes: it keys the cache
 REFERENCE_DIAMETER_M = 5e-3  # Table 4.3
 FILM, PARCEL, EFFECTOR = 0, 1, 2  # material types
 GRAVITY = (0.0, 0.0, -9.81)
@@ -80,8 +80,9 @@ class PsmParams:
     parcel_x_m: float = 1.3
     """Initial parcel centre in X (m)."""
     parcel_rounding_m: float = 0.01
-    effector_x_m: tuple[float, ...] = (1.0,)
-    """Start X of each effector (one or two), under the film at its lowest stroke."""
+    effector_x_m: tuple[float, ...] = (0.95,)
+    """Start X of each effector (one or two), under the film at its lowest stroke (the scripted
+    wave's start: just behind the parcel)."""
     effector_z_m: float = 1.466
     """Start Z of the effectors' reference point: stroke 0, no tilt (eq 4.18: 150 + 966 + 350 mm)."""
     effector: EffectorShape = field(default_factory=EffectorShape)
@@ -251,7 +252,7 @@ class PsmScene:
 
     def initialise(self, progress: bool = False) -> None:
         """4.2.3: edges moved together without gravity, frozen, settled under gravity; then the
-        parcel is placed on the film and settles. Effectors wait 1 m lower meanwhile."""
+        parcel is placed on the film and settles. Effectors wait 1 m lower until then."""
         p = self.params
         home = self.mpos.copy()
         self.mpos[:, 2] -= 1.0
@@ -270,13 +271,19 @@ class PsmScene:
         self.gravity = np.array(GRAVITY)
         self._run_chunked(p.settle_time_s, progress, "film settling")
         self.add_parcel(RoundedBox(p.parcel_size_m, p.parcel_mass_kg, p.parcel_rounding_m), p.parcel_x_m)
+        # the effectors rise to their lowest stroke while the parcel settles: a film that a
+        # heavy parcel pulls down then comes to rest on them instead of being placed inside them
+        rise_s = 2.0
+        self.mvel[:, 2] = 1.0 / rise_s
+        self._run_chunked(rise_s, progress, "effectors rising")
+        self.mpos[:] = home
+        self.mvel[:] = 0.0
         self._run_chunked(p.settle_time_s, progress, "parcel settling")
         self.v[:] = 0.0
         self.omega[:] = 0.0
         self.parcels.vel[:] = 0.0
         self.parcels.ang_mom[:] = 0.0
         self.parcels.refresh_omega()
-        self.mpos[:] = home
         self.damping_per_s = 0.0
         self.time = 0.0
         self.counts[:] = 0

@@ -46,7 +46,7 @@ def test_build_uses_the_cache_and_state_round_trips_bitwise(scene07):
     again = PsmScene.build(s.params)
     assert np.array_equal(again.x, s.x) and np.array_equal(again.parcels.pos, s.parcels.pos)
     a = PsmScene.build(s.params)
-    a.set_effector_pose(0, (1.0, 0.0, 1.6), (0.3, 0.0, 0.2))
+    a.set_effector_pose(0, (0.95, 0.0, a.params.effector_z_m + 0.01), (0.3, 0.0, 0.36))
     a.advance(0.05)
     blob = a.save_state()
     a.advance(0.05)
