@@ -15,10 +15,10 @@ membrane's stretch stiffness per width (Y pi r_b^2 / d) and bending stiffness pe
 
 Defaults (chosen for RL speed, see benchmarks/psm_rtf.py): the full 3.5 m span, a 0.4 m
 wide section of the film (10 rows) under the parcel, 40 mm spheres (890 film spheres, 1681
-bonds), dt = 1e-4 s. The transport check gives the same result with 25 mm spheres (2.6x as
-many) and with dt = 5e-5 s: the parcel passes 3.0 m at 6.2-6.3 s in all three. The section
-width is not neutral: the section alone carries the parcel, so a wider section carries a
-heavy parcel more easily (tests/psm/test_transport.py and the issue-4 report).
+bonds), dt = 1e-4 s. The scripted wave carries the 0.7 kg parcel past 3.0 m at 6.8 s, and at
+6.6 s on a film of 25 mm spheres (2.6x as many; an earlier initialisation gave 6.26 s, 6.24 s
+with 25 mm spheres and 6.32 s with dt = 5e-5 s). The section width is not neutral: the
+section alone carries the parcel (tests/psm/test_transport.py and the issue-4 report).
 
 Scene API for the DEM FMU: ``PsmScene.build(params)``, ``set_effector_pose(i, position,
 velocity)``, ``advance(dt)``, ``parcel_pose()``, ``parcel_velocity()``, ``save_state()`` /
