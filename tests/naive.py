@@ -117,6 +117,11 @@ def naive_step(state: dict, pp, planes, hist, whist, dt, gravity, rolling, cohes
 
 
 # --- triangle meshes (dem/kernels/mesh_geom.py, dem/kernels/mesh_contact.py): slow twins ---------
+def _cross(a, b):
+    """a x b of two 3-vectors, written out (np.cross is slow on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def closest_point_triangle_naive(p, a, b, c):
     """Closest point of triangle abc to p and its region (0 face, 1-3 corner a-c, 4-6 edge ab, bc, ca).
 
@@ -124,12 +129,12 @@ def closest_point_triangle_naive(p, a, b, c):
     the three clamped segment projections: a different method from Ericson's region test.
     """
     p, a, b, c = (np.asarray(u, dtype=float) for u in (p, a, b, c))
-    n = np.cross(b - a, c - a)
+    n = _cross(b - a, c - a)
     q = p - np.dot(p - a, n) / np.dot(n, n) * n
     # barycentric coordinates of q from sub-triangle areas
-    area = np.dot(np.cross(b - a, c - a), n)
-    wa = np.dot(np.cross(c - b, q - b), n) / area
-    wb = np.dot(np.cross(a - c, q - c), n) / area
+    area = np.dot(_cross(b - a, c - a), n)
+    wa = np.dot(_cross(c - b, q - b), n) / area
+    wb = np.dot(_cross(a - c, q - c), n) / area
     wc = 1.0 - wa - wb
     if min(wa, wb, wc) > 0.0:
         return q, 0
@@ -315,7 +320,7 @@ def naive_mesh_forces(x, v, omega, radius, mass, mtype, vertices, faces, origin,
             n = (x[i] - q) / d
             ri = radius[i]
             c = x[i] - ri * n
-            vrel = v[i] + np.cross(omega[i], -ri * n) - (v_mesh + np.cross(w_mesh, c - origin))
+            vrel = v[i] + _cross(omega[i], -ri * n) - (v_mesh + _cross(w_mesh, c - origin))
             p = pp[mtype[i], wall_type]
             delta = ri - d
             area = math.pi * (2 * ri * delta - delta**2)
@@ -323,7 +328,7 @@ def naive_mesh_forces(x, v, omega, radius, mass, mtype, vertices, faces, origin,
                                                  np.zeros(3), np.zeros(3), dt, rolling)
             f = fn * n + ft
             force[i] += f
-            torque[i] += np.cross(-ri * n, ft) + mr
+            torque[i] += _cross(-ri * n, ft) + mr
             f_mesh -= f
-            t_mesh += np.cross(c - origin, -f) - mr
+            t_mesh += _cross(c - origin, -f) - mr
     return force, torque, f_mesh, t_mesh

@@ -81,10 +81,10 @@ def test_dedupe_and_binning_match_brute_force(shape):
         v, f = stl_shapes.frustum(0.01, 0.05, 0.0, 0.05, segments=8, bottom_cap=True)
     mesh = TriangleMesh(v, f)
     rng = np.random.default_rng(7)
-    n = 400
-    # half near corners (corner and edge contacts), half anywhere around the mesh
-    near = v[rng.integers(0, len(v), n // 2)] + rng.normal(scale=0.006, size=(n // 2, 3))
-    x = np.concatenate([near, rng.uniform(v.min(0) - 0.01, v.max(0) + 0.01, size=(n - n // 2, 3))])
+    n, m = 300, 200
+    # most near a corner (corner and edge contacts), the rest anywhere around the mesh
+    near = v[rng.integers(0, len(v), m)] + rng.normal(scale=0.006, size=(m, 3))
+    x = np.concatenate([near, rng.uniform(v.min(0) - 0.01, v.max(0) + 0.01, size=(n - m, 3))])
     r = rng.uniform(0.002, 0.012, size=n)
     rows = mesh.kept_contacts(x, r)
     got = _features(mesh, rows, len(x))
