@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import select
 import signal
@@ -224,23 +225,40 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
 
 
-def interleaved(cases: dict[str, tuple[Callable[[int], float], int]], repeats: int,
-                desc: str) -> dict[str, tuple[float, float]]:
-    """Microseconds per step of each case, best and median of ``repeats``; the cases take turns
-    within each repeat, so that a change of load on the shared machine hits them all alike."""
+Figure = tuple[float, float, float]
+"""Microseconds per step: best run, median run, and the 10th percentile of single steps."""
+
+
+def interleaved(cases: dict[str, tuple[Callable[[int], float], int]], repeats: int, desc: str,
+                per_step: bool = False) -> dict[str, Figure]:
+    """Microseconds per step of each case over ``repeats`` runs; the cases take turns within each
+    repeat, so that a change of load on the shared machine hits them all alike.
+
+    ``per_step`` times every step on its own (for round trips of 100 us and more, where the
+    timer costs nothing): the 10th percentile of single steps estimates the cost on a quiet
+    machine better than any whole run can while others compete for the 2 cores.
+    """
     from tqdm import tqdm
 
     for run, steps in cases.values():
         run(max(50, steps // 20))  # warm-up: first calls, caches, connections
-    samples: dict[str, list[float]] = {name: [] for name in cases}
+    runs: dict[str, list[float]] = {name: [] for name in cases}
+    singles: dict[str, list[float]] = {name: [] for name in cases}
     for _ in tqdm(range(repeats), desc=desc, unit="repeat"):
         for name, (run, steps) in cases.items():
-            samples[name].append(run(steps) / steps * 1e6)
-    return {name: (min(v), statistics.median(v)) for name, v in samples.items()}
+            if per_step:
+                times = [run(1) * 1e6 for _ in range(steps)]
+                singles[name] += times
+                runs[name].append(sum(times) / steps)
+            else:
+                runs[name].append(run(steps) / steps * 1e6)
+    return {name: (min(v), statistics.median(v),
+                   statistics.quantiles(singles[name], n=10)[0] if singles[name] else math.nan)
+            for name, v in runs.items()}
 
 
 def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
-                bare: Callable[[int], float]) -> dict[str, tuple[float, float]]:
+                bare: Callable[[int], float]) -> dict[str, Figure]:
     """Every case on one FMU, servers of the remote cases all up at once."""
     local_steps = args.steps * (args.repeats + 1)
     remote_steps = args.remote_steps * (args.repeats + 1)
@@ -262,11 +280,12 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
                             4 * args.repeats, f"{label}, in-process")
         remote = interleaved({"zenoh1": (remote_runs["zenoh1"], args.remote_steps),
                               "zenoh2": (remote_runs["zenoh2"], args.remote_steps),
-                              "rt": (bare, args.remote_steps)}, args.repeats, f"{label}, over zenoh")
+                              "rt": (bare, args.remote_steps)}, args.repeats, f"{label}, over zenoh",
+                             per_step=True)
         return {**local, **remote}
 
 
-def slow_pair(folder: Path, args: argparse.Namespace) -> dict[str, tuple[float, float]]:
+def slow_pair(folder: Path, args: argparse.Namespace) -> dict[str, Figure]:
     """(v) two remote participants whose steps take SLOW_STEP_S each, coupled both ways:
     Jacobi overlaps the two steps, Gauss-Seidel by its nature cannot. (One server serves one
     run at a time, so each algorithm gets its own pair of servers.)"""
@@ -328,7 +347,7 @@ def main() -> None:
     fmus = {"compiled": build_lag_fmu(CACHE),
             "pythonfmu": build_fmu_from_script(REPO / "tests" / "resources" / "pylag.py")}
     load_before = os.getloadavg()[0]
-    results: dict[str, dict[str, tuple[float, float]]] = {}
+    results: dict[str, dict[str, Figure]] = {}
     with tempfile.TemporaryDirectory(prefix="cosim_overhead_") as tmp, contextlib.ExitStack() as stack:
         endpoint = free_endpoint()
         proc = _wait_ready(subprocess.Popen([sys.executable, __file__, "--bare-server", endpoint],
@@ -340,41 +359,50 @@ def main() -> None:
             results[kind] = measure_fmu(fmu, Path(tmp), args, kind, bare)
         slow = slow_pair(Path(tmp), args)
         profile = profile_master(fmus["compiled"], Path(tmp), args.steps) if args.profile else ""
-    rt = results["compiled"]["rt"]
-    load_after = os.getloadavg()[0]
+    report(results, slow, args, (load_before, os.getloadavg()[0]), profile)
 
-    print(f"\nmicroseconds per communication step (best / median of {4 * args.repeats} runs of "
-          f"{args.steps} steps in-process, {args.repeats} of {args.remote_steps} over zenoh; dt = {DT} s)")
-    print(f"{'case':<34}{'compiled':>20}{'pythonfmu':>20}")
+
+def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args: argparse.Namespace,
+           load: tuple[float, float], profile: str) -> None:
+    """Print the table, the ratios against the goals, and the BENCH line."""
+    kinds = list(results)
+    print(f"\nmicroseconds per communication step: best / median run ({4 * args.repeats} runs of "
+          f"{args.steps} steps in-process, {args.repeats} of {args.remote_steps} over zenoh) "
+          f"[10th percentile of single steps]; dt = {DT} s")
+    print(f"{'case':<34}{'compiled':>28}{'pythonfmu':>28}")
     labels = {"fmpy": "(i) fmpy loop set/doStep/get", "inproc": "(ii) master, in-process",
-              "zenoh1": "(iii) master, 1 FMU over zenoh", "zenoh2": "(iii) master, 2 FMUs over zenoh"}
+              "zenoh1": "(iii) master, 1 FMU over zenoh", "zenoh2": "(iii) master, 2 FMUs over zenoh",
+              "rt": "(iv) bare zenoh get round trip"}
     for case, label in labels.items():
-        cells = "".join(f"{results[k][case][0]:>11.2f} /{results[k][case][1]:>7.2f}" for k in fmus)
+        cells = ""
+        for kind in kinds:
+            best, median, p10 = results[kind][case]
+            tail = f" [{p10:6.1f}]" if not math.isnan(p10) else " " * 9
+            cells += f"{best:>10.2f} /{median:>7.2f}{tail}"
         print(f"{label:<34}{cells}")
-    cells = "".join(f"{results[k]['rt'][0]:>11.2f} /{results[k]['rt'][1]:>7.2f}" for k in fmus)
-    print(f"{'(iv) bare zenoh get round trip':<34}{cells}")
-    print(f"load average (1 min) before/after: {load_before:.1f} / {load_after:.1f} "
-          f"on {os.cpu_count()} cores")
+    print(f"load average (1 min) before/after: {load[0]:.1f} / {load[1]:.1f} on {os.cpu_count()} cores")
     c = {case: v[0] for case, v in results["compiled"].items()}
+    q = {case: v[2] for case, v in results["compiled"].items()}
     p = {case: v[0] for case, v in results["pythonfmu"].items()}
     inproc_ratio = c["inproc"] / c["fmpy"]
-    zenoh_ratio = max(c["zenoh1"], c["zenoh2"]) / rt[0]
+    zenoh_ratio = max(c["zenoh1"], c["zenoh2"]) / c["rt"]
+    zenoh_ratio_p10 = max(q["zenoh1"], q["zenoh2"]) / q["rt"]
     print(f"\nin-process / fmpy loop: compiled {inproc_ratio:.2f}x, pythonfmu {p['inproc'] / p['fmpy']:.2f}x "
-          f"(goal <= 1.5x)")
-    print(f"over zenoh / bare round trip: 1 remote {c['zenoh1'] / rt[0]:.2f}x, 2 remote "
-          f"{c['zenoh2'] / rt[0]:.2f}x (goal <= 1.3x); master overhead in-process "
-          f"{c['inproc'] - c['fmpy']:.2f} us/step")
+          f"(goal <= 1.5x); master overhead {c['inproc'] - c['fmpy']:.2f} us/step")
+    print(f"over zenoh / bare round trip (compiled): 1 remote {c['zenoh1'] / c['rt']:.2f}x, 2 remote "
+          f"{c['zenoh2'] / c['rt']:.2f}x; by 10th percentiles {q['zenoh1'] / q['rt']:.2f}x and "
+          f"{q['zenoh2'] / q['rt']:.2f}x (goal <= 1.3x)")
     print(f"(v) two remote participants stepping {SLOW_STEP_S * 1e3:g} ms each: Jacobi (pipelined) "
           f"{slow['jacobi'][0]:.0f} us, Gauss-Seidel (one after the other) {slow['gauss-seidel'][0]:.0f} us "
           f"per step")
     if profile:
         print("\nprofile of the in-process master (compiled FMU):\n" + profile)
     print(f"BENCH fmpy_us={c['fmpy']:.2f} inproc_us={c['inproc']:.2f} inproc_ratio={inproc_ratio:.2f} "
-          f"zenoh1_us={c['zenoh1']:.1f} zenoh2_us={c['zenoh2']:.1f} zenoh_rt_us={rt[0]:.1f} "
-          f"zenoh_ratio={zenoh_ratio:.2f} py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} "
-          f"py_zenoh1_us={p['zenoh1']:.1f} py_zenoh2_us={p['zenoh2']:.1f} "
-          f"slow2_jacobi_us={slow['jacobi'][0]:.0f} slow2_gs_us={slow['gauss-seidel'][0]:.0f}")
-
+          f"zenoh1_us={c['zenoh1']:.1f} zenoh2_us={c['zenoh2']:.1f} zenoh_rt_us={c['rt']:.1f} "
+          f"zenoh_ratio={zenoh_ratio:.2f} zenoh_ratio_p10={zenoh_ratio_p10:.2f} "
+          f"py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} py_zenoh1_us={p['zenoh1']:.1f} "
+          f"py_zenoh2_us={p['zenoh2']:.1f} slow2_jacobi_us={slow['jacobi'][0]:.0f} "
+          f"slow2_gs_us={slow['gauss-seidel'][0]:.0f}")
 
 if __name__ == "__main__":
     main()
