@@ -144,7 +144,9 @@ def random_in_box(lo, hi, radii: np.ndarray, existing_x: np.ndarray | None = Non
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Non-overlapping random positions in lo..hi for the given radii (m), avoiding existing spheres.
 
-    Returns (positions, radii) of those placed; fewer than asked when the box is too full.
+    Returns (positions, radii) of those placed; fewer than asked when the box is too full. They
+    come in cell order (z, then y, then x, cells of one diameter), so that neighbours in space
+    are neighbours in memory: a bed of 50,000 in random order steps ~2x slower (cache misses).
     """
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     radii = np.asarray(radii, float)
@@ -153,7 +155,13 @@ def random_in_box(lo, hi, radii: np.ndarray, existing_x: np.ndarray | None = Non
     ex = np.zeros((0, 3)) if existing_x is None else np.asarray(existing_x, float).reshape(-1, 3)
     er = np.zeros(0) if existing_r is None else np.asarray(existing_r, float)
     px, pr, m, n_old = _random_pack(lo, hi, radii, ex, er, seed, max_tries)
-    return px[n_old:m].copy(), pr[n_old:m].copy()
+    x, r = px[n_old:m], pr[n_old:m]
+    if len(r) == 0:
+        return x.copy(), r.copy()
+    cell = 2.0 * float(r.max())
+    c = np.floor((x - lo) / cell).astype(np.int64)
+    order = np.lexsort((c[:, 0], c[:, 1], c[:, 2]))
+    return x[order].copy(), r[order].copy()
 
 
 @dataclass

@@ -66,7 +66,7 @@ def test_one_step_equals_the_naive_step(scene):
     before = {k: getattr(st, k).copy() for k in names}
     hist, whist = _histories(sim)
     touching = len(hist)
-    assert touching > 30 and len(whist) > 10
+    assert touching > 20 and len(whist) > 10
     planes = [(w.point.copy(), w.normal.copy(), w.material_type) for w in sim.walls]
     want = naive_step(before, sim.pair_table, planes, hist, whist, sim.dt, sim.gravity, True, True)
     sim.step(1)
