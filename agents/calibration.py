@@ -5,7 +5,7 @@ action moves one parameter one step up or down (8 actions). Every new state is e
 ``evaluate(params) -> (static_deg, dynamic_deg)``: a look-up table (pre-training, 5.3.2) or the
 live DEM scenes. The reward scalarises both objectives (eqs. 5.3-5.8):
 
-    r_i = (1 - |alpha_target_i - alpha_i| / alpha_target_i)^2            (5.4, 5.5)
+    r_i = max(0, 1 - |alpha_target_i - alpha_i| / alpha_target_i)^2     (5.4, 5.5; clipped)
     r = 5                    if both angles are within the tolerance      (5.6)
     r = 1/2 (w_s r_s + w_d r_d)  otherwise, w = 0.5                       (5.3, 5.7)
     r = -1                   if a step leaves the grid (angles set to 0)  (5.8)
@@ -105,8 +105,9 @@ def reward(static_deg: float, dynamic_deg: float, target: Target) -> float:
         return -1.0
     if target.hit(static_deg, dynamic_deg):
         return 5.0
-    r_s = (1.0 - abs(target.static_deg - static_deg) / target.static_deg) ** 2
-    r_d = (1.0 - abs(target.dynamic_deg - dynamic_deg) / target.dynamic_deg) ** 2
+    # clipped at 0: the literal (1 - x)^2 would grow again for deviations beyond the target itself
+    r_s = max(0.0, 1.0 - abs(target.static_deg - static_deg) / target.static_deg) ** 2
+    r_d = max(0.0, 1.0 - abs(target.dynamic_deg - dynamic_deg) / target.dynamic_deg) ** 2
     return 0.5 * (target.w_static * r_s + target.w_dynamic * r_d)
 
 

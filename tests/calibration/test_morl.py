@@ -42,6 +42,8 @@ def test_reward_follows_eqs_5_3_to_5_8():
     assert reward(22.7, 36.6, TGT) == pytest.approx(0.5 * (0.5 * rs + 0.5 * rd))
     # one angle in tolerance, the other not: still the scalarised reward, below the hit
     assert reward(25.7, 33.0, TGT) < 0.5
+    # a deviation larger than the target earns nothing (not the growing literal square)
+    assert reward(80.0, 30.6, TGT) == pytest.approx(0.25 * 1.0)
 
 
 def test_cached_evaluator_counts_new_states_only():

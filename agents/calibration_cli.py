@@ -1,0 +1,168 @@
+"""``cosim calibrate scenarios/calibrate_MATERIAL.yaml``: the optimisation procedure of 5.4 (Fig. 5.9).
+
+Steps: the material of Table 5.1 -> density adjusted by the cylinder fill -> MORL-A2C pre-trained
+on the proxy table with the material's targets -> re-trained against the live DEM scenes (every
+iteration printed; a fresh random state after 30 iterations without success) -> the calibrated
+set, written with its provenance (coarse-graining factor included) and plots like Figs. 5.15,
+5.18, 5.20 (angles and reward per iteration) and 5.14 (pre-training returns).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+
+class SceneSizes(BaseModel):
+    """Overrides of the scene configs (dem.scenes.*Config fields), e.g. a tiny scene for tests."""
+
+    model_config = ConfigDict(extra="forbid")
+    static: dict[str, float] = Field(default_factory=dict, description="LiftingCylinderConfig fields.")
+    dynamic: dict[str, float] = Field(default_factory=dict, description="RotatingDrumConfig fields.")
+
+
+class CalibrationConfig(BaseModel):
+    """One calibration run; every field has a default except the material."""
+
+    model_config = ConfigDict(extra="forbid")
+    material: str = Field(description="A material of Table 5.1: plastic_granulate, wood_pellets, wet_sand.")
+    static_deg: float | None = Field(None, description="Target static angle (deg); default Table 5.1.")
+    dynamic_deg: float | None = Field(None, description="Target dynamic angle (deg); default Table 5.1.")
+    tolerance_deg: float | None = Field(None, description="Tolerance T_n (deg); default Table 5.1.")
+    adjust_density: bool = Field(True, description="Adjust the particle density by a cylinder fill (5.2.1).")
+    pretrain_table: str | None = Field("agents/data/pretraining_proxy.csv",
+                                       description="Proxy look-up table (CSV); null: no pre-training.")
+    pretrain_episodes: int = Field(3000, ge=0, description="Pre-training episodes on the table.")
+    pretrain_max_steps: int = Field(100, ge=1, description="Steps per pre-training episode (5.5: 100).")
+    max_evaluations: int = Field(60, ge=1, description="Live DEM evaluations before giving up.")
+    restart_after: int = Field(30, ge=1, description="Iterations without success before a random restart.")
+    seed: int = Field(0, description="Seed of the agent and of the start states.")
+    scenes: SceneSizes = Field(default_factory=SceneSizes)
+    cache_dir: str = Field("results/calibration_cache", description="Where filled scenes are cached.")
+    output_dir: str | None = Field(None, description="Results folder; default results/calibration/MATERIAL.")
+
+
+def load_config(path: Path) -> CalibrationConfig:
+    """Read and validate a calibration YAML; errors name the file and the field."""
+    if not path.exists():
+        raise typer.BadParameter(f"{path}: no such file")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+        return CalibrationConfig.model_validate(data)
+    except ValidationError as e:
+        lines = [f"{path}: {'.'.join(str(x) for x in err['loc'])}: {err['msg']}" for err in e.errors()]
+        raise typer.BadParameter("\n".join(lines)) from None
+    except yaml.YAMLError as e:
+        raise typer.BadParameter(f"{path}: not valid YAML: {e}") from None
+
+
+def _scenes(cfg: CalibrationConfig, bulk):
+    from dem.scenes.lifting_cylinder import LiftingCylinder, LiftingCylinderConfig
+    from dem.scenes.rotating_drum import RotatingDrum, RotatingDrumConfig
+
+    sc = LiftingCylinderConfig(**{k: (int(v) if k == "seed" else v) for k, v in cfg.scenes.static.items()})
+    dc = RotatingDrumConfig(**{k: (int(v) if k in ("seed", "snapshots") else v)
+                               for k, v in cfg.scenes.dynamic.items()})
+    return LiftingCylinder(bulk, sc, Path(cfg.cache_dir)), RotatingDrum(bulk, dc, Path(cfg.cache_dir))
+
+
+def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
+    """The whole procedure; returns (and writes) the summary."""
+    import numpy as np
+
+    from agents.calibration import CalibConfig, MorlA2C, Target, calibrate, pretrain
+    from agents.calibration_plots import plot_calibration, plot_pretraining
+    from dem.calibration_materials import table_5_1
+    from dem.scenes.lifting_cylinder import adjust_density
+
+    out = Path(cfg.output_dir or f"results/calibration/{cfg.material}")
+    out.mkdir(parents=True, exist_ok=True)
+    bulk = table_5_1(cfg.material)
+    target = Target(cfg.static_deg or bulk.static_deg, cfg.dynamic_deg or bulk.dynamic_deg,
+                    cfg.tolerance_deg or bulk.tolerance_deg)
+    static, drum = _scenes(cfg, bulk)
+    if cfg.adjust_density:
+        bulk, dens = adjust_density(bulk, static.cfg, Path(cfg.cache_dir))
+        echo(f"density: cylinder fills gave {[round(d, 1) for d in dens]} kg/m^3 "
+             f"(target {bulk.bulk_density}); "
+             f"particle density {bulk.density:.1f} kg/m^3")
+        static, drum = _scenes(cfg, bulk)
+    static.fill()
+    drum.fill()
+    echo(f"{cfg.material}: targets static {target.static_deg} deg, dynamic {target.dynamic_deg} deg "
+         f"+-{target.tolerance_deg}; {static.n_particles} + {drum.n_particles} particles, up-scaling "
+         f"{bulk.upscaling}")
+    agent = MorlA2C(CalibConfig(seed=cfg.seed))
+    pre: dict = {"episodes": 0}
+    if cfg.pretrain_table and cfg.pretrain_episodes:
+        from agents.pretraining import load_table, surrogate_evaluator
+
+        s_tab, d_tab = load_table(Path(cfg.pretrain_table))
+        table, fit = surrogate_evaluator(s_tab, d_tab)
+        t0 = time.perf_counter()
+        returns = pretrain(agent, table, target, cfg.pretrain_episodes, cfg.pretrain_max_steps, cfg.seed)
+        pre = {"episodes": cfg.pretrain_episodes, "wall_s": round(time.perf_counter() - t0, 1), **fit,
+               "table": cfg.pretrain_table}
+        plot_pretraining(returns, out / "pretraining_returns.png", cfg.material)
+        echo(f"pre-training: {cfg.pretrain_episodes} episodes in {pre['wall_s']} s on {cfg.pretrain_table} "
+             f"({fit['known_states']} simulated states, fit rms {fit['static_rms_deg']:.2f}/"
+             f"{fit['dynamic_rms_deg']:.2f} deg)")
+
+    def live(params: dict[str, float]) -> tuple[float, float]:
+        return static.evaluate(params), drum.evaluate(params)
+
+    def show(st) -> None:
+        p = st.params
+        echo(f"iter {st.iteration:3d}  COF {p['cof']:.1f} COR {p['cor']:.1f} CORF {p['corf']:.1f} "
+             f"coh {p['cohesion_j_m3']:8.0f}  static {st.static_deg:6.2f}  dynamic {st.dynamic_deg:6.2f}  "
+             f"reward {st.reward:+.3f}  evals {st.evaluations}{'' if st.new else ' (cached)'}")
+
+    t0 = time.perf_counter()
+    res = calibrate(agent, live, target, cfg.max_evaluations, cfg.restart_after, seed=cfg.seed + 1,
+                    on_step=show)
+    summary = {"material": bulk.provenance(), "target": target.__dict__, "success": res.success,
+               "params": res.params, "angles_deg": res.angles, "evaluations": res.evaluations,
+               "iterations": res.iterations, "live_wall_s": round(time.perf_counter() - t0, 1),
+               "pretraining": pre, "static_scene": static.cfg.__dict__, "dynamic_scene": drum.cfg.__dict__,
+               "particles": {"static": static.n_particles, "dynamic": drum.n_particles},
+               "validation": "draw-down validation not run: dem/scenes/draw_down.py is not written yet"}
+    (out / "result.json").write_text(json.dumps(summary, indent=1, default=float))
+    hist = [[s.iteration, *s.params.values(), s.static_deg, s.dynamic_deg, s.reward, s.evaluations]
+            for s in res.history]
+    np.savetxt(out / "history.csv", np.array(hist), delimiter=",", fmt="%.6g",
+               header="iteration,cof,cor,corf,cohesion_j_m3,static_deg,dynamic_deg,reward,evaluations")
+    plot_calibration(res.history, target, out / "calibration.png", cfg.material)
+    if res.success:
+        echo(f"calibrated {cfg.material} after {res.evaluations} DEM evaluations: {res.params}, static "
+             f"{res.angles[0]:.2f} deg, dynamic {res.angles[1]:.2f} deg")
+    else:
+        echo(f"no parameter set within +-{target.tolerance_deg} deg after {res.evaluations} evaluations")
+    echo(summary["validation"])
+    echo(f"results in {out}")
+    return summary
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``cosim calibrate`` to the ``cosim`` app."""
+
+    @app.command("calibrate")
+    def calibrate_cmd(
+        config: Annotated[Path, typer.Argument(help="Config: scenarios/calibrate_MATERIAL.yaml.")],
+        max_evaluations: Annotated[int | None, typer.Option(help="Override max_evaluations.")] = None,
+        output_dir: Annotated[Path | None, typer.Option(help="Override output_dir.")] = None,
+    ) -> None:
+        """Calibrate a material's DEM parameters to its two angles of repose (MORL-A2C, chapter 5)."""
+        cfg = load_config(config)
+        upd: dict = {}
+        if max_evaluations is not None:
+            upd["max_evaluations"] = max_evaluations
+        if output_dir is not None:
+            upd["output_dir"] = str(output_dir)
+        summary = run_calibration(cfg.model_copy(update=upd), echo=typer.echo)
+        raise typer.Exit(0 if summary["success"] else 1)

@@ -1,0 +1,54 @@
+"""Plots of a calibration run: angles and reward per iteration (like Figs. 5.15, 5.18, 5.20) and
+the pre-training returns (like Fig. 5.14). matplotlib with the Agg backend, PNG files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_calibration(history, target, path: Path, title: str) -> None:
+    """Static and dynamic angle with their target bands, and the reward, against the iteration."""
+    plt = _plt()
+    it = np.array([s.iteration for s in history])
+    fig, (ax, axr) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    for key, tgt, colour, label in (("static_deg", target.static_deg, "tab:blue", "static AoR"),
+                                    ("dynamic_deg", target.dynamic_deg, "tab:orange", "dynamic AoR")):
+        ax.plot(it, [getattr(s, key) for s in history], "o-", color=colour, ms=3, label=label)
+        ax.axhspan(tgt - target.tolerance_deg, tgt + target.tolerance_deg, color=colour, alpha=0.15)
+    ax.set_ylabel("angle (deg)")
+    ax.legend()
+    ax.set_title(f"{title}: MORL-A2C calibration")
+    axr.plot(it, [s.reward for s in history], "k.-")
+    axr.set_xlabel("iteration")
+    axr.set_ylabel("reward")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_pretraining(returns, path: Path, title: str) -> None:
+    """Episode returns of the pre-training and their moving mean."""
+    plt = _plt()
+    r = np.asarray(returns, dtype=float)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(r, lw=0.5, alpha=0.5, label="episode return")
+    if len(r) >= 20:
+        ax.plot(np.arange(19, len(r)), np.convolve(r, np.ones(20) / 20, "valid"), label="mean of 20")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return")
+    ax.set_title(f"{title}: pre-training on the proxy table")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,9 @@
+# cosim calibrate scenarios/calibrate_wet_sand.yaml -- MORL-A2C calibration of wet_sand (reference chapter 5)
+material: wet_sand            # Table 5.1: targets, tolerance, radii, up-scaling, wall friction
+adjust_density: true    # cylinder-fill density adjustment (5.2.1)
+pretrain_table: agents/data/pretraining_proxy.csv
+pretrain_episodes: 3000
+pretrain_max_steps: 100
+max_evaluations: 60
+restart_after: 30       # 5.4: a random restart after 30 iterations without success
+seed: 0
