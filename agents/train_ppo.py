@@ -154,6 +154,7 @@ def ppo_stage_functions(cfg: TrainConfig, out: Path, progress: bool):
     """make_agent, train_stage and save for schedule stages trained with PPO (sizes from the schedule)."""
     base = preset(cfg.ppo.preset, **{"seed": cfg.seed, **cfg.ppo.overrides})
     logger = EpisodeLogger(out / "log.csv", append=False)
+    counters = {"steps": 0}  # over every network tried
 
     def vec(env_id: str):
         env_cfg = cfg.model_copy(update={"env": env_id})
@@ -171,7 +172,9 @@ def ppo_stage_functions(cfg: TrainConfig, out: Path, progress: bool):
         bar = tqdm(total=max_episodes, desc=f"{cfg.name} {stage} {arch}", disable=not progress,
                    dynamic_ncols=True)
         cb = _StageCallback(cfg, out, logger, bar, env_id, stage, max_episodes)
+        before = model.num_timesteps
         model.learn(cfg.ppo.total_steps, callback=cb, reset_num_timesteps=False)
+        counters["steps"] += model.num_timesteps - before
         bar.close()
         target = cfg.eval.target_success if stage == "simple" else cfg.schedule.complex_target_success
         res = greedy_eval(lambda o: model.predict(o, deterministic=True)[0], cfg, cfg.eval.episodes, env_id)
@@ -188,7 +191,7 @@ def ppo_stage_functions(cfg: TrainConfig, out: Path, progress: bool):
                               "growth_steps": sum(1 for st in result.steps if not st.success)}}
         sizes = {"actor_hidden": result.arch.actor, "critic_hidden": result.arch.critic}
         save_ppo_policy(cfg, model, pol, final, logger.count, asdict(base) | sizes, extra)
-        return final, pol, logger.count, int(model.num_timesteps)
+        return final, pol, logger.count, counters["steps"]
 
     return make_agent, train_stage, save
 

@@ -27,3 +27,4 @@ eval:
   every: 150
   target_success: 0.95
   final_episodes: 100
+policy_dir: agents/pretrained/schedule_single
