@@ -106,10 +106,11 @@ def lammps_setup(settle: int):
     return lmp
 
 
-def lammps_run(lmp, steps: int) -> float:
-    t0 = time.perf_counter()
+def lammps_run(lmp, steps: int) -> dict:
+    t0, c0 = time.perf_counter(), time.process_time()
     lmp.command(f"run {steps}")
-    return lmp.get_natoms() * steps / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"psps": lmp.get_natoms() * steps / wall, "psps_cpu": lmp.get_natoms() * steps / cpu}
 
 
 def main() -> None:
@@ -142,8 +143,9 @@ def main() -> None:
             if key not in best or r["psps"] > best[key]["psps"]:
                 best[key] = r
         if lmp is not None:
-            lam = lammps_run(lmp, args.steps)
-            best["lammps"] = {"psps": max(lam, best.get("lammps", {"psps": 0.0})["psps"])}
+            r = lammps_run(lmp, args.steps)
+            if "lammps" not in best or r["psps"] > best["lammps"]["psps"]:
+                best["lammps"] = r
         print(f"  round {rnd + 1}: " + ", ".join(f"{k} {v['psps']:.3g}" for k, v in best.items()), flush=True)
     labels = {"5k": "5k  Hertz-Mindlin + history ", "5k_full": "5k  + EPSD2 rolling + SJKR  ",
               "50k": "50k Hertz-Mindlin + history "}
@@ -160,8 +162,10 @@ def main() -> None:
     print(f"memory: {bpp} bytes per particle (state, neighbour rows, history, force buffers)")
     lam = best.get("lammps", {"psps": 0.0})["psps"]
     if lam:
-        print(f"LAMMPS {lmp.version()} gran/hertz/history, 1 MPI rank: {lam:.3e} particle-steps/s wall; "
-              f"ours/LAMMPS = {psps5 / lam:.2f}")
+        lam_cpu = best["lammps"]["psps_cpu"]
+        print(f"LAMMPS {lmp.version()} gran/hertz/history, 1 MPI rank: {lam:.3e} particle-steps/s wall, "
+              f"{lam_cpu:.3e} per CPU second; ours/LAMMPS = {psps5 / lam:.2f} wall, "
+              f"{best['5k']['psps_cpu'] / lam_cpu:.2f} per CPU second")
         lmp.close()
     else:
         print("LAMMPS: the `lammps` module is not installed (pip install 'lammps[mpi]' mpi4py)")
