@@ -8,9 +8,11 @@ It knows nothing of FMI, PLCs or RL (DESIGN.md: arrows point one way).
     sim.step(1000); sim.save("bed.npz")
 """
 
+from dem import insertion, materials, timestep
 from dem.errors import DemError, DemWarning
 from dem.materials import Materials
 from dem.simulation import Simulation
 from dem.state import BODY_MEMBER, FROZEN, ParticleState
 
-__all__ = ["BODY_MEMBER", "FROZEN", "DemError", "DemWarning", "Materials", "ParticleState", "Simulation"]
+__all__ = ["BODY_MEMBER", "FROZEN", "DemError", "DemWarning", "Materials", "ParticleState", "Simulation",
+           "insertion", "materials", "timestep"]
