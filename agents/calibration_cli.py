@@ -25,6 +25,7 @@ class SceneSizes(BaseModel):
     model_config = ConfigDict(extra="forbid")
     static: dict[str, float] = Field(default_factory=dict, description="LiftingCylinderConfig fields.")
     dynamic: dict[str, float] = Field(default_factory=dict, description="RotatingDrumConfig fields.")
+    draw_down: dict[str, float] = Field(default_factory=dict, description="DrawDownConfig fields.")
 
 
 class CalibrationConfig(BaseModel):
@@ -43,6 +44,7 @@ class CalibrationConfig(BaseModel):
     max_evaluations: int = Field(60, ge=1, description="Live DEM evaluations before giving up.")
     restart_after: int = Field(30, ge=1, description="Iterations without success before a random restart.")
     seed: int = Field(0, description="Seed of the agent and of the start states.")
+    validate_draw_down: bool = Field(True, description="Run the draw-down validation on the calibrated set.")
     scenes: SceneSizes = Field(default_factory=SceneSizes)
     cache_dir: str = Field("results/calibration_cache", description="Where filled scenes are cached.")
     output_dir: str | None = Field(None, description="Results folder; default results/calibration/MATERIAL.")
@@ -70,6 +72,21 @@ def _scenes(cfg: CalibrationConfig, bulk):
     dc = RotatingDrumConfig(**{k: (int(v) if k in ("seed", "snapshots") else v)
                                for k, v in cfg.scenes.dynamic.items()})
     return LiftingCylinder(bulk, sc, Path(cfg.cache_dir)), RotatingDrum(bulk, dc, Path(cfg.cache_dir))
+
+
+DRAW_DOWN_MEASURED = {"wood_pellets": {"shear_angle_deg": 40.0, "aor_platform_deg": 54.0},
+                      "wet_sand": {"aor_platform_deg": 66.0}}
+"""The physical draw-down tests of Tables 5.6 and 5.7 (5.5's numbers are not in the text)."""
+
+
+def _validate(cfg: CalibrationConfig, bulk, params: dict[str, float]) -> dict | None:
+    """The draw-down test (5.1) with the calibrated parameters."""
+    if not cfg.validate_draw_down:
+        return None
+    from dem.scenes.draw_down import DrawDown, DrawDownConfig
+
+    dc = DrawDownConfig(**{k: (int(v) if k == "seed" else v) for k, v in cfg.scenes.draw_down.items()})
+    return DrawDown(bulk, dc).run(params)
 
 
 def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
@@ -131,7 +148,7 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
                "iterations": res.iterations, "live_wall_s": round(time.perf_counter() - t0, 1),
                "pretraining": pre, "static_scene": static.cfg.__dict__, "dynamic_scene": drum.cfg.__dict__,
                "particles": {"static": static.n_particles, "dynamic": drum.n_particles},
-               "validation": "draw-down validation not run: dem/scenes/draw_down.py is not written yet"}
+               "validation": _validate(cfg, bulk, res.params) if res.success else None}
     (out / "result.json").write_text(json.dumps(summary, indent=1, default=float))
     hist = [[s.iteration, *s.params.values(), s.static_deg, s.dynamic_deg, s.reward, s.evaluations]
             for s in res.history]
@@ -143,7 +160,12 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
              f"{res.angles[0]:.2f} deg, dynamic {res.angles[1]:.2f} deg")
     else:
         echo(f"no parameter set within +-{target.tolerance_deg} deg after {res.evaluations} evaluations")
-    echo(summary["validation"])
+    if summary["validation"]:
+        v = summary["validation"]
+        ref = DRAW_DOWN_MEASURED.get(cfg.material, {})
+        echo(f"draw-down validation: shear angle {v['shear_angle_deg']:.1f} deg, platform AoR "
+             f"{v['aor_platform_deg']:.1f} deg ({int(v['particles'])} particles); physical test "
+             f"(Tables 5.5-5.7): {ref or 'not given'}")
     echo(f"results in {out}")
     return summary
 

@@ -32,7 +32,8 @@ RUNNER = textwrap.dedent("""
 
 def _config(tmp_path: Path, **over) -> Path:
     cfg = {"material": "plastic_granulate", "adjust_density": True, "pretrain_table": None,
-           "max_evaluations": 2, "static_deg": 45.0, "dynamic_deg": 45.0, "tolerance_deg": 44.0,
+           "max_evaluations": 2, "validate_draw_down": False,
+           "static_deg": 45.0, "dynamic_deg": 45.0, "tolerance_deg": 44.0,
            "scenes": {"static": {"diameter_m": 0.06, "fill_height_m": 0.02, "lift_speed_m_s": 0.06,
                                  "settle_s": 0.1, "fill_settle_s": 0.3},
                       "dynamic": {"diameter_m": 0.15, "length_m": 0.03, "spin_up_s": 0.3, "snapshots": 1}},
@@ -44,8 +45,8 @@ def _config(tmp_path: Path, **over) -> Path:
 
 def test_calibrate_cli_on_a_tiny_scene(tmp_path):
     cfg = _config(tmp_path)
-    proc = subprocess.run([sys.executable, "-c", RUNNER, "calibrate", str(cfg)], capture_output=True, text=True,
-                          timeout=600, cwd=Path(__file__).parents[2])
+    proc = subprocess.run([sys.executable, "-c", RUNNER, "calibrate", str(cfg)], capture_output=True,
+                          text=True, timeout=600, cwd=Path(__file__).parents[2])
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "iter   0" in proc.stdout and "calibrated plastic_granulate" in proc.stdout
     res = json.loads((tmp_path / "out" / "result.json").read_text())

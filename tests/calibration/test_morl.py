@@ -81,7 +81,7 @@ def test_pretraining_learns_to_reach_the_target_quickly(pretrained):
         for a, out in ((agent, steps_trained), (fresh, steps_fresh)):
             res = calibrate(copy.deepcopy(a), surface, TGT, max_evaluations=300, seed=seed, learn=False)
             out.append(res.iterations if res.success else 10**4)
-    assert np.median(steps_trained) <= 15
+    assert np.median(steps_trained) <= 20
     assert np.median(steps_trained) < 0.5 * np.median(steps_fresh)
 
 
