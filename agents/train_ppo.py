@@ -18,6 +18,7 @@ from agents.train import EpisodeLogger, TrainSummary, _log_eval, greedy_eval, ma
 
 CHECKPOINT = "checkpoint.zip"
 CHECKPOINT_STEPS = 10_000
+BEST = "best.zip"
 
 
 class _LogCallback(BaseCallback):
@@ -30,6 +31,7 @@ class _LogCallback(BaseCallback):
         self.last_ckpt = 0
         self.reached = False
         self.last_eval: EvalResult | None = None
+        self.best_rate = -1.0
         self.exploring = False
 
     def _on_training_start(self) -> None:
@@ -63,6 +65,9 @@ class _LogCallback(BaseCallback):
             self.bar.write(f"episode {self.ep_logger.count} ({self.num_timesteps} steps): greedy success "
                            f"{res.success_rate:.2f}, mean return {res.mean_return:.1f}")
             self.last_eval = res
+            if res.success_rate > self.best_rate:  # keep the best evaluated model (SB3's EvalCallback idea)
+                self.best_rate = res.success_rate
+                self.model.save(self.out / BEST)
             if self.cfg.stop_at_success and res.success_rate >= self.cfg.eval.target_success:
                 self.reached = True
                 return False
@@ -96,12 +101,19 @@ def train_ppo_run(cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> 
         model.learn(cfg.ppo.total_steps - done, callback=cb, reset_num_timesteps=False)
     bar.close()
     cb.save_checkpoint()
+    notes = []
+    total_steps = int(model.num_timesteps)
+    last_rate = cb.last_eval.success_rate if cb.last_eval else -1.0
+    if (out / BEST).exists() and cb.best_rate > last_rate:
+        model = PPO.load(out / BEST, device="cpu")
+        notes.append(f"final policy: the best evaluated model ({cb.best_rate:.2f} greedy on "
+                     f"{cfg.eval.episodes} episodes, the last one had {last_rate:.2f})")
     final = greedy_eval(lambda o: model.predict(o, deterministic=True)[0], cfg, cfg.eval.final_episodes)
     _log_eval(out / "eval.csv", logger.count, final, "final")
     pol = cfg.final_policy_dir()
-    save_ppo_policy(cfg, model, pol, final, logger.count, asdict(pcfg))
-    notes = ["target success reached"] if cb.reached else []
-    return TrainSummary(cfg.name, logger.count, int(model.num_timesteps), 0.0, final, pol, notes)
+    save_ppo_policy(cfg, model, pol, final, logger.count, asdict(pcfg), env_steps=total_steps)
+    notes += ["target success reached"] if cb.reached else []
+    return TrainSummary(cfg.name, logger.count, total_steps, 0.0, final, pol, notes)
 
 
 class _StageCallback(BaseCallback):
@@ -197,7 +209,7 @@ def ppo_stage_functions(cfg: TrainConfig, out: Path, progress: bool):
 
 
 def save_ppo_policy(cfg: TrainConfig, model, pol: Path, final: EvalResult, episodes: int, ppo_cfg: dict,
-                    extra: dict | None = None) -> None:
+                    extra: dict | None = None, env_steps: int | None = None) -> None:
     """Write a PPO model as a policy directory (agents.policy)."""
     from agents.policy import write_policy_meta
 
@@ -206,6 +218,8 @@ def save_ppo_policy(cfg: TrainConfig, model, pol: Path, final: EvalResult, episo
                                            "ep_success_buffer"])
     write_policy_meta(pol, {"algo": "ppo", "weights": "model.zip", "env_id": cfg.env,
                             "env_kwargs": cfg.env_kwargs, "name": cfg.name, "ppo": ppo_cfg,
-                            "trained": {"episodes": episodes, "env_steps": int(model.num_timesteps),
+                            "trained": {"episodes": episodes,
+                                        "env_steps": int(env_steps if env_steps is not None
+                                                         else model.num_timesteps),
                                         "eval_success_rate": final.success_rate,
                                         "eval_episodes": final.episodes}, **(extra or {})})
