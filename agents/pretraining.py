@@ -148,12 +148,15 @@ def _features(u: np.ndarray, degree: int) -> np.ndarray:
 
 
 def surrogate_evaluator(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GRID,
-                        degree: int = 3) -> tuple[Evaluate, dict]:
+                        degree: int | None = None) -> tuple[Evaluate, dict]:
     """An ``evaluate`` that returns the table's value where simulated and a polynomial fit
-    elsewhere; also the fit's residual RMS (deg) on the simulated states."""
+    elsewhere; also the fit's residual RMS (deg) on the simulated states. ``degree`` defaults
+    to the highest (up to 3) with at least twice as many simulated states as coefficients."""
     idx = np.array([grid.unflat(k) for k in range(grid.size)])
     u = idx / (np.array(grid.shape) - 1.0)
     known = ~(np.isnan(static.ravel()) | np.isnan(dynamic.ravel()))
+    if degree is None:
+        degree = next((d for d in (3, 2, 1) if known.sum() >= 2 * _features(u[:1], d).shape[1]), 1)
     n_feat = _features(u[:1], degree).shape[1]
     if known.sum() < 2 * n_feat:
         raise ValueError(f"the table has {int(known.sum())} simulated states; a degree-{degree} fit needs "
@@ -173,6 +176,7 @@ def surrogate_evaluator(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GR
         return float(full_s[k]), float(full_d[k])
 
     rms["known_states"] = int(known.sum())
+    rms["degree"] = degree
     return evaluate, rms
 
 

@@ -139,6 +139,7 @@ def _face_angle(xz: np.ndarray, r: np.ndarray, center_xz: tuple[float, float], d
     lo, hi = float(np.min(u)), float(np.max(u))
     span = hi - lo
     c = 0.5 * (lo + hi)
+    bin_m = min(bin_m, middle * span / 6.0)  # at least six bins across a narrow bed
     edges = np.arange(c - 0.5 * middle * span, c + 0.5 * middle * span + 1e-12, bin_m)
     pu, pv = [], []
     for a, b in zip(edges[:-1], edges[1:], strict=True):
@@ -181,6 +182,7 @@ def dynamic_angle(x: np.ndarray, radius: np.ndarray | float, center: tuple[float
             angles.append(abs(a))
             counts.append(n)
     if not angles:
-        raise DemError("dynamic_angle: fewer than 10 particles near either end face; is the drum filled "
-                       "and are center/length_m those of the drum?")
+        raise DemError("dynamic_angle: no surface found at either end face (fewer than 10 particles "
+                       "within face_slab_m, or fewer than 3 surface bins); is the drum filled and are "
+                       "center/length_m those of the drum?")
     return AngleResult(float(np.mean(angles)), tuple(angles), tuple(counts))

@@ -139,7 +139,8 @@ class LiftingCylinder:
         except DemError:
             # no heap to fit (the bed ran out flat): the overall slope, height over the spread
             spread = float(np.percentile(np.hypot(x[:, 0], x[:, 1]), 95))
-            return math.degrees(math.atan2(float(np.max(x[:, 2] - r)), max(spread, 1e-9)))
+            slope = math.degrees(math.atan2(float(np.max(x[:, 2] - r)), max(spread, 1e-9)))
+            return max(slope, 0.1)  # 0 is reserved for 'left the grid' (eq. 5.8)
 
 
 def _rebuilt_with(sim: Simulation, keep: np.ndarray, scene: LiftingCylinder) -> Simulation:
