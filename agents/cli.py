@@ -22,6 +22,11 @@ def register(app: typer.Typer) -> None:
         policy_dir: Annotated[Path | None, typer.Option(help="Override policy_dir.")] = None,
     ) -> None:
         """Train an agent as the config says; logs, reward curve and checkpoints go to results/train/NAME."""
+        from agents.plc_training import is_plc_grid_config, run_plc_cli  # kind: plc_grid (RL-PLC, issue 8)
+
+        if is_plc_grid_config(config):
+            run_plc_cli(config, resume, progress, output_dir)
+            return
         from agents.config import load_train_config
         from agents.train import run_training
 

@@ -2,16 +2,23 @@
 
 A grid of (L x W x H) 400 x 200 x 100 elements; the state is the unit's grid position (three
 elements); six discrete actions move it by one element along one axis (0: +x, 1: -x, 2: +y,
-3: -y, 4: +z, 5: -z). The reward is the current Euclidean distance to the target over the
-initial distance (4.6.1, taken literally); leaving the grid ends the episode with -200;
+3: -y, 4: +z, 5: -z). The reward is minus the current Euclidean distance to the target over
+the initial distance (4.6.1 names the ratio; its sign is ours: taken literally the ratio grows
+as the unit moves away, so dawdling far from the target would pay up to ~+1000 an episode, as
+much as reaching it; as a cost of -d/d0 per step every step costs most far away, the return of
+a success is ~1000 minus half its length and a wandering episode's is far below zero, the
+scale of Figs 4.29-4.32); leaving the grid ends the episode with -200;
 coming within +-2 elements of the target on every axis ends it with +1000; ``max_steps``
 (1000, as the reference's pre-training) truncates it.
 
-The PLC variant adds seeded noise on the executed actions that imitates the communication
-delay between the Python agent and the PLC: with probability ``delay_probability`` the
-previously executed action is executed again instead of the new one (the new one "arrived
-late"). ``GridTask`` is the plain-Python core (the agents' pre-training environment can use it
-with ``delay_probability = 0``); ``GridTaskProgram`` runs it as OB1 over the RL handshake block.
+The PLC variant adds noise that imitates the communication delay between the Python agent and
+the PLC: with probability ``delay_probability`` the previously executed action is executed
+again instead of the new one (the new one "arrived late"), and the reported state may deviate
+from the true position by ``state_offset`` elements (4.6.1: "deviations in the state"). A
+closed-loop policy shrugs off the first (it only slows the unit down); the second is what
+makes a policy trained without the PLC miss the +-2-element target. ``GridTask`` is the
+plain-Python core (``agents.envs.grid.GridEnv`` uses it with the noise off);
+``GridTaskProgram`` runs it as OB1 over the RL handshake block.
 """
 
 from __future__ import annotations
@@ -53,6 +60,9 @@ class GridConfig:
     max_steps: int = 1000
     delay_probability: float = 0.0
     """Chance that the previous action is executed instead of the new one (PLC noise)."""
+    state_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Elements added to the reported state (PLC noise: the state the agent sees deviates from the
+    unit's true position, which alone decides boundary and target)."""
 
     @classmethod
     def from_parameters(cls, p: Mapping[str, Any], source: str = "grid_task") -> GridConfig:
@@ -61,6 +71,9 @@ class GridConfig:
         problems = [f"parameters.{k}: unknown (known: {sorted(known)})" for k in p if k not in known]
         cfg = cls(**{k: v for k, v in p.items() if k in known})
         cfg.size = tuple(int(v) for v in cfg.size)  # type: ignore[assignment]
+        cfg.state_offset = tuple(float(v) for v in cfg.state_offset)  # type: ignore[assignment]
+        if len(cfg.state_offset) != 3:
+            problems.append(f"parameters.state_offset: {list(cfg.state_offset)} must have 3 values (x, y, z)")
         if cfg.target is not None:
             cfg.target = tuple(int(v) for v in cfg.target)  # type: ignore[assignment]
             if not all(0 <= t < n for t, n in zip(cfg.target, cfg.size, strict=True)):
@@ -104,7 +117,11 @@ class GridTask:
                 break
         self.initial_distance = math.dist(self.pos, self.target)
         self.steps, self.done, self.last_action = 0, False, 0
-        return [float(v) for v in self.pos]
+        return self.state()
+
+    def state(self) -> list[float]:
+        """The reported state: the grid position plus ``state_offset``."""
+        return [p + o for p, o in zip(self.pos, self.config.state_offset, strict=True)]
 
     def step(self, action: int) -> StepResult:
         """Execute one action (possibly delayed: the previous one) and score it."""
@@ -118,7 +135,7 @@ class GridTask:
         self.last_action = executed
         self.pos = [p + d for p, d in zip(self.pos, MOVES[executed], strict=True)]
         self.steps += 1
-        state = [float(v) for v in self.pos]
+        state = self.state()
         cfg = self.config
         if not all(0 <= p < n for p, n in zip(self.pos, cfg.size, strict=True)):
             self.done = True
@@ -126,7 +143,7 @@ class GridTask:
         if self._reached():
             self.done = True
             return StepResult(state, cfg.target_reward, True)
-        reward = math.dist(self.pos, self.target) / self.initial_distance
+        reward = -math.dist(self.pos, self.target) / self.initial_distance  # see the module docstring
         truncated = self.steps >= cfg.max_steps
         self.done = truncated
         return StepResult(state, reward, False, truncated)
@@ -198,5 +215,5 @@ class GridTaskProgram(Program):
                 self._pending = None
             self.hs.publish(result)
         else:  # a step after the end, an unknown command or action: report, change nothing
-            self.hs.publish(StepResult([float(v) for v in self.task.pos], 0.0, True))
+            self.hs.publish(StepResult(self.task.state(), 0.0, True))
         self.hs.set_safe(self.task.done)

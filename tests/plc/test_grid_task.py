@@ -21,14 +21,14 @@ def _task(**kw: object) -> GridTask:
     return task
 
 
-def test_reward_is_the_distance_ratio() -> None:
+def test_reward_is_minus_the_distance_ratio() -> None:
     task = _task(delay_probability=0.0)
     task.pos, task.target = [10, 20, 30], [14, 20, 33]  # distance 5
     task.initial_distance = 5.0
     r = task.step(0)  # +x: distance sqrt(9 + 9)
-    assert r.reward == pytest.approx(math.sqrt(18) / 5.0) and not r.done
+    assert r.reward == pytest.approx(-math.sqrt(18) / 5.0) and not r.done
     r = task.step(1)  # back: 5 / 5
-    assert r.reward == pytest.approx(1.0) and r.state == [10.0, 20.0, 30.0]
+    assert r.reward == pytest.approx(-1.0) and r.state == [10.0, 20.0, 30.0]
 
 
 def test_leaving_the_grid_ends_with_minus_200() -> None:
@@ -103,9 +103,9 @@ def test_lock_step_over_s7_two_round_trips_per_step(grid_plc: SoftPlc) -> None:
         s1 = step(1, 4)  # +z (or +x if delayed)
         assert s1[0] == seq
         assert sum(abs(b - a) for a, b in zip(s0[3], s1[3], strict=True)) == 1.0
-        target = (300, 150, 50)
+        target = (303, 147, 53)  # the YAML's state_offset (3, -3, 3) shifts the reported positions
         d0, d1 = math.dist(s0[3], target), math.dist(s1[3], target)
-        assert s1[1] == pytest.approx(d1 / d0, rel=1e-6)
+        assert s1[1] == pytest.approx(-d1 / d0, rel=1e-6)
     finally:
         client.disconnect()
 
@@ -118,7 +118,7 @@ def test_the_plc_program_equals_the_python_task_step_for_step() -> None:
     rt = PlcRuntime(load_config(GRID_YAML))
     rt.run()
     img = rt.image
-    twin = GridTask(GridConfig(delay_probability=0.05), seed=0)
+    twin = GridTask(GridConfig(delay_probability=0.05, state_offset=(3.0, -3.0, 3.0)), seed=0)  # the YAML
     actions = [(i * 5 + i // 7) % 6 for i in range(300)]
     plc_trace, twin_trace = [], []
     for i, action in enumerate(actions):
