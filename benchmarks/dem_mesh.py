@@ -5,12 +5,13 @@ The bed of ../shared/benchmarks/lammps_bed.in (5000 spheres, d = 4 mm, rho = 250
 same settled bed:
 
 * whole steps with the five analytic planes (compiled loop) and with an open mesh box of 10
-  triangles, and of 4000 triangles (each face 20 x 20 squares): particle-steps per second;
+  triangles, and of 4000 triangles (each face 20 x 20 squares): particle-steps per second, on
+  one thread (serial kernels) and on two;
 * the mesh kernel alone (``TriangleMesh.add_forces``), ns per particle and call, for the box
   and for a moving 1280-triangle ellipsoid end-effector pressed into the bed surface;
 * the same kernel on a 45,000-sphere bed (the 5k bed tiled 3 x 3): cost linear in particles.
 
-    .venv/bin/python benchmarks/dem_mesh.py [--steps 500] [--repeats 3] [--threads 2]
+    .venv/bin/python benchmarks/dem_mesh.py [--steps 300] [--repeats 3] [--threads 2]
 """
 
 from __future__ import annotations
@@ -87,11 +88,12 @@ def make_sim(bed: dict[str, np.ndarray], walls: str, tiles: int = 1
     return sim, mesh
 
 
-def whole_steps(bed, walls: str, steps: int, repeats: int) -> float:
+def whole_steps(bed, walls: str, steps: int, repeats: int, parallel: bool) -> float:
     """Best particle-steps per second over blocks of 50 steps (the machine is shared: best-of-N)."""
     best = 0.0
     for _ in range(repeats):
         sim, _ = make_sim(bed, walls)
+        sim.parallel = parallel
         sim.step(10)  # compile and warm up outside the timing
         for _ in range(max(steps // 50, 1)):
             t0 = time.perf_counter()
@@ -125,38 +127,45 @@ def effector(sim: Simulation) -> TriangleMesh:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--settle", type=int, default=15000)
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
     print(f"threads {numba.get_num_threads()}, dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
+    print("(on a loaded shared machine a parallel region can wait a whole scheduler period for its "
+          "second thread: the one-thread figures are the robust ones)")
     bed = settled_bed(args.settle)
-    psps = {w: whole_steps(bed, w, args.steps, args.repeats) for w in ("planes", "mesh10", "mesh4000")}
-    for w, p in psps.items():
-        print(f"5k bed, {w:>8}: {p:.3e} particle-steps/s ({p / psps['planes']:.2f} of the planes' rate)")
+    psps = {}
+    for par, tag in ((False, "1t"), (True, "2t")):
+        for w in ("planes", "mesh10", "mesh4000"):
+            psps[w, tag] = whole_steps(bed, w, args.steps, args.repeats, par)
+            print(f"5k bed, {tag}, {w:>8}: {psps[w, tag]:.3e} particle-steps/s "
+                  f"({psps[w, tag] / psps['planes', tag]:.2f} of the planes' rate)", flush=True)
     calls = 40 * args.repeats
     sim, box = make_sim(bed, "mesh10")
-    ns_box10 = kernel_ns(sim, box, calls)
-    ns_box10_serial = kernel_ns(sim, box, calls, parallel=False)
-    print(f"mesh kernel, 5k bed, box of 10 triangles: {ns_box10:.1f} ns/particle "
-          f"({ns_box10_serial:.1f} on one thread; {box.n_contacts} contacts)")
+    ns = {"box10_1t": kernel_ns(sim, box, calls, parallel=False),
+          "box10_2t": kernel_ns(sim, box, calls, parallel=True)}
     eff = effector(sim)
-    ns_eff = kernel_ns(sim, eff, calls)
-    print(f"mesh kernel, 5k bed, effector of 1280 triangles: {ns_eff:.1f} ns/particle "
-          f"({eff.n_contacts} contacts)")
+    ns["effector_1t"] = kernel_ns(sim, eff, calls, parallel=False)
     sim4, box4 = make_sim(bed, "mesh4000")
-    ns_box4000 = kernel_ns(sim4, box4, calls)
+    ns["box4000_1t"] = kernel_ns(sim4, box4, calls, parallel=False)
     big, big_box = make_sim(bed, "mesh10", tiles=3)
-    ns_big = kernel_ns(big, big_box, max(calls // 4, 5))
-    print(f"mesh kernel: box of 4000 triangles {ns_box4000:.1f} ns/particle; 45k bed, box of 10 triangles "
-          f"{ns_big:.1f} ns/particle ({ns_big / ns_box10:.2f} of the 5k cost per particle)")
-    print(f"BENCH psps_5k_planes={psps['planes']:.4g} psps_5k_mesh10={psps['mesh10']:.4g} "
-          f"psps_5k_mesh4000={psps['mesh4000']:.4g} ratio_mesh_planes={psps['mesh10'] / psps['planes']:.3g} "
-          f"kernel_ns_box10={ns_box10:.3g} kernel_ns_box10_1thread={ns_box10_serial:.3g} "
-          f"kernel_ns_box4000={ns_box4000:.3g} "
-          f"kernel_ns_effector={ns_eff:.3g} kernel_ns_45k={ns_big:.3g}")
+    ns["45k_1t"] = kernel_ns(big, big_box, max(calls // 4, 5), parallel=False)
+    ns["45k_2t"] = kernel_ns(big, big_box, max(calls // 4, 5), parallel=True)
+    print(f"mesh kernel ns/particle, 5k bed: box of 10 triangles {ns['box10_1t']:.1f} (1 thread), "
+          f"{ns['box10_2t']:.1f} (2 threads; {box.n_contacts} contacts); box of 4000 triangles "
+          f"{ns['box4000_1t']:.1f}; effector of 1280 triangles {ns['effector_1t']:.1f} "
+          f"({eff.n_contacts} contacts)")
+    print(f"mesh kernel ns/particle, 45k bed: {ns['45k_1t']:.1f} (1 thread, "
+          f"{ns['45k_1t'] / ns['box10_1t']:.2f} of the 5k cost), {ns['45k_2t']:.1f} (2 threads)")
+    print(f"BENCH psps_5k_planes_1t={psps['planes', '1t']:.4g} psps_5k_mesh10_1t={psps['mesh10', '1t']:.4g} "
+          f"psps_5k_mesh4000_1t={psps['mesh4000', '1t']:.4g} "
+          f"ratio_mesh_planes_1t={psps['mesh10', '1t'] / psps['planes', '1t']:.3g} "
+          f"psps_5k_planes_2t={psps['planes', '2t']:.4g} psps_5k_mesh10_2t={psps['mesh10', '2t']:.4g} "
+          f"ratio_mesh_planes_2t={psps['mesh10', '2t'] / psps['planes', '2t']:.3g} "
+          + " ".join(f"kernel_ns_{k}={v:.3g}" for k, v in ns.items()))
 
 
 if __name__ == "__main__":
