@@ -329,17 +329,18 @@ class Simulation:
         if n <= 0:
             return
         self._prepare()
-        if self._has_python_hooks:
-            for _ in range(n):
-                self._python_step()
-            return
+        advance = self._python_steps if self._has_python_hooks else self._advance
         done = 0
         if self.parallel is None and self.n >= PARALLEL_MIN and n >= 9 and \
                 time.monotonic() - self._probed_at > PROBE_EVERY_S:
-            done = self._probe(min(20, n // 3))
-        self._advance(n - done)
+            done = self._probe(min(20, n // 3), advance)
+        advance(n - done)
 
-    def _probe(self, k: int) -> int:
+    def _python_steps(self, n: int) -> None:
+        for _ in range(n):
+            self._python_step()
+
+    def _probe(self, k: int, advance) -> int:
         """Time k steps with the serial and k with the parallel kernels; keep the faster.
 
         On a shared machine a busy core makes every parallel region wait for a descheduled
@@ -348,9 +349,9 @@ class Simulation:
         cost = {}
         for par in (False, True):
             self._kern = _KERNELS[par]
-            self._advance(1)  # compiled and warm before timing
+            advance(1)  # compiled and warm before timing
             t0 = time.perf_counter()
-            self._advance(k)
+            advance(k)
             cost[par] = time.perf_counter() - t0
         self._auto_parallel = cost[True] < cost[False]
         self._kern = _KERNELS[self._auto_parallel]
