@@ -42,7 +42,7 @@ if TYPE_CHECKING:
 
 MotionFunction = Callable[[float], Any]
 MAX_CELLS = 2_000_000  # cap of the triangle grid (int64 offsets: 16 MB)
-SLOTS = 8  # contacts with history per particle and mesh
+SLOTS = 4  # contacts with history per particle and mesh (a box corner needs 3)
 
 
 @dataclass(frozen=True)
