@@ -41,6 +41,8 @@ class PPOSection(_Strict):
     total_steps: int = Field(200_000, gt=0, description="Environment steps to train at most.")
     overrides: dict[str, Any] = Field(default_factory=dict, description="Fields of PPOConfig to change, e.g. "
                                       "{gamma: 0.9, n_steps: 500}.")
+    ent_coef_after: tuple[int, float] | None = Field(
+        None, description="[steps, value]: from this many steps on the entropy coefficient is value.")
 
 
 class ACRLSection(_Strict):

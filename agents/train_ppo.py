@@ -47,6 +47,10 @@ class _LogCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         self.bar.update(self.training_env.num_envs)
+        after = self.cfg.ppo.ent_coef_after
+        if after is not None and self.num_timesteps >= after[0] and self.model.ent_coef != after[1]:
+            self.model.ent_coef = float(after[1])
+            self.bar.write(f"entropy coefficient {after[1]} from {self.num_timesteps} steps on")
         for info in self.locals["infos"]:
             ep = info.get("episode")
             if ep is not None:
