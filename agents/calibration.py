@@ -292,11 +292,23 @@ def run_episodes(agent: MorlA2C, ev: CachedEvaluator, target: Target, episodes: 
 
 
 def pretrain(agent: MorlA2C, table: Evaluate, target: Target, episodes: int = 200, max_steps: int = 100,
-             seed: int = 0) -> list[float]:
-    """Pre-training on a look-up table (5.3.2): episode returns."""
+             seed: int = 0, target_jitter_deg: float = 0.0) -> list[float]:
+    """Pre-training on a look-up table (5.3.2): episode returns.
+
+    ``target_jitter_deg`` > 0 draws each episode's targets uniformly within that many degrees
+    of the material's (the noise of 5.3.2 that helps generalisation): with the angle deviations
+    in the observation, this is training on materials shifted against the proxy."""
     ev = CachedEvaluator(table, agent.grid)
-    res = run_episodes(agent, ev, target, episodes, max_steps, np.random.default_rng(seed))
-    return res.episode_returns
+    rng = np.random.default_rng(seed)
+    if target_jitter_deg <= 0:
+        return run_episodes(agent, ev, target, episodes, max_steps, rng).episode_returns
+    returns: list[float] = []
+    for _ in range(episodes):
+        j = rng.uniform(-target_jitter_deg, target_jitter_deg, 2)
+        t = Target(target.static_deg + j[0], target.dynamic_deg + j[1], target.tolerance_deg,
+                   target.w_static, target.w_dynamic)
+        returns += run_episodes(agent, ev, t, 1, max_steps, rng).episode_returns
+    return returns
 
 
 def calibrate(agent: MorlA2C, evaluate: Evaluate, target: Target, max_evaluations: int = 100,

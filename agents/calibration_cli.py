@@ -41,6 +41,8 @@ class CalibrationConfig(BaseModel):
                                        description="Proxy look-up table (CSV); null: no pre-training.")
     pretrain_episodes: int = Field(3000, ge=0, description="Pre-training episodes on the table.")
     pretrain_max_steps: int = Field(100, ge=1, description="Steps per pre-training episode (5.5: 100).")
+    pretrain_target_jitter_deg: float = Field(3.0, ge=0, description="Targets drawn within +-this of the "
+                                              "material's per pre-training episode (generalisation).")
     max_evaluations: int = Field(60, ge=1, description="Live DEM evaluations before giving up.")
     restart_after: int = Field(30, ge=1, description="Iterations without success before a random restart.")
     seed: int = Field(0, description="Seed of the agent and of the start states.")
@@ -123,7 +125,8 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
         s_tab, d_tab = load_table(Path(cfg.pretrain_table))
         table, fit = surrogate_evaluator(s_tab, d_tab)
         t0 = time.perf_counter()
-        returns = pretrain(agent, table, target, cfg.pretrain_episodes, cfg.pretrain_max_steps, cfg.seed)
+        returns = pretrain(agent, table, target, cfg.pretrain_episodes, cfg.pretrain_max_steps, cfg.seed,
+                           cfg.pretrain_target_jitter_deg)
         pre = {"episodes": cfg.pretrain_episodes, "wall_s": round(time.perf_counter() - t0, 1), **fit,
                "table": cfg.pretrain_table}
         plot_pretraining(returns, out / "pretraining_returns.png", cfg.material)

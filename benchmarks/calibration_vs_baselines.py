@@ -93,6 +93,7 @@ def main() -> None:
     ap.add_argument("--budget", type=int, default=100)
     ap.add_argument("--shift", type=float, default=2.0)
     ap.add_argument("--pretrain-episodes", type=int, default=3000)
+    ap.add_argument("--jitter", type=float, default=3.0, help="pre-training target jitter, deg")
     args = ap.parse_args()
     from dem.calibration_materials import table_5_1
 
@@ -115,7 +116,7 @@ def main() -> None:
         static, drum = LiftingCylinder(bulk), RotatingDrum(bulk)
         material = lambda p: (static.evaluate(p), drum.evaluate(p))  # noqa: E731
     agent = MorlA2C(CalibConfig(seed=0))
-    pretrain(agent, proxy, target, args.pretrain_episodes)
+    pretrain(agent, proxy, target, args.pretrain_episodes, target_jitter_deg=args.jitter)
     counts: dict[str, list[int]] = {"morl": [], "cma": [], "tpe": []}
     for k in range(args.starts):
         res = calibrate(copy.deepcopy(agent), material, target, args.budget, seed=1000 + k)

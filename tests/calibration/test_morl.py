@@ -68,7 +68,7 @@ def test_table_evaluator_refuses_missing_entries():
 def pretrained():
     s, d = surface_table()
     agent = MorlA2C(CalibConfig(seed=0))
-    returns = pretrain(agent, table_evaluator(s, d), TGT, episodes=3000)
+    returns = pretrain(agent, table_evaluator(s, d), TGT, episodes=3000, target_jitter_deg=3.0)
     return agent, returns
 
 
@@ -94,4 +94,4 @@ def test_retraining_on_a_shifted_material(pretrained):
                         seed=100 + seed)
         assert not res.success or TGT.hit(*res.angles)
         counts.append(res.evaluations if res.success else 10**4)
-    assert np.median(counts) <= 15, counts
+    assert np.median(counts) <= 12, counts
