@@ -454,23 +454,31 @@ def run_plc_pipeline(cfg: PlcGridTrainConfig, resume: bool = False, progress: bo
         for stage in STAGES:
             if stage in logs and logs[stage].stopped:
                 continue
-            log = StageLog(stage)
+            log = logs.get(stage) or StageLog(stage)  # a stage cut short continues where it was saved
             total = {
                 "pretrain": cfg.pretrain.max_episodes,
                 "baseline": cfg.baseline_episodes,
                 "retrain": cfg.retrain.max_episodes,
                 "test": cfg.test_episodes,
             }[stage]
-            bar = tqdm(total=total, desc=stage, disable=not progress, unit="ep")
+            bar = tqdm(total=total, initial=len(log.returns), desc=stage, disable=not progress, unit="ep")
+            t_stage, wall0 = time.perf_counter(), log.wall_s
 
-            def tick(lg: StageLog, bar=bar) -> None:
+            def tick(lg: StageLog, bar=bar, t_stage=t_stage, wall0=wall0) -> None:
                 bar.update(1)
-                if len(lg.successes) % 20 == 0:
-                    bar.set_postfix(
-                        success=f"{np.mean(lg.successes[-200:]):.2f}",
-                        ret=f"{np.mean(lg.returns[-200:]):.0f}",
-                        len=f"{np.mean(lg.lengths[-200:]):.0f}",
-                    )
+                n = len(lg.successes)
+                if n % 20 == 0:
+                    post = {
+                        "success": f"{np.mean(lg.successes[-200:]):.2f}",
+                        "ret": f"{np.mean(lg.returns[-200:]):.0f}",
+                        "len": f"{np.mean(lg.lengths[-200:]):.0f}",
+                    }
+                    bar.set_postfix(post)
+                if n % 100 == 0:  # a checkpoint (--resume) and a line for runs without a bar
+                    lg.wall_s = wall0 + time.perf_counter() - t_stage
+                    _save_progress(out, agent, {**logs, lg.name: lg})
+                    with open(out / "progress.log", "a") as f:
+                        f.write(f"{lg.name} episode {n} wall {lg.wall_s:.0f} s {post}\n")
 
             if stage == "pretrain":
                 env = python_env_for(params)
@@ -524,7 +532,7 @@ def _eval(
     greedy: bool,
 ) -> None:
     """A fixed policy for ``episodes`` episodes (sampled unless ``greedy``); no updates."""
-    t0 = time.perf_counter()
+    t0 = time.perf_counter() - log.wall_s
     while len(log.returns) < episodes:
         log.add(run_episode(env, agent, greedy=greedy, seed=seed + len(log.returns)))
         tick(log)

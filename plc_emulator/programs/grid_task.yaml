@@ -15,7 +15,7 @@ parameters:
   target_reward: 1000.0
   max_steps: 1000
   delay_probability: 0.05  # executed action = previous one with this chance (communication delay)
-  state_offset: [3.0, -3.0, 3.0]  # elements added to the reported state (its deviation from the true position)
+  state_offset: [8.0, -8.0, 6.0]  # elements added to the reported state (its deviation from the true position)
   seed: 0                  # noise and start positions; a reset with rl.seed != 0 reseeds
   move_time_s: 0.0         # PLC time before a step's result is reported (s); 0: in the same scan
   handshake_db: 100

@@ -103,7 +103,7 @@ def test_lock_step_over_s7_two_round_trips_per_step(grid_plc: SoftPlc) -> None:
         s1 = step(1, 4)  # +z (or +x if delayed)
         assert s1[0] == seq
         assert sum(abs(b - a) for a, b in zip(s0[3], s1[3], strict=True)) == 1.0
-        target = (303, 147, 53)  # the YAML's state_offset (3, -3, 3) shifts the reported positions
+        target = (308, 142, 56)  # the YAML's state_offset (8, -8, 6) shifts the reported positions
         d0, d1 = math.dist(s0[3], target), math.dist(s1[3], target)
         assert s1[1] == pytest.approx(-d1 / d0, rel=1e-6)
     finally:
@@ -118,7 +118,7 @@ def test_the_plc_program_equals_the_python_task_step_for_step() -> None:
     rt = PlcRuntime(load_config(GRID_YAML))
     rt.run()
     img = rt.image
-    twin = GridTask(GridConfig(delay_probability=0.05, state_offset=(3.0, -3.0, 3.0)), seed=0)  # the YAML
+    twin = GridTask(GridConfig(delay_probability=0.05, state_offset=(8.0, -8.0, 6.0)), seed=0)  # the YAML
     actions = [(i * 5 + i // 7) % 6 for i in range(300)]
     plc_trace, twin_trace = [], []
     for i, action in enumerate(actions):
