@@ -41,7 +41,7 @@ class DrawDownConfig:
     z_box_m: float = 0.20
     fill_m: float = 0.08
     z_platform_m: float = 0.08
-    platform_half_m: float = 0.05
+    platform_half_m: float = 0.06
     dt_s: float = 5e-5
     fill_settle_s: float = 0.5
     run_s: float = 2.0
@@ -111,10 +111,10 @@ class DrawDown:
         on_platform = (x[:, 2] > c.z_platform_m) & (x[:, 2] < c.z_box_m) & \
             (np.abs(x[:, 0]) < c.platform_half_m)
         hw = 0.5 * c.width_m
-        shear = _profile_angle(x[upper, 0], x[upper, 2] + r[upper], -hw + 2 * d, 0.0, 2 * d)
-        flanks = [_profile_angle(x[on_platform, 0], x[on_platform, 2], a, b, 1.5 * d)
-                  for a, b in ((-c.platform_half_m, -0.3 * c.platform_half_m),
-                               (0.3 * c.platform_half_m, c.platform_half_m))]
+        shear = _profile_angle(x[upper, 0], x[upper, 2] + r[upper], -hw + d, 0.0, d)
+        flanks = [_profile_angle(x[on_platform, 0], x[on_platform, 2] + r[on_platform], a, b, d)
+                  for a, b in ((-c.platform_half_m, -0.2 * c.platform_half_m),
+                               (0.2 * c.platform_half_m, c.platform_half_m))]
         flanks = [f for f in flanks if math.isfinite(f)]
         if not flanks or not math.isfinite(shear):
             raise DemError(f"draw_down: nothing to measure ({int(upper.sum())} particles left above, "
