@@ -88,17 +88,23 @@ def make_sim(bed: dict[str, np.ndarray], walls: str, tiles: int = 1
     return sim, mesh
 
 
+def _clock(parallel: bool | None):
+    """One thread: its CPU time (immune to being descheduled on a shared machine); two: wall time."""
+    return time.perf_counter if parallel else time.thread_time
+
+
 def whole_steps(bed, walls: str, steps: int, repeats: int, parallel: bool) -> float:
     """Best particle-steps per second over blocks of 50 steps (the machine is shared: best-of-N)."""
     best = 0.0
+    clock = _clock(parallel)
     for _ in range(repeats):
         sim, _ = make_sim(bed, walls)
         sim.parallel = parallel
         sim.step(10)  # compile and warm up outside the timing
         for _ in range(max(steps // 50, 1)):
-            t0 = time.perf_counter()
+            t0 = clock()
             sim.step(50)
-            best = max(best, sim.n * 50 / (time.perf_counter() - t0))
+            best = max(best, sim.n * 50 / max(clock() - t0, 1e-9))
     return best
 
 
@@ -108,10 +114,11 @@ def kernel_ns(sim: Simulation, mesh: TriangleMesh, calls: int, parallel: bool | 
     sim.compute_forces()
     mesh.add_forces(sim)
     best = float("inf")
+    clock = _clock(parallel)
     for _ in range(calls):
-        t0 = time.perf_counter()
+        t0 = clock()
         mesh.add_forces(sim)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best / sim.n * 1e9
 
 
@@ -134,8 +141,8 @@ def main() -> None:
     args = ap.parse_args()
     numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
     print(f"threads {numba.get_num_threads()}, dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
-    print("(on a loaded shared machine a parallel region can wait a whole scheduler period for its "
-          "second thread: the one-thread figures are the robust ones)")
+    print("(one thread: timed by its CPU time; two threads: wall time, and on a loaded shared machine a "
+          "parallel region can wait a whole scheduler period for its second thread)")
     bed = settled_bed(args.settle)
     psps = {}
     for par, tag in ((False, "1t"), (True, "2t")):
