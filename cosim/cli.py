@@ -28,6 +28,7 @@ def _root() -> None:
 
 
 def _register_all() -> None:
+    from agents import calibration_cli
     from agents import cli as agents_cli
     from cosim import commands
     from cosim.transport import cli as transport_cli
@@ -39,6 +40,7 @@ def _register_all() -> None:
     fmu_cli.register(app)
     plc_cli.register(app)
     agents_cli.register(app)
+    calibration_cli.register(app)
 
 
 _register_all()
