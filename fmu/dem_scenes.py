@@ -77,6 +77,8 @@ _OUTPUTS: tuple[Var, ...] = (
       for c in ("w", "x", "y", "z")),
     *(Var(f"parcel_w{c}", "output", "Real", "rad/s", f"parcel angular velocity {c}")
       for c in ("x", "y", "z")),
+    *(Var(f"effector{i}_f{c}", "output", "Real", "N", f"contact force of the film on effector {i}, {c}")
+      for i in (1, 2) for c in ("x", "y", "z")),
     Var("angle_of_repose", "output", "Real", "rad", "angle of repose (calibration scenes; 0 for psm)"),
     Var("n_particles", "output", "Integer", None, "number of DEM particles"),
     Var("dem_substeps", "output", "Integer", None, "DEM sub-steps in the last communication step"),
@@ -89,7 +91,7 @@ def default_values() -> dict[str, Any]:
     """Start value of every variable: Table 4.2 frictions, the PSM scene's defaults (PsmParams;
     a test keeps them equal), so an FMU left at its defaults shares the scene's film cache."""
     values: dict[str, Any] = {
-        "scene": "psm", "dem_dt": 0.0, "n_effectors": 1, "effector1_x0": 1.0, "effector2_x0": 3.0,
+        "scene": "psm", "dem_dt": 0.0, "n_effectors": 1, "effector1_x0": 0.95, "effector2_x0": 3.0,
         "parcel_x0": 1.3, "parcel_mass": 0.7, "parcel_length": 0.4, "parcel_width": 0.2, "parcel_height": 0.1,
         "friction_parcel_film": 0.6, "friction_parcel_effector": 0.02, "friction_parcel_parcel": 0.02,
         "rolling_parcel_film": 0.9, "rolling_parcel_effector": 0.05, "friction_film_effector": 0.05,
@@ -225,6 +227,9 @@ class PsmAdapter:
         out.update({f"parcel_v{c}": float(v) for c, v in zip("xyz", vel, strict=True)})
         out.update({f"parcel_q{c}": float(v) for c, v in zip("wxyz", quat, strict=True)})
         out.update({f"parcel_w{c}": float(v) for c, v in zip("xyz", omega, strict=True)})
+        for i in range(1, MAX_EFFECTORS + 1):
+            force = self.scene.effector_force(i - 1) if i <= self.n_effectors else (0.0, 0.0, 0.0)
+            out.update({f"effector{i}_f{c}": float(v) for c, v in zip("xyz", force, strict=True)})
         out["angle_of_repose"] = 0.0
         return out
 

@@ -8,6 +8,11 @@ Key expression ``cosim/<run>/<participant>/particles``; one sample per frame:
 float32 keeps a 20,000-particle frame at 240 kB (a view needs no more than 0.1 mm). The
 session is peer mode with scouting off and connects to the endpoint it is given (the
 viewer's or a router's), so nothing listens on a port unless the user asks for it.
+
+A host that runs the DEM FMU with particles on must import zenoh BEFORE it loads any pythonfmu
+FMU: with zenoh loaded after a pythonfmu binary, a process that opened a zenoh session aborts at
+exit in about half the runs ("corrupted double-linked list" in zenoh's exit handler; measured
+with the actuator FMU too, never with zenoh imported first). The FMU cannot do it itself.
 """
 
 from __future__ import annotations

@@ -20,9 +20,9 @@ participants:
     source: psm_wave.py:wave
     options:
       inputs: {parcel_x: 1.3}                                   # m, from the DEM
-      outputs: {set_slide: 1.0, set_tilt: 0.0, set_stroke: 0.0}  # m, rad, m
+      outputs: {set_slide: 0.95, set_tilt: 0.0, set_stroke: 0.0}  # m, rad, m
       parameters:         # the scripted wave of the PSM scene's transport check (dem/scenes/psm_wave.py)
-        x_start: 1.0      # m, behind the parcel (its rear edge is at 1.1 m)
+        x_start: 0.95     # m, behind the parcel (its rear edge is at 1.1 m)
         x_end: 3.35       # m, short of the frozen film edge at 3.5 m
         stroke_up: 0.55   # m, the wave's height: the full stroke of the lift cylinder
         tilt: 0.0         # rad
@@ -35,7 +35,7 @@ participants:
     parameters:
       unit: 1
       command_mode: 3                       # axis setpoints (slide m, tilt rad, stroke m)
-      initial_slide: 1.0                    # m: under the film at the DEM's effector start
+      initial_slide: 0.95                   # m: under the film at the DEM's effector start
       initial_tilt: 0.0
       initial_stroke: 0.0
   - name: dem
@@ -44,7 +44,7 @@ participants:
     parameters:
       scene: psm
       n_effectors: 1
-      effector1_x0: 1.0                     # m, as the actuator's initial slide
+      effector1_x0: 0.95                    # m, as the actuator's initial slide
       parcel_x0: 1.3                        # m (4.4.2)
       parcel_mass: 0.7                      # kg (4.4.2)
       particles_rate_hz: 0.0                # frames/s on zenoh for a live view (0 = off)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import socket
 
 import pytest
+import zenoh  # noqa: F401  # before any pythonfmu FMU loads (see fmu/particle_stream.py)
 
 
 def _free_tcp_port() -> int:

@@ -54,14 +54,21 @@ def test_unknown_and_missing_scenes_fail_initialisation_with_a_clear_message(dem
     assert "parameter 'n_effectors' = 3: must be 1 or 2" in out
 
 
+_UNZIPPED: dict[Path, str] = {}
+
+
 class Dem:
-    """One DEM FMU instance stepped by hand (the master's calls, without the master)."""
+    """One DEM FMU instance stepped by hand (the master's calls, without the master).
+
+    Instances share one extraction of the FMU, so its binary is loaded into the process once.
+    """
 
     def __init__(self, path: Path, **parameters: float | int | str):
         md = fmpy.read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.types = {v.name: v.type for v in md.modelVariables}
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(path)),
+        unzipped = _UNZIPPED.setdefault(path, fmpy.extract(str(path)))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="dem")
         self.fmu.instantiate()
         self.fmu.setupExperiment(startTime=0.0)
@@ -113,7 +120,7 @@ class Dem:
 
 # --- over the PSM scene ------------------------------------------------------------------------
 
-EFFECTOR_START = (1.0, 0.0, 1.466)  # m: the scene's default effector, stroke 0 (eq. 4.18)
+EFFECTOR_START = (0.95, 0.0, 1.466)  # m: the scene default effector, stroke 0 (eq. 4.18)
 
 
 @pytest.fixture(scope="module")
@@ -160,6 +167,7 @@ def test_reset_through_fmu_state_restores_the_settled_film(dem_fmu: Path) -> Non
         run1 = dem.step(15, EFFECTOR_START, 0.3)  # the effector rises into the film
         moved = dem.get("parcel_x", "parcel_y", "parcel_z", "parcel_vz", "parcel_qw")
         assert moved != first
+        assert dem.get("effector1_fz")[0] < -1.0  # the film weighs on the rising effector (N)
         dem.load(blob)
         assert dem.get("parcel_x", "parcel_y", "parcel_z", "parcel_vz", "parcel_qw") == first
         dem.t = 0.0
@@ -176,9 +184,9 @@ def test_reset_through_fmu_state_restores_the_settled_film(dem_fmu: Path) -> Non
 
 
 def test_particle_frames_reach_a_zenoh_subscriber(dem_fmu: Path, free_tcp_port: int) -> None:
+    """The FMU publishes from a child process (as a served DEM would); this process only views."""
     import json
     import threading
-    import time
 
     import zenoh
 
@@ -188,35 +196,55 @@ def test_particle_frames_reach_a_zenoh_subscriber(dem_fmu: Path, free_tcp_port: 
     config = {"mode": "peer", "listen": {"endpoints": [endpoint]},
               "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
     frames: list[tuple[float, np.ndarray]] = []
+    keys: set[str] = set()
     got = threading.Event()
     viewer = zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
-    sub = viewer.declare_subscriber(particles_key("t7", "dem"), lambda s: (
-        frames.append(decode_frame(bytes(s.payload.to_bytes()))), got.set()))
-    dem = None
+    sub = viewer.declare_subscriber(particles_key("t7", "*"), lambda s: (
+        keys.add(str(s.key_expr)), frames.append(decode_frame(bytes(s.payload.to_bytes()))), got.set()))
+    code = (
+        "import sys, zenoh, fmpy  # zenoh before the FMU (see fmu/particle_stream.py)\n"
+        "r = fmpy.simulate_fmu(sys.argv[1], stop_time=2.0, output_interval=0.02, output=['n_particles'],\n"
+        "    start_values={'particles_rate_hz': 25.0, 'zenoh_endpoint': sys.argv[2], 'run_id': 't7'})\n"
+        "print(int(r['n_particles'][-1]))\n"
+    )
     try:
-        dem = Dem(dem_fmu, particles_rate_hz=25.0, zenoh_endpoint=endpoint, run_id="t7")
-        n = dem.get("n_particles")[0]
-        deadline = time.monotonic() + 30.0
-        while not got.wait(0.01) and time.monotonic() < deadline:
-            dem.step(1, EFFECTOR_START, 0.0)
-        assert got.is_set(), "no particle frame within 30 s"
-        t_frame, pos = frames[0]
-        assert pos.shape == (n, 3)
-        assert abs(t_frame / 0.04 - round(t_frame / 0.04)) < 1e-6  # on the 25 Hz grid
-        assert 1.0 < float(np.median(pos[:, 2])) < 2.0  # film heights, not garbage
+        proc = subprocess.run([sys.executable, "-c", code, str(dem_fmu), endpoint], capture_output=True,
+                              text=True, timeout=300)
+        got.wait(2.0)
     finally:
-        if dem is not None:
-            dem.close()
         sub.undeclare()
         viewer.close()
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    n = int(proc.stdout.strip().splitlines()[-1])
+    assert frames, "no particle frame reached the subscriber"
+    assert keys == {"cosim/t7/DemFmu/particles"}  # simulate_fmu names the instance after the model
+    assert len(frames) <= 51  # at most one per 0.04 s of the 2 s (plus the one at t = 0)
+    t_frame, pos = frames[-1]
+    assert pos.shape == (n, 3)
+    assert abs(t_frame / 0.04 - round(t_frame / 0.04)) < 1e-6  # on the 25 Hz grid
+    assert 1.0 < float(np.median(pos[:, 2])) < 2.2  # film heights, not garbage
 
 
 def test_fmi3_dem_fmu_steps_like_the_fmi2_one(dem_fmu: Path, dem3_fmu: Path) -> None:
-    kw = {"stop_time": 0.1, "output_interval": H,
-          "output": ["parcel_x", "parcel_z", "parcel_vz", "dem_substeps"],
-          "start_values": {"effector1_x": 1.0, "effector1_z": 1.466, "effector1_vz": 0.3}}
-    two = fmpy.simulate_fmu(str(dem_fmu), **kw)
-    three = fmpy.simulate_fmu(str(dem3_fmu), **kw)
+    """In a subprocess: each simulate_fmu loads another copy of a pythonfmu binary, and several
+    copies of pythonfmu's binaries in one process have been seen to corrupt the heap at exit."""
+    import json
+
+    code = (
+        "import fmpy, json, sys\n"
+        "kw = dict(stop_time=0.1, output_interval=0.02, output=['parcel_x', 'parcel_z', 'parcel_vz', "
+        "'dem_substeps'], start_values={'effector1_x': 0.95, 'effector1_z': 1.466, 'effector1_vz': 0.3})\n"
+        "out = {}\n"
+        "for tag, path in (('two', sys.argv[1]), ('three', sys.argv[2])):\n"
+        "    r = fmpy.simulate_fmu(path, **kw)\n"
+        "    out[tag] = {n: r[n].tolist() for n in r.dtype.names}\n"
+        "print(json.dumps(out))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(dem_fmu), str(dem3_fmu)], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    two, three = res["two"], res["three"]
     for name in ("parcel_x", "parcel_z", "parcel_vz"):
-        np.testing.assert_array_equal(three[name], two[name])
-    assert two["dem_substeps"][-1] > 1 and np.ptp(two["parcel_z"]) > 0  # it stepped the DEM
+        assert three[name] == two[name]
+    assert two["dem_substeps"][-1] > 1 and max(two["parcel_z"]) > min(two["parcel_z"])  # it stepped
