@@ -51,7 +51,7 @@ def contact_law_pre(nx, ny, nz, delta, vx, vy, vz, wx, wy, wz, reff, meff, estar
     vty = vy - vn * ny
     vtz = vz - vn * nz
     sq = math.sqrt(reff * delta)  # (R* d)^(1/2)
-    q = math.sqrt(sq) * math.sqrt(meff)  # (R* d)^(1/4) m*^(1/2), shared by both dampers
+    q = math.sqrt(sq * meff)  # (R* d)^(1/4) m*^(1/2), shared by both dampers
     c = -2.0 * SQRT_5_6 * beta * q
     kn = 4.0 / 3.0 * estar * sq
     kt = 8.0 * gstar * sq
