@@ -99,7 +99,7 @@ def main() -> None:
         f"  (S7/OPC UA {s7_in / ua_in:.1f}x)"
     )
     print(
-        f"BENCH agent_steps_per_s={max(s7_in, s7_out):.0f} protocol=s7 s7_same_process={s7_in:.0f} "
+        f"BENCH agent_steps_per_s={s7_in:.0f} protocol=s7 s7_same_process={s7_in:.0f} "
         f"s7_other_process={s7_out:.0f} opcua_steps_per_s={ua_in:.0f} python_twin_steps_per_s={python:.0f}"
     )
 

@@ -16,6 +16,6 @@ ppo:                                        # 4.6.1: one hidden layer of 64 (ReL
   ent_coef: 0.0
 pretrain: {max_episodes: 9000, target_success: 0.98, window: 200}   # Python grid, <= 1000 steps an episode
 baseline_episodes: 1000
-retrain: {max_episodes: 10000, target_success: 0.98, window: 200}
+retrain: {max_episodes: 10000, target_success: 0.99, window: 300}
 test_episodes: 1000
 greedy: false          # sample the softmax in baseline and test (a greedy grid policy can oscillate)
