@@ -118,7 +118,12 @@ def test_short_pipeline_updates_only_in_the_plcs_safe_state(tmp_path: Path, monk
                 "name": "tiny",
                 "plc": str(GRID_YAML),
                 "protocol": "s7",
-                "plc_parameters": {"size": [20, 10, 10], "target": [15, 5, 5], "max_steps": 60, "state_offset": [1, -1, 1]},
+                "plc_parameters": {
+                    "size": [20, 10, 10],
+                    "target": [15, 5, 5],
+                    "max_steps": 60,
+                    "state_offset": [1, -1, 1],
+                },
                 "ppo": {"min_batch_steps": 20},
                 "pretrain": {"max_episodes": 12},
                 "baseline_episodes": 4,
@@ -160,6 +165,24 @@ def test_short_pipeline_updates_only_in_the_plcs_safe_state(tmp_path: Path, monk
     # resume: every stage is done, so nothing runs again and the table is the same
     again = run_plc_pipeline(load_plc_grid_config(cfg_path), resume=True, progress=False)
     assert again.rows == res.rows
+    # a test stage cut after 2 episodes (a killed run) resumes with episodes 3 and 4
+    import json
+
+    stages = json.loads((res.out_dir / "stages.json").read_text())
+    cut = stages["test"]
+    stages["test"] = {
+        **cut,
+        "returns": cut["returns"][:2],
+        "successes": cut["successes"][:2],
+        "lengths": cut["lengths"][:2],
+        "stopped": "",
+    }
+    (res.out_dir / "stages.json").write_text(json.dumps(stages))
+    resumed = {
+        r["stage"]: r
+        for r in run_plc_pipeline(load_plc_grid_config(cfg_path), resume=True, progress=False).rows
+    }
+    assert resumed["test"]["episodes"] == 4 and resumed["retrain"] == rows["retrain"]
 
 
 def test_config_errors_name_the_field(tmp_path: Path) -> None:
