@@ -10,6 +10,7 @@ from __future__ import annotations
 import sys
 
 import typer
+import zenoh  # noqa: F401  # before any pythonfmu FMU loads (see fmu/particle_stream.py)
 
 from cosim.errors import CosimError
 

@@ -34,7 +34,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
 
 from fmu.actuator import ActuatorUnit, Geometry, Limits
-from fmu.fmu_vars import Var, register_fmi2
+from fmu.fmu_vars import Var, check_description, register_fmi2
 
 MODES = {0: "acceleration", 1: "relative", 2: "setpoint", 3: "axes_setpoint", 4: "axes_follow"}
 _G = Geometry()
@@ -256,6 +256,7 @@ class ActuatorFmu(ActuatorLogic, Fmi2Slave):
         super().__init__(**kwargs)
         self._init_values()
         register_fmi2(self, ACTUATOR_VARIABLES)
+        check_description(self, "actuator_fmu.py")
 
     def exit_initialization_mode(self) -> None:
         self._start()

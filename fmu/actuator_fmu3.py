@@ -13,7 +13,7 @@ from pythonfmu3 import Fmi3Slave
 from pythonfmu3.default_experiment import DefaultExperiment
 
 from fmu.actuator_fmu import ACTUATOR_VARIABLES, ActuatorLogic
-from fmu.fmu_vars import Var, register_fmi3
+from fmu.fmu_vars import Var, check_description, register_fmi3
 
 # FMI 3.0 requires the independent variable ``time`` as the first variable.
 _TIME = Var("time", "independent", "Real", "s", "simulation time")
@@ -31,6 +31,7 @@ class ActuatorFmu3(ActuatorLogic, Fmi3Slave):
         self.time = 0.0
         self._init_values()
         register_fmi3(self, (_TIME, *ACTUATOR_VARIABLES))
+        check_description(self, "actuator_fmu3.py")
 
     def exit_initialization_mode(self) -> None:
         self._start()

@@ -24,7 +24,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
 
 from fmu.dem_scenes import DEM_VARIABLES, MAX_EFFECTORS, default_values, open_scene
-from fmu.fmu_vars import register_fmi2
+from fmu.fmu_vars import check_description, register_fmi2
 from fmu.particle_stream import ParticlePublisher
 
 
@@ -101,6 +101,7 @@ class DemFmu(DemLogic, Fmi2Slave):
         self._init_values()
         self._start_time = 0.0
         register_fmi2(self, DEM_VARIABLES)
+        check_description(self, "dem_fmu.py")
 
     def setup_experiment(self, start_time: float, *args: Any) -> None:
         self._start_time = start_time

@@ -15,7 +15,7 @@ from pythonfmu3.default_experiment import DefaultExperiment
 
 from fmu.dem_fmu import DemLogic
 from fmu.dem_scenes import DEM_VARIABLES
-from fmu.fmu_vars import Var, register_fmi3
+from fmu.fmu_vars import Var, check_description, register_fmi3
 
 _TIME = Var("time", "independent", "Real", "s", "simulation time")
 
@@ -32,6 +32,7 @@ class DemFmu3(DemLogic, Fmi3Slave):
         self.time = 0.0
         self._init_values()
         register_fmi3(self, (_TIME, *DEM_VARIABLES))
+        check_description(self, "dem_fmu3.py")
 
     def setup_experiment(self, start_time: float, *args: Any) -> None:
         self.time = start_time

@@ -76,3 +76,29 @@ def register_fmi3(slave: Any, table: tuple[Var, ...]) -> None:
 def names(table: tuple[Var, ...], causality: Causality) -> list[str]:
     """Names of the variables of one causality, in table order."""
     return [v.name for v in table if v.causality == causality]
+
+
+def check_description(slave: Any, script: str) -> None:
+    """Fail clearly if the FMU's modelDescription.xml lists other variables than this code.
+
+    A pythonfmu FMU carries its model description but imports its variable tables from the
+    installed dem-cosim at run time; after an update without a rebuild the value references
+    would silently point at other variables. Skipped while the FMU is being built.
+    """
+    import os
+    from xml.etree import ElementTree
+
+    resources = getattr(slave, "resources", None)
+    path = os.path.join(os.path.dirname(str(resources)), "modelDescription.xml") if resources else ""
+    if not path or not os.path.isfile(path):
+        return
+    built = [v.get("name") for v in ElementTree.parse(path).getroot().iter("ScalarVariable")]
+    if not built:  # FMI 3.0 lists typed elements (Float64, Int32, ...) under ModelVariables
+        root = ElementTree.parse(path).getroot().find("ModelVariables")
+        built = [v.get("name") for v in (root if root is not None else [])]
+    now = [v.name for v in slave.vars.values()]
+    if built != now:
+        raise RuntimeError(
+            f"{script}: this FMU was built from another variable table than the installed dem-cosim's "
+            f"({len(built)} variables in its modelDescription.xml, {len(now)} now); rebuild it: "
+            "`cosim build-fmus`, or delete its copy in ~/.cache/dem-cosim/fmus/")

@@ -35,14 +35,17 @@ participants:
   - name: actuator1
     kind: fmu
     source: ../fmu/actuator_fmu.py
+    options: {project_files: [../fmu/fmu_vars.py]}
     parameters: {unit: 1, command_mode: 3, initial_slide: 0.5, initial_tilt: 0.0, initial_stroke: 0.0}
   - name: actuator2
     kind: fmu
     source: ../fmu/actuator_fmu.py
+    options: {project_files: [../fmu/fmu_vars.py]}
     parameters: {unit: 2, command_mode: 3, initial_slide: 3.0, initial_tilt: 0.0, initial_stroke: 0.0}
   - name: dem
     kind: fmu
     source: ../fmu/dem_fmu.py
+    options: {project_files: [../fmu/dem_scenes.py, ../fmu/fmu_vars.py]}  # they key its build
     parameters: {scene: psm, n_effectors: 2, effector1_x0: 0.5, effector2_x0: 3.0, parcel_x0: 1.3,
                  parcel_mass: 0.7}
 connections:

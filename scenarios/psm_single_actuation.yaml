@@ -32,6 +32,7 @@ participants:
   - name: actuator
     kind: fmu
     source: ../fmu/actuator_fmu.py          # pythonfmu script, built into the FMU cache on first use
+    options: {project_files: [../fmu/fmu_vars.py]}
     parameters:
       unit: 1
       command_mode: 3                       # axis setpoints (slide m, tilt rad, stroke m)
@@ -41,6 +42,7 @@ participants:
   - name: dem
     kind: fmu
     source: ../fmu/dem_fmu.py
+    options: {project_files: [../fmu/dem_scenes.py, ../fmu/fmu_vars.py]}  # they key its build
     parameters:
       scene: psm
       n_effectors: 1
