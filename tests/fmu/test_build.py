@@ -52,3 +52,30 @@ def test_bad_names_and_paths_say_what_to_give() -> None:
         build_fmu("dme")
     with pytest.raises(FmuBuildError, match="no such slave script"):
         build_fmu("missing/slave.py")
+
+
+def test_a_stale_model_description_is_refused_at_instantiation(fmu_dir: Path, tmp_path: Path) -> None:
+    """An FMU whose modelDescription.xml no longer matches the installed variable table."""
+    import zipfile
+
+    unzip = tmp_path / "stale"
+    with zipfile.ZipFile(fmu_dir / "actuator.fmu") as zf:
+        zf.extractall(unzip)
+    md_path = unzip / "modelDescription.xml"
+    md_path.write_text(md_path.read_text().replace('name="at_rest"', 'name="at_rest_old"'))
+    code = (
+        "import fmpy, sys\n"
+        "from fmpy.fmi2 import FMU2Slave\n"
+        "md = fmpy.read_model_description(sys.argv[1] + '/modelDescription.xml')\n"
+        "f = FMU2Slave(guid=md.guid, unzipDirectory=sys.argv[1],\n"
+        "              modelIdentifier=md.coSimulation.modelIdentifier, instanceName='a')\n"
+        "try:\n"
+        "    f.instantiate(loggingOn=True)\n"
+        "    print('INSTANTIATED')\n"
+        "except Exception as exc:\n"
+        "    print('REFUSED', exc)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(unzip)], capture_output=True, text=True,
+                          timeout=120)
+    assert "REFUSED" in proc.stdout and "INSTANTIATED" not in proc.stdout
+    assert "actuator_fmu.py: this FMU was built from another variable table" in proc.stdout + proc.stderr
