@@ -116,7 +116,11 @@ def run_training(cfg: TrainConfig, resume: bool = False, progress: bool = True) 
         from agents.train_a2c import train_schedule_run
 
         summary = train_schedule_run(cfg, out, resume, progress)
-    summary.wall_s = time.perf_counter() - t0 if not resume else summary.wall_s
+    summary.wall_s = time.perf_counter() - t0
+    if resume and (out / "log.csv").exists():  # the log's clock runs on across resumes
+        with (out / "log.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        summary.wall_s = max(summary.wall_s, float(rows[-1]["wall_s"]) if rows else 0.0)
     finish_outputs(cfg, out, summary)
     return summary
 

@@ -8,16 +8,15 @@ env_kwargs: {}            # sub_agents: null loads agents/pretrained/sub_agent_{
 seed: 3
 ppo:
   preset: small_master    # 64-64 networks, gamma 0.99; reference_master is the reference's 512-1024-1024
-  total_steps: 500000
+  total_steps: 700000
+  ent_coef_after: [390000, 0.0]   # sharpen the policy for the greedy evaluation (fine-tuning)
 eval:
   episodes: 30
   every: 300
   target_success: 0.97
   final_episodes: 100
 policy_dir: agents/pretrained/master_simple
-# The reference's exploration phase (4.5.2): a collision costs -10 per step but does not end the episode.
-# Here it lasts the whole training (the reference: the first 1000 of 10,000 episodes); with collisions
-# ending episodes early on, PPO settled on colliding at once (-10 beats -2 per step of a long failure).
-# The evaluations run on the environment as specified (a collision ends the episode and fails it).
-explore_episodes: 1000000
+# The reference's exploration phase (4.5.2): for the first 1000 episodes a collision costs -10 per step
+# but does not end the episode; afterwards it ends (and fails) it, as in the evaluations.
+explore_episodes: 1000
 explore_env_kwargs: {collision_ends_episode: false}
