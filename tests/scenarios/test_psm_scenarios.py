@@ -31,6 +31,9 @@ def _copy(name: str, tmp_path: Path, stop_time: float | None = None, **changes: 
     for p in data["participants"]:
         where, _, attr = p["source"].partition(":")
         p["source"] = str((SCENARIOS / where).resolve()) + (f":{attr}" if attr else "")
+        if "project_files" in p.get("options", {}):
+            files = p["options"]["project_files"]
+            p["options"]["project_files"] = [str((SCENARIOS / f).resolve()) for f in files]
     if stop_time is not None:
         data["stop_time"] = stop_time
     data.update(changes)
