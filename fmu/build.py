@@ -127,8 +127,8 @@ def build_fmu(name_or_source: str | Path, out_dir: Path | None = None, force: bo
     with tempfile.TemporaryDirectory(prefix=f"build_{source.name}_") as tmp:
         staging = Path(tmp) / "src"
         staging.mkdir()
-        # Stage the script alone: the builder puts the script's folder on sys.path and
-        # would otherwise shadow top-level modules with fmu/cli.py, fmu/build.py, ...
+        # Stage the script alone: the builder puts the script's folder on sys.path, where
+        # fmu/cli.py, fmu/build.py, ... would shadow top-level modules of the same names.
         script = staging / source.script.name
         shutil.copy2(source.script, script)
         built = _run_builder(source, script, Path(tmp) / "out")
@@ -142,9 +142,8 @@ def build_fmu(name_or_source: str | Path, out_dir: Path | None = None, force: bo
 def _run_builder(source: FmuSource, script: Path, dest: Path) -> Path:
     """Run pythonfmu(3)'s builder on a staged script in a fresh interpreter.
 
-    Not in this one: a pythonfmu FMU that ran here earlier has put the copy of pythonfmu
-    inside its resources (which lacks the wrapper binaries) first on ``sys.path``, and a
-    build through that copy silently makes an FMU with no ``binaries/`` folder.
+    Not in this process: an FMU that ran here put its embedded copy of pythonfmu (which has
+    no wrapper binaries) first on sys.path, and a build through it silently lacks binaries/.
     """
     tool = "pythonfmu3" if source.fmi_version == "3.0" else "pythonfmu"
     dest.mkdir(parents=True)
@@ -154,10 +153,8 @@ def _run_builder(source: FmuSource, script: Path, dest: Path) -> Path:
     built = sorted(dest.glob("*.fmu"))
     if proc.returncode != 0 or len(built) != 1:
         tail = " | ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
-        raise FmuBuildError(
-            f"{source.script}: {tool} could not build FMU '{source.name}': {tail}. "
-            "Import the script in Python to see the full traceback."
-        )
+        raise FmuBuildError(f"{source.script}: {tool} could not build FMU '{source.name}': {tail}. "
+                            "Import the script in Python to see the full traceback.")
     return built[0]
 
 

@@ -44,6 +44,10 @@ def test_a_changed_script_is_rebuilt_and_an_unchanged_one_is_not(tmp_path: Path)
     assert source_hash(source) != before
     assert not is_up_to_date(FmuSource("actuator_fmu", script), out)
     assert build_fmu(script, out_dir=out).stat().st_mtime_ns != stamp  # rebuilt
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:  # with its wrapper binary, even after FMUs ran in this process
+        assert "binaries/linux64/ActuatorFmu.so" in zf.namelist()
     assert sys.modules.get("actuator_fmu") is loaded  # the builder's import did not leak into this process
 
 
