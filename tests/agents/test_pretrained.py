@@ -18,8 +18,8 @@ from agents.policy import read_policy_meta
 ROOT = Path(__file__).resolve().parents[2]
 PRETRAINED = ROOT / "agents" / "pretrained"
 # name -> (episodes in this test, least success rate accepted here; the 100-episode figures are in the README)
-EXPECTED = {"single_actuation_simple": (30, 0.9), "sub_agent_1": (20, 0.9), "sub_agent_2": (20, 0.9),
-            "master_simple": (20, 0.8)}
+EXPECTED = {"single_actuation_simple": (30, 0.9), "single_actuation_a2c": (30, 0.9), "sub_agent_1": (20, 0.9),
+            "sub_agent_2": (20, 0.9), "master_simple": (20, 0.8), "schedule_single": (30, 0.9)}
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
@@ -45,7 +45,7 @@ def test_training_configs_validate(path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["sub_agent_2", "single_actuation_simple"])
+@pytest.mark.parametrize("name", ["sub_agent_2", "single_actuation_simple", "single_actuation_a2c"])
 def test_full_training_reproduces_the_acceptance(name, tmp_path):
     """`cosim train` of a shipped config, into a temporary folder (about 4 minutes each on 2 cores)."""
     from agents.train import run_training
