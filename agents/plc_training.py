@@ -579,7 +579,8 @@ def write_report(
                 color="tab:red",
                 label=f"mean of {w}",
             )
-        ax.set(xlabel="episode", ylabel="return", title=f"{titles[stage]}: {log.success_rate:.1%} success")
+        ax.set(xlabel="episode", ylabel="return")
+        ax.set_title(f"{titles[stage]}: {log.success_rate:.1%} success", fontsize=9)
         ax.legend(loc="lower right", fontsize=7)
         fig.tight_layout()
         fig.savefig(out / f"{stage}.png")
