@@ -91,6 +91,12 @@ def _validate(cfg: CalibrationConfig, bulk, params: dict[str, float]) -> dict | 
     return DrawDown(bulk, dc).run(params)
 
 
+def _note(st) -> str:
+    if st.reward == -1.0 and not st.new:
+        return " (step off the grid: state kept)"
+    return "" if st.new else " (cached)"
+
+
 def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
     """The whole procedure; returns (and writes) the summary."""
     import numpy as np
@@ -144,7 +150,7 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
         p = st.params
         echo(f"iter {st.iteration:3d}  COF {p['cof']:.1f} COR {p['cor']:.1f} CORF {p['corf']:.1f} "
              f"coh {p['cohesion_j_m3']:8.0f}  static {st.static_deg:6.2f}  dynamic {st.dynamic_deg:6.2f}  "
-             f"reward {st.reward:+.3f}  evals {st.evaluations}{'' if st.new else ' (cached)'}")
+             f"reward {st.reward:+.3f}  evals {st.evaluations}{_note(st)}")
 
     t0 = time.perf_counter()
     res = calibrate(agent, live, target, cfg.max_evaluations, cfg.restart_after, seed=cfg.seed + 1,
