@@ -19,7 +19,8 @@ ROOT = Path(__file__).resolve().parents[2]
 PRETRAINED = ROOT / "agents" / "pretrained"
 # name -> (episodes in this test, least success rate accepted here; the 100-episode figures are in the README)
 EXPECTED = {"single_actuation_simple": (30, 0.9), "single_actuation_a2c": (30, 0.9), "sub_agent_1": (20, 0.9),
-            "sub_agent_2": (20, 0.9), "master_simple": (20, 0.8), "schedule_single": (30, 0.9)}
+            "sub_agent_2": (20, 0.9), "master_simple": (20, 0.8), "schedule_single": (30, 0.9),
+            "schedule_single_a2c": (30, 0.9)}
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
