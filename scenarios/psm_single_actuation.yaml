@@ -64,6 +64,6 @@ connections:
   - {from: actuator.omega_tilt, to: dem.effector1_omega}
   - {from: dem.parcel_x, to: wave.parcel_x}
 recording:
-  variables: [dem.parcel_x, dem.parcel_z, dem.parcel_vx, actuator.P_x, actuator.P_z, wave.set_slide]
+  variables: [dem.parcel_x, dem.parcel_y, dem.parcel_z, dem.parcel_vx, actuator.P_x, actuator.P_z, wave.set_slide]
   every: 5             # every 0.1 s
   format: csv

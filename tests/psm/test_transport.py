@@ -28,27 +28,50 @@ def parcel_lowest_z(s: PsmScene) -> float:
     return float((corners @ _matrix(s.parcels.quat[0]).T + s.parcels.pos[0])[:, 2].min())
 
 
+def on_film(s: PsmScene) -> bool:
+    """The parcel rides on the film: its centre lies within the simulated section across (|y| below
+    the half-width) and its lowest corner is no lower than one sphere below the film's lowest sphere
+    (a parcel that rolled off sideways or fell through fails one of the two)."""
+    inside = abs(float(s.parcels.pos[0, 1])) < 0.5 * s.params.film_width_m
+    above = parcel_lowest_z(s) > float(s.x[:, 2].min()) - s.params.particle_diameter_m
+    return inside and above
+
+
 class Track:
-    """Records parcel x, effector x and the parcel's tilt after every command step."""
+    """Records parcel x, y, z, effector x, the parcel's tilt and whether it is on the film after
+    every command step."""
 
     def __init__(self) -> None:
         self.t: list[float] = []
         self.parcel_x: list[float] = []
+        self.parcel_y: list[float] = []
+        self.parcel_z: list[float] = []
         self.effector_x: list[float] = []
         self.tilt: list[float] = []
+        self.on_film: list[bool] = []
 
     def __call__(self, t: float, s: PsmScene) -> None:
         self.t.append(t)
         self.parcel_x.append(float(s.parcels.pos[0, 0]))
+        self.parcel_y.append(float(s.parcels.pos[0, 1]))
+        self.parcel_z.append(float(s.parcels.pos[0, 2]))
         self.effector_x.append(float(s.mpos[0, 0]))
         up = _matrix(s.parcels.quat[0])[:, 2]
         self.tilt.append(float(np.degrees(np.arccos(np.clip(up[2], -1, 1)))))
+        self.on_film.append(on_film(s))
 
     def time_past(self, x_m: float) -> float | None:
-        for t, x in zip(self.t, self.parcel_x, strict=True):
-            if x > x_m:
+        """First time (s) the parcel's centre passed x_m while riding on the film (None if never:
+        a parcel that fell off the section does not count, wherever it falls)."""
+        for t, x, ok in zip(self.t, self.parcel_x, self.on_film, strict=True):
+            if x > x_m and ok:
                 return t
         return None
+
+    def assert_stayed_on(self, edge_m: float) -> None:
+        """On the film all the way: never left it, never sank more than 0.8 m below the edges."""
+        assert all(self.on_film), f"the parcel left the film at t = {self.t[self.on_film.index(False)]:.2f} s"
+        assert min(self.parcel_z) > edge_m - 0.8, f"the parcel fell to z = {min(self.parcel_z):.3f} m"
 
 
 def test_no_wave_parcel_drifts_less_than_5_mm_in_5_s(scene07, fresh):
@@ -87,6 +110,7 @@ def test_wave_carries_the_parcel_forward_short(scene07, fresh):
     assert px[-1] - px[0] > 0.5  # carried at least half a metre
     assert np.all(px > ex)  # always ahead of the wave, never overtaken
     assert max(track.tilt) < 45.0  # surfing, not tumbling
+    track.assert_stayed_on(s.params.film_edge_height_m)
 
 
 @pytest.mark.slow
@@ -97,6 +121,7 @@ def test_wave_carries_the_parcel_past_3000_mm_in_5_to_8_s(scene07, fresh):
     t_past = track.time_past(3.0)
     assert t_past is not None and 5.0 <= t_past <= 8.0
     assert track.parcel_x[-1] > 3.0  # delivered, not rolled back
+    track.assert_stayed_on(s.params.film_edge_height_m)
 
 
 @pytest.mark.slow
@@ -108,6 +133,7 @@ def test_coarser_film_keeps_the_behaviour():
     run_wave(fine, WAVE, 8.0, observe=track)
     t_past = track.time_past(3.0)
     assert t_past is not None and 5.0 <= t_past <= 8.0
+    track.assert_stayed_on(fine.params.film_edge_height_m)
 
 
 @pytest.mark.slow

@@ -20,9 +20,11 @@ from transport.served import start_server, write_yaml
 
 from cosim.master import Cosimulation
 from cosim.recorders import MemoryRecorder
+from fmu.dem_scenes import default_values
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "scenarios"
+SCENE_DEFAULTS = default_values()  # the film the scenarios run on (they keep its geometry)
 
 
 def _copy(name: str, tmp_path: Path, stop_time: float | None = None, **changes: object) -> tuple[dict, Path]:
@@ -59,10 +61,19 @@ def test_single_actuation_carries_the_parcel_past_3000_mm(tmp_path: Path) -> Non
     assert (run_dir / "plot.png").stat().st_size > 10_000
     rows = list(csv.DictReader((run_dir / "timeseries.csv").open()))
     x = np.array([float(r["dem.parcel_x"]) for r in rows])
+    y = np.array([float(r["dem.parcel_y"]) for r in rows])
     z = np.array([float(r["dem.parcel_z"]) for r in rows])
     assert x[0] == pytest.approx(1.3, abs=0.05)
     assert x.max() > 3.0, f"the parcel got only to x = {x.max():.3f} m"
-    assert z.min() > 1.0  # it rode on the film all the way, it did not fall through
+    # on the film all the way, not off it sideways nor through it: the centre stays inside the
+    # simulated section across and never sinks more than 0.8 m below the frozen edges
+    half_width, edge = SCENE_DEFAULTS["film_width"] / 2, SCENE_DEFAULTS["film_edge_height"]
+    y_max, z_min = float(np.abs(y).max()), float(z.min())
+    assert y_max < half_width, f"the parcel left the section at |y| = {y_max:.3f} m"
+    assert z_min > edge - 0.8, f"the parcel fell to z = {z_min:.3f} m"
+    # when it passes 3.0 m it rides on the rising film near the edge, not in free fall
+    k = int(np.argmax(x > 3.0))
+    assert float(z[k]) > edge - 0.6, f"z = {z[k]:.3f} m at x = {x[k]:.3f} m"
 
 
 def test_dem_served_over_zenoh_gives_the_same_trajectory(tmp_path: Path, free_tcp_port: int) -> None:
