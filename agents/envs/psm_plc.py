@@ -29,7 +29,6 @@ from plc_emulator.host import ServeOptions, SoftPlc
 
 ROOT = Path(__file__).resolve().parents[2]
 PSM_YAML = ROOT / "plc_emulator" / "programs" / "psm.yaml"
-ACTUATOR_FMU = ROOT / "fmu" / "build" / "actuator.fmu"
 CHUNK_SCANS = 20  # 1 ms scans per FMU step (20 ms, as scenarios/psm_virtual_commissioning.yaml)
 
 
@@ -54,9 +53,14 @@ class PsmPlcCoSim:
         params: SingleActuationParams | None = None,
         seed: int = 0,
         plc_yaml: Path = PSM_YAML,
-        fmu_path: Path = ACTUATOR_FMU,
+        fmu_path: Path | None = None,
     ):
         import tempfile
+
+        if fmu_path is None:  # fmu/build/actuator.fmu, built (or rebuilt) when missing or stale
+            from fmu.build import build_fmu
+
+            fmu_path = build_fmu("actuator")
 
         import yaml
 
