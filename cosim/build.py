@@ -13,8 +13,6 @@ import hashlib
 import importlib
 import os
 import shutil
-import subprocess
-import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -61,17 +59,17 @@ def build_fmu_from_script(script: Path, project_files: list[Path] | None = None)
     if target.is_file():
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
+    from fmu.build import FmuBuildError, run_pythonfmu_builder
+
     with tempfile.TemporaryDirectory(prefix="cosim_build_") as tmp:
-        state = ["--handle-state", "--serialize-state"] if b"def _get_fmu_state" in text else []
-        cmd = [sys.executable, "-m", tool, "build", "-f", str(script), "-d", tmp, *state,
-               *map(str, project_files)]
-        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp, timeout=300)
-        built = list(Path(tmp).glob("*.fmu"))
-        if proc.returncode != 0 or len(built) != 1:
-            tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
-            raise BuildProblem("source", f"{tool} could not build {script}: {' | '.join(tail)}")
+        try:
+            built = run_pythonfmu_builder(
+                script, Path(tmp), "3.0" if tool == "pythonfmu3" else "2.0",
+                handle_state=b"def _get_fmu_state" in text, project_files=tuple(project_files))
+        except FmuBuildError as exc:
+            raise BuildProblem("source", str(exc)) from exc
         part = target.with_suffix(f".{os.getpid()}.part")
-        shutil.copyfile(built[0], part)
+        shutil.copyfile(built, part)
         os.replace(part, target)  # atomic: a parallel build of the same script is harmless
     return target
 

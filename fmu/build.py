@@ -140,21 +140,33 @@ def build_fmu(name_or_source: str | Path, out_dir: Path | None = None, force: bo
 
 
 def _run_builder(source: FmuSource, script: Path, dest: Path) -> Path:
-    """Run pythonfmu(3)'s builder on a staged script in a fresh interpreter.
+    """Build a staged copy of ``source``'s script; errors name the original script."""
+    label = f"{source.script}: FMU '{source.name}'"
+    return run_pythonfmu_builder(script, dest, source.fmi_version, label=label)
 
-    Not in this process: an FMU that ran here put its embedded copy of pythonfmu (which has
-    no wrapper binaries) first on sys.path, and a build through it silently lacks binaries/.
+
+def run_pythonfmu_builder(script: Path, dest: Path, fmi_version: str, *, handle_state: bool = True,
+                          project_files: tuple[Path, ...] = (), label: str | None = None) -> Path:
+    """Run pythonfmu's (FMI 2.0) or pythonfmu3's (FMI 3.0) builder in a fresh interpreter.
+
+    Not in this one: a pythonfmu FMU that ran here earlier has put the copy of pythonfmu
+    inside its resources (which lacks the wrapper binaries) first on ``sys.path``, and a
+    build through that copy silently makes an FMU with no ``binaries/`` folder. Returns the
+    ``.fmu`` written into ``dest`` (created); raises ``FmuBuildError`` naming ``label``.
     """
-    tool = "pythonfmu3" if source.fmi_version == "3.0" else "pythonfmu"
-    dest.mkdir(parents=True)
-    cmd = [sys.executable, "-m", tool, "build", "-f", str(script), "-d", str(dest),
-           "--handle-state", "--serialize-state"]
+    tool = "pythonfmu3" if fmi_version == "3.0" else "pythonfmu"
+    dest.mkdir(parents=True, exist_ok=True)
+    state = ["--handle-state", "--serialize-state"] if handle_state else []
+    cmd = [sys.executable, "-m", tool, "build", "-f", str(script), "-d", str(dest), *state,
+           *map(str, project_files)]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=dest, timeout=300)
     built = sorted(dest.glob("*.fmu"))
     if proc.returncode != 0 or len(built) != 1:
         tail = " | ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
-        raise FmuBuildError(f"{source.script}: {tool} could not build FMU '{source.name}': {tail}. "
-                            "Import the script in Python to see the full traceback.")
+        raise FmuBuildError(
+            f"{label or script}: {tool} could not build it: {tail}. "
+            "Import the script in Python to see the full traceback."
+        )
     return built[0]
 
 
