@@ -3,8 +3,8 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
-# The two-FMU mass-spring-damper until the PSM scenario lands.
-DEMO   ?= scenarios/msd_jacobi.yaml
+# The PSM twin: one actuator-unit carries the parcel past 3.0 m (10 s simulated, ~70 s wall).
+DEMO   ?= scenarios/psm_single_actuation.yaml
 
 .PHONY: venv demo test test-all bench lint fmus clean
 
