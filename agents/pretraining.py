@@ -1,26 +1,31 @@
 """The pre-training look-up table (reference 5.3.2): a proxy material over the whole grid of Table 5.2.
 
-``sweep`` simulates both scenes (lifting cylinder, rotating drum) of the cheap proxy material
-for every one of the 10,648 states, in parallel processes, appending one CSV row per state to
+``sweep`` simulates both scenes of the cheap proxy (dem.scenes.proxy: a lifting cylinder and a
+rotating drum, each started from ONE cached state shared by all states) for every one of the
+10,648 states, in parallel processes, appending one CSV row per state to
 ``agents/data/pretraining_proxy.csv``; a sidecar ``.json`` holds the provenance (scenes,
-resolution, time step, code version). It resumes where it stopped (states already in the file
-are skipped) and visits the states in a fixed random order, so a partial table is a uniform
-sample of the grid. ``load_table`` reads it back as two arrays (NaN where not yet simulated);
-``surrogate_evaluator`` fills the gaps by a least-squares polynomial in the four parameters (the
-reference's remark that a function approximator may stand in for the table).
+resolution, time step, particle counts, code version, and per run: states added, wall and CPU
+time). It resumes where it stopped (states already in the file are skipped), refuses to append
+to a table made by a different proxy, and visits the states in a fixed random order, so a
+partial table is a uniform sample of the grid. ``load_table`` reads it back as two arrays (NaN
+where not yet simulated); ``surrogate_evaluator`` fills the gaps by a least-squares polynomial
+(the reference's remark that a function approximator may stand in for the table);
+``pretrain_on_table`` pre-trains MORL-A2C on it with a material's targets.
 
-Run:  nice -n 10 python -m agents.pretraining --processes 2
+Run:  nice -n 19 python -m agents.pretraining --processes 2 --log results/pretraining_proxy.log
+      python -m agents.pretraining --pretrain plastic_granulate   (pre-train on the table, PNG)
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import datetime as _dt
 import itertools
 import json
+import os
 import subprocess
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -29,36 +34,39 @@ from agents.calibration import GRID, Evaluate, Grid
 
 DATA = Path(__file__).parent / "data"
 TABLE_CSV = DATA / "pretraining_proxy.csv"
-COLUMNS = ["flat", "cof", "cor", "corf", "cohesion_j_m3", "static_deg", "dynamic_deg", "wall_s"]
+CACHE_DIR = Path("results/calibration_cache")
+COLUMNS = ["flat", "cof", "cor", "corf", "cohesion_j_m3", "static_deg", "dynamic_deg", "wall_s", "cpu_s"]
+RESUME = "nice -n 19 .venv/bin/python -m agents.pretraining --processes 2 --log results/pretraining_proxy.log"
 
 
-def proxy_scenes(cache_dir: Path | None = None):
-    """The proxy's two scenes: 6 mm spheres, a smaller cylinder lifted faster, a short drum."""
-    from dem.calibration_materials import PROXY
-    from dem.scenes.lifting_cylinder import CACHE_DIR, LiftingCylinder, LiftingCylinderConfig
-    from dem.scenes.rotating_drum import RotatingDrum, RotatingDrumConfig
+def proxy_scenes(cache_dir: Path | None = CACHE_DIR):
+    """The proxy's two scenes (dem.scenes.proxy with its defaults)."""
+    from dem.scenes.proxy import proxy_scenes as scenes
 
-    cd = cache_dir or CACHE_DIR
-    static = LiftingCylinder(PROXY, LiftingCylinderConfig(diameter_m=0.08, fill_height_m=0.06,
-                                                          lift_speed_m_s=0.06, dt_s=8e-5, fill_settle_s=0.6,
-                                                          settle_s=0.3), cd)
-    drum = RotatingDrum(PROXY, RotatingDrumConfig(length_m=0.048, dt_s=8e-5, spin_up_s=1.0, snapshots=3),
-                        cd)
-    return static, drum
+    return scenes(cache_dir)
 
 
-def provenance() -> dict:
-    static, drum = proxy_scenes()
+def _git_commit() -> str:
+    """HEAD of the checkout running the sweep (or $DEM_COSIM_COMMIT for a sweep run from an export)."""
+    if os.environ.get("DEM_COSIM_COMMIT"):
+        return os.environ["DEM_COSIM_COMMIT"]
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).parent, check=False).stdout.strip()
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                             cwd=Path(__file__).parent, check=False).stdout.strip()
     except OSError:
-        commit = "unknown"
-    return {"material": static.bulk.provenance(),
-            "static_scene": {"scene": "dem.scenes.lifting_cylinder", **asdict(static.cfg)},
-            "dynamic_scene": {"scene": "dem.scenes.rotating_drum", **asdict(drum.cfg)},
-            "grid": {n: list(v) for n, v in zip(GRID.names, GRID.values, strict=True)},
-            "code_version": commit, "columns": COLUMNS}
+        return "unknown"
+    return out or "unknown"
+
+
+def proxy_provenance(scenes=None) -> dict:
+    """What defines the proxy's numbers (a table is only extended by the same proxy)."""
+    from dataclasses import asdict
+
+    static, drum = scenes or proxy_scenes()
+    return {"material": {"name": "proxy", **asdict(static.material), "dt_s": static.material.dt_s,
+                         "cohesion_scale": static.material.cohesion_scale},
+            "static_scene": static.provenance(), "dynamic_scene": drum.provenance(),
+            "grid": {n: list(v) for n, v in zip(GRID.names, GRID.values, strict=True)}, "columns": COLUMNS}
 
 
 def sweep_order(grid: Grid = GRID, seed: int = 0) -> np.ndarray:
@@ -77,51 +85,111 @@ _SCENES = None
 
 
 def _evaluate_flat(k: int) -> list:
-    """Worker: both angles of grid state ``k`` (scenes built once per process)."""
+    """Worker: both angles of grid state ``k`` (the scenes' cached starts come with the fork)."""
     global _SCENES
     if _SCENES is None:
         _SCENES = proxy_scenes()
     static, drum = _SCENES
     p = GRID.params(GRID.unflat(k))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     s, d = static.evaluate(p), drum.evaluate(p)
     return [k, p["cof"], p["cor"], p["corf"], p["cohesion_j_m3"], round(s, 3), round(d, 3),
-            round(time.perf_counter() - t0, 2)]
+            round(time.perf_counter() - t0, 3), round(time.process_time() - c0, 3)]
 
 
-def sweep(path: Path = TABLE_CSV, processes: int = 2, limit: int | None = None, progress: bool = True) -> int:
-    """Simulate the states not yet in ``path`` (at most ``limit``); returns how many were added."""
+def _read_meta(path: Path, proxy: dict) -> dict:
+    """The table's json, checked against ``proxy``; a fresh one when the table is new."""
+    meta_path = path.with_suffix(".json")
+    if path.exists() and meta_path.exists():
+        meta = json.loads(meta_path.read_text())
+        old = {k: meta.get(k) for k in proxy}
+        if json.loads(json.dumps(old)) != json.loads(json.dumps(proxy)):
+            changed = [k for k in proxy
+                       if json.dumps(old[k], sort_keys=True) != json.dumps(proxy[k], sort_keys=True)]
+            raise ValueError(f"{path}: made by a different proxy ({', '.join(changed)} differ from "
+                             f"{meta_path}); a new proxy starts a new table: pass --out elsewhere "
+                             "or delete both files")
+        return meta
+    if path.exists():
+        raise ValueError(f"{path} has no provenance file {meta_path}; cannot tell which proxy made it")
+    return {**proxy, "runs": []}
+
+
+def _write_meta(path: Path, meta: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(meta, indent=1))
+    os.replace(tmp, path.with_suffix(".json"))
+
+
+def sweep(path: Path = TABLE_CSV, processes: int = 2, limit: int | None = None, progress: bool = True,
+          log: Path | None = None, log_every: int = 100) -> int:
+    """Simulate the states not yet in ``path`` (at most ``limit``); returns how many were added.
+
+    Every ``log_every`` states a progress line goes to ``log`` and the json's run record is
+    updated, so a cut run leaves a consistent table and provenance."""
     import multiprocessing as mp
 
     from tqdm import tqdm
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.with_suffix(".json").write_text(json.dumps(provenance(), indent=1))
-    static, drum = proxy_scenes()
-    static.fill()  # the checkpoints exist before the workers start (no race to write them)
-    drum.fill()
+    global _SCENES
+    _SCENES = scenes = proxy_scenes()
+    proxy = proxy_provenance(scenes)  # makes the cached starts before the workers fork (they inherit them)
+    meta = _read_meta(path, proxy)
     done = done_indices(path)
     todo = [int(k) for k in sweep_order() if int(k) not in done]
     if limit is not None:
         todo = todo[:limit]
+    run = {"started_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+           "code_version": _git_commit(), "processes": processes, "states_added": 0, "wall_s": 0.0,
+           "worker_cpu_s": 0.0, "resume": RESUME}
+    meta["runs"].append(run)
     new_file = not path.exists()
-    added = 0
     t0 = time.perf_counter()
-    with open(path, "a", newline="") as fh, mp.get_context("fork").Pool(processes) as pool:
-        w = csv.writer(fh)
-        if new_file:
-            w.writerow(COLUMNS)
-        bar = tqdm(total=len(todo), desc="proxy sweep", unit="state", disable=not progress)
-        for row in pool.imap_unordered(_evaluate_flat, todo):
-            w.writerow(row)
-            fh.flush()  # a cut run keeps every finished state
-            added += 1
-            bar.update()
-        bar.close()
-    dt = time.perf_counter() - t0
-    total = len(done) + added
-    print(f"proxy sweep: {added} states added in {dt:.0f} s ({added / max(dt, 1e-9) * 3600:.0f} per hour); "
-          f"{total} of {GRID.size} in {path}")
+    logf = open(log, "a") if log else None  # noqa: SIM115 (closed below)
+
+    def record(final: bool = False) -> None:
+        run["wall_s"] = round(time.perf_counter() - t0, 1)
+        run["states_total"] = len(done) + run["states_added"]
+        run["finished"] = run["states_total"] == GRID.size
+        meta["states_total"], meta["complete"] = run["states_total"], run["finished"]
+        meta["wall_s_total"] = round(sum(r["wall_s"] for r in meta["runs"]), 1)
+        meta["worker_cpu_s_total"] = round(sum(r["worker_cpu_s"] for r in meta["runs"]), 1)
+        _write_meta(path, meta)
+        if logf:
+            rate = run["states_added"] / max(run["wall_s"], 1e-9) * 3600
+            left = (GRID.size - run["states_total"]) / max(rate, 1e-9)
+            logf.write(f"{_dt.datetime.now(_dt.UTC):%H:%M:%S} "
+                       f"{run['states_total']}/{GRID.size} states, "
+                       f"+{run['states_added']} in {run['wall_s']:.0f} s ({rate:.0f}/h, "
+                       f"{run['worker_cpu_s'] / max(run['states_added'], 1):.2f} CPU s/state), "
+                       f"{'done' if final else f'ETA {left / 3600:.2f} h'}\n")
+            logf.flush()
+
+    try:
+        with open(path, "a", newline="") as fh, mp.get_context("fork").Pool(processes) as pool:
+            w = csv.writer(fh)
+            if new_file:
+                w.writerow(COLUMNS)
+            bar = tqdm(total=len(todo), desc="proxy sweep", unit="state", disable=not progress)
+            for row in pool.imap_unordered(_evaluate_flat, todo, chunksize=4):
+                w.writerow(row)
+                fh.flush()  # a cut run keeps every finished state
+                run["states_added"] += 1
+                run["worker_cpu_s"] = round(run["worker_cpu_s"] + row[-1], 3)
+                bar.update()
+                if run["states_added"] % log_every == 0:
+                    record()
+            bar.close()
+    finally:
+        record(final=True)
+        if logf:
+            logf.close()
+    added = run["states_added"]
+    print(f"proxy sweep: {added} states added in {run['wall_s']:.0f} s "
+          f"({added / max(run['wall_s'], 1e-9) * 3600:.0f} per hour, "
+          f"{run['worker_cpu_s'] / max(added, 1):.2f} CPU s per state); "
+          f"{run['states_total']} of {GRID.size} in {path}")
     return added
 
 
@@ -185,8 +253,10 @@ def main() -> None:
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--limit", type=int, default=None, help="stop after this many new states")
     ap.add_argument("--out", type=Path, default=TABLE_CSV)
+    ap.add_argument("--log", type=Path, default=None, help="append a progress line every 100 states here")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar (background runs)")
     args = ap.parse_args()
-    sweep(args.out, args.processes, args.limit)
+    sweep(args.out, args.processes, args.limit, progress=not args.no_progress, log=args.log)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""The pre-training table (agents.pretraining): order, resume, loading, polynomial fill of gaps."""
+"""The pre-training table (agents.pretraining): the proxy's response, order, resume, provenance,
+loading, polynomial fill of gaps, pre-training on a slice."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ def _write(path, flats):
         for k in flats:
             p = GRID.params(GRID.unflat(int(k)))
             s, d = surface(p)
-            w.writerow([int(k), *p.values(), s, d, 1.0])
+            w.writerow([int(k), *p.values(), s, d, 1.0, 1.0])
 
 
 def test_sweep_order_is_a_fixed_permutation_of_the_grid():
@@ -60,3 +61,21 @@ def test_surrogate_refuses_a_nearly_empty_table(tmp_path):
         surrogate_evaluator(*load_table(path))
     with pytest.raises(FileNotFoundError, match="agents.pretraining"):
         load_table(tmp_path / "missing.csv")
+
+
+def test_proxy_angles_rise_with_friction_rolling_friction_and_cohesion(tmp_path):
+    """Four states of the real proxy scenes (the table's): the angles respond as a material's do."""
+    from dem.scenes.proxy import proxy_scenes
+
+    static, drum = proxy_scenes(tmp_path)
+
+    def angles(cof, corf, coh):
+        p = {"cof": cof, "cor": 0.5, "corf": corf, "cohesion_j_m3": coh}
+        return static.evaluate(p), drum.evaluate(p)
+
+    low, mid, high = angles(0.1, 0.1, 0.0), angles(0.5, 0.3, 0.0), angles(0.9, 0.9, 0.0)
+    sticky = angles(0.5, 0.3, 8e4)
+    assert low[0] + 5 < mid[0] < high[0] + 3, (low, mid, high)  # static, deg
+    assert low[1] + 5 < mid[1] < high[1] - 3, (low, mid, high)  # dynamic, deg
+    assert sticky[0] > mid[0] + 20, (mid, sticky)  # a cohesive bed stands steep
+    assert 0.0 < low[0] and 0.0 < low[1] < 90.0
