@@ -99,11 +99,11 @@ class ProxyCylinderConfig:
 
     diameter_m: float = 0.10
     fill_height_m: float = 0.10
-    lift_speed_m_s: float = 0.15
+    lift_speed_m_s: float = 0.25
     lift_clearance_m: float = 0.01
     resettle_s: float = 0.05
     """With the state's parameters, before lifting (cohesive contacts form, frictionless beds sag)."""
-    settle_max_s: float = 0.5
+    settle_max_s: float = 0.4
     rest_speed_m_s: float = 0.02
     seed: int = 0
 
@@ -118,9 +118,9 @@ class ProxyDrumConfig:
     fill_fraction: float = 0.3
     prerun_s: float = 1.5
     """Turning with FILL_PARAMS when the cache is made (the bed every state starts from)."""
-    adapt_s: float = 0.4
+    adapt_s: float = 0.3
     """Turning with the state's parameters before the first snapshot."""
-    snapshots: int = 4
+    snapshots: int = 3
     snapshot_every_s: float = 0.15
     seed: int = 0
 
