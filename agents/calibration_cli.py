@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated
 
@@ -23,8 +24,10 @@ class SceneSizes(BaseModel):
     """Overrides of the scene configs (dem.scenes.*Config fields), e.g. a tiny scene for tests."""
 
     model_config = ConfigDict(extra="forbid")
-    static: dict[str, float] = Field(default_factory=dict, description="LiftingCylinderConfig fields.")
-    dynamic: dict[str, float] = Field(default_factory=dict, description="RotatingDrumConfig fields.")
+    preset: str = Field("live", description="Base configs: 'live' (dem.scenes.*.LIVE: the low-scatter scenes "
+                        "of the live calibration) or 'default' (the config classes' defaults).")
+    static: dict[str, float | str] = Field(default_factory=dict, description="LiftingCylinderConfig fields.")
+    dynamic: dict[str, float | str] = Field(default_factory=dict, description="RotatingDrumConfig fields.")
     draw_down: dict[str, float] = Field(default_factory=dict, description="DrawDownConfig fields.")
 
 
@@ -48,7 +51,10 @@ class CalibrationConfig(BaseModel):
     seed: int = Field(0, description="Seed of the agent and of the start states.")
     validate_draw_down: bool = Field(True, description="Run the draw-down validation on the calibrated set.")
     scenes: SceneSizes = Field(default_factory=SceneSizes)
-    cache_dir: str = Field("results/calibration_cache", description="Where filled scenes are cached.")
+    cache_dir: str = Field("results/calibration_cache", description="Where filled scenes and live "
+                           "evaluations are cached.")
+    eval_cache: bool = Field(True, description="Reuse live evaluations of the same state, scenes and code "
+                             "version from earlier runs (saves time; they still count as evaluations).")
     output_dir: str | None = Field(None, description="Results folder; default results/calibration/MATERIAL.")
 
 
@@ -66,13 +72,37 @@ def load_config(path: Path) -> CalibrationConfig:
         raise typer.BadParameter(f"{path}: not valid YAML: {e}") from None
 
 
-def _scenes(cfg: CalibrationConfig, bulk):
-    from dem.scenes.lifting_cylinder import LiftingCylinder, LiftingCylinderConfig
-    from dem.scenes.rotating_drum import RotatingDrum, RotatingDrumConfig
+def _typed(base, over: dict, what: str):
+    """``base`` (a frozen config dataclass) with the fields of ``over``, cast to the fields' types."""
+    from dataclasses import fields, replace
 
-    sc = LiftingCylinderConfig(**{k: (int(v) if k == "seed" else v) for k, v in cfg.scenes.static.items()})
-    dc = RotatingDrumConfig(**{k: (int(v) if k in ("seed", "snapshots") else v)
-                               for k, v in cfg.scenes.dynamic.items()})
+    types = {f.name: f.type for f in fields(base)}
+    bad = sorted(set(over) - set(types))
+    if bad:
+        raise typer.BadParameter(f"scenes.{what}: unknown field(s) {bad}; fields: {sorted(types)}")
+    cast = {k: (int(v) if types[k] in (int, "int") else str(v) if types[k] in (str, "str") else float(v))
+            for k, v in over.items()}
+    return replace(base, **cast)
+
+
+def scene_configs(cfg: CalibrationConfig, material: str):
+    """The (static, dynamic) scene configs of a run: the preset with the YAML's overrides."""
+    from dem.scenes import lifting_cylinder as lc
+    from dem.scenes import rotating_drum as rd
+
+    if cfg.scenes.preset not in ("live", "default"):
+        raise typer.BadParameter(f"scenes.preset='{cfg.scenes.preset}': use 'live' or 'default'")
+    live = cfg.scenes.preset == "live"
+    sc = lc.live_config(material) if live else lc.LiftingCylinderConfig()
+    dc = rd.live_config(material) if live else rd.RotatingDrumConfig()
+    return _typed(sc, cfg.scenes.static, "static"), _typed(dc, cfg.scenes.dynamic, "dynamic")
+
+
+def _scenes(cfg: CalibrationConfig, bulk):
+    from dem.scenes.lifting_cylinder import LiftingCylinder
+    from dem.scenes.rotating_drum import RotatingDrum
+
+    sc, dc = scene_configs(cfg, bulk.name)
     return LiftingCylinder(bulk, sc, Path(cfg.cache_dir)), RotatingDrum(bulk, dc, Path(cfg.cache_dir))
 
 
@@ -143,14 +173,23 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
              f"({fit['known_states']} simulated states, fit rms {fit['static_rms_deg']:.2f}/"
              f"{fit['dynamic_rms_deg']:.2f} deg)")
 
-    def live(params: dict[str, float]) -> tuple[float, float]:
-        return static.evaluate(params), drum.evaluate(params)
+    from agents.calibration_live import LiveEvaluator
+
+    live = LiveEvaluator(static, drum, cfg.cache_dir, use_cache=cfg.eval_cache)
+    echo(f"live evaluations cached in {live.path} ({len(live)} states there already; a state another run "
+         "simulated still counts as an evaluation of this run)" if cfg.eval_cache else
+         "live evaluation cache off")
+    disk = {"n": 0}
 
     def show(st) -> None:
         p = st.params
+        src = ""
+        if st.new:
+            src = " (from the disk cache)" if live.from_disk > disk["n"] else ""
+            disk["n"] = live.from_disk
         echo(f"iter {st.iteration:3d}  COF {p['cof']:.1f} COR {p['cor']:.1f} CORF {p['corf']:.1f} "
              f"coh {p['cohesion_j_m3']:8.0f}  static {st.static_deg:6.2f}  dynamic {st.dynamic_deg:6.2f}  "
-             f"reward {st.reward:+.3f}  evals {st.evaluations}{_note(st)}")
+             f"reward {st.reward:+.3f}  evals {st.evaluations}{_note(st)}{src}")
 
     t0 = time.perf_counter()
     res = calibrate(agent, live, target, cfg.max_evaluations, cfg.restart_after, seed=cfg.seed + 1,
@@ -158,8 +197,11 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
     summary = {"material": bulk.provenance(), "target": target.__dict__, "success": res.success,
                "params": res.params, "angles_deg": res.angles, "evaluations": res.evaluations,
                "iterations": res.iterations, "live_wall_s": round(time.perf_counter() - t0, 1),
-               "pretraining": pre, "static_scene": static.cfg.__dict__, "dynamic_scene": drum.cfg.__dict__,
+               "pretraining": pre, "static_scene": asdict(static.cfg), "dynamic_scene": asdict(drum.cfg),
                "particles": {"static": static.n_particles, "dynamic": drum.n_particles},
+               "simulated": live.simulated, "from_disk_cache": live.from_disk,
+               "dem_wall_s": round(live.wall_s, 1), "eval_cache": str(live.path),
+               "code_version": live.version,
                "validation": _validate(cfg, bulk, res.params) if res.success else None}
     (out / "result.json").write_text(json.dumps(summary, indent=1, default=float))
     hist = [[s.iteration, *s.params.values(), s.static_deg, s.dynamic_deg, s.reward, s.evaluations]

@@ -1,7 +1,9 @@
 """One live calibration evaluation (static + dynamic angle) of plastic granulate, wall time.
 
 Fills both scenes once (cached checkpoints, density adjusted by the cylinder fill, 5.2.1), then
-times ``evaluate`` of one parameter set (best of --repeat). The reference: 3021 and 2347
+times ``evaluate`` of one parameter set (best of --repeat) in the scenes of the live calibration
+(dem.scenes.*.live_config; --preset default: the config classes' defaults). Wall time on this
+shared machine depends on the load, so the process CPU time is printed too. The reference: 3021 and 2347
 particles, dt = 1e-5 s, 30 s and 15 s simulated (in LIGGGHTS on 32 cores); the goal here is at
 most 60 s of wall time on this 2-core machine. Ends with one BENCH line.
 """
@@ -9,9 +11,12 @@ most 60 s of wall time on this 2-core machine. Ends with one BENCH line.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 from dem.calibration_materials import table_5_1
+from dem.scenes import lifting_cylinder as lc
+from dem.scenes import rotating_drum as rd
 from dem.scenes.lifting_cylinder import LiftingCylinder, adjust_density
 from dem.scenes.rotating_drum import RotatingDrum
 
@@ -22,29 +27,35 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--material", default="plastic_granulate")
+    ap.add_argument("--preset", choices=["live", "default"], default="live")
     args = ap.parse_args()
-    bulk, dens = adjust_density(table_5_1(args.material))
+    live = args.preset == "live"
+    sc = lc.live_config(args.material) if live else lc.LiftingCylinderConfig()
+    dc = rd.live_config(args.material) if live else rd.RotatingDrumConfig()
+    bulk, dens = adjust_density(table_5_1(args.material), sc)
     print(f"bulk density fills: {[round(d, 1) for d in dens]} kg/m^3 (target {bulk.bulk_density}); "
           f"particle density {bulk.density:.1f} kg/m^3, up-scaling {bulk.upscaling}")
-    static, drum = LiftingCylinder(bulk), RotatingDrum(bulk)
+    static, drum = LiftingCylinder(bulk, sc), RotatingDrum(bulk, dc)
     static.fill()
     drum.fill()
     static.evaluate(PARAMS)  # compiles the kernels
-    best = float("inf")
+    best, best_cpu = float("inf"), float("inf")
     for k in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         s = static.evaluate(PARAMS)
         t1 = time.perf_counter()
         d = drum.evaluate(PARAMS)
-        t2 = time.perf_counter()
-        best = min(best, t2 - t0)
-        print(f"run {k}: static {s:.2f} deg in {t1 - t0:.1f} s, dynamic {d:.2f} deg in {t2 - t1:.1f} s")
+        t2, c2 = time.perf_counter(), time.process_time()
+        best, best_cpu = min(best, t2 - t0), min(best_cpu, c2 - c0)
+        print(f"run {k}: static {s:.2f} deg in {t1 - t0:.1f} s, dynamic {d:.2f} deg in {t2 - t1:.1f} s "
+              f"(CPU {c2 - c0:.1f} s)")
     simulated_s = (static.cfg.fill_height_m * 1.2 + static.cfg.lift_clearance_m) / static.cfg.lift_speed_m_s
     drum_s = drum.cfg.spin_up_s + drum.cfg.snapshots * drum.cfg.snapshot_every_s
     print(f"static: {static.n_particles} particles, ~{simulated_s:.1f} s simulated + settling; dynamic: "
           f"{drum.n_particles} particles, {drum_s:.1f} s simulated; dt {static.cfg.dt_s} s; "
           "reference: 3021/2347 particles, dt 1e-5 s, 30 s/15 s")
-    print(f"BENCH eval_s={best:.1f} particles_static={static.n_particles} "
+    print(f"scenes: {sc}\n        {dc}\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"BENCH eval_s={best:.1f} cpu_s={best_cpu:.1f} particles_static={static.n_particles} "
           f"particles_dynamic={drum.n_particles} dt={static.cfg.dt_s} material={args.material}")
 
 

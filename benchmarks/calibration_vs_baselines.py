@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import sys
 from pathlib import Path
 
@@ -85,20 +86,67 @@ def run_tpe(evaluate, target: Target, budget: int, seed: int) -> int:
     return hit["n"]
 
 
+def _scenes_live(material: str, cache_dir: Path):
+    """The live scenes of the calibration (dem.scenes.*.live_config), density adjusted, cached on disk."""
+    from agents.calibration_live import LiveEvaluator
+    from dem.calibration_materials import table_5_1
+    from dem.scenes.lifting_cylinder import LiftingCylinder, adjust_density
+    from dem.scenes.lifting_cylinder import live_config as static_cfg
+    from dem.scenes.rotating_drum import RotatingDrum
+    from dem.scenes.rotating_drum import live_config as drum_cfg
+
+    sc, dc = static_cfg(material), drum_cfg(material)
+    bulk, _ = adjust_density(table_5_1(material), sc, cache_dir)
+    return LiveEvaluator(LiftingCylinder(bulk, sc, cache_dir), RotatingDrum(bulk, dc, cache_dir), cache_dir,
+                         run_id=f"baselines-{material}")
+
+
+def _plot(counts: dict[str, list[int]], budget: int, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k, (name, v) in enumerate(counts.items()):
+        if v:
+            ax.scatter(np.full(len(v), k) + np.linspace(-0.15, 0.15, len(v)), v, s=20, label=name)
+            ax.hlines(np.median(v), k - 0.3, k + 0.3, color="k")
+    ax.axhline(budget, ls="--", color="grey", lw=0.8)
+    ax.text(-0.4, budget, " budget (above: no hit)", fontsize=7, va="bottom")
+    ax.set_xticks(range(len(counts)), list(counts))
+    ax.set_ylabel("DEM evaluations until both angles in tolerance")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", choices=["synthetic", "live"], default="synthetic")
+    ap.add_argument("--live", action="store_true", help="same as --mode live")
     ap.add_argument("--material", default="plastic_granulate")
     ap.add_argument("--starts", type=int, default=10)
     ap.add_argument("--budget", type=int, default=100)
     ap.add_argument("--shift", type=float, default=2.0)
     ap.add_argument("--pretrain-episodes", type=int, default=3000)
     ap.add_argument("--jitter", type=float, default=3.0, help="pre-training target jitter, deg")
+    ap.add_argument("--methods", default="morl,cma,tpe")
+    ap.add_argument("--out", type=Path, default=Path("results/calibration"),
+                    help="live mode: checkpoint (JSON, resumed), CSV and plot go here")
+    ap.add_argument("--cache-dir", type=Path, default=Path("results/calibration_cache"))
     args = ap.parse_args()
+    if args.live:
+        args.mode = "live"
+    from tqdm import tqdm
+
     from dem.calibration_materials import table_5_1
 
     bulk = table_5_1(args.material)
     target = Target(bulk.static_deg, bulk.dynamic_deg, bulk.tolerance_deg)
+    ckpt = args.out / f"baselines_{args.material}_{args.mode}.json"
+    done: dict = {}
     if args.mode == "synthetic":
         from calibration.surfaces import surface_table
 
@@ -108,31 +156,47 @@ def main() -> None:
         material = _surface(args.shift)
     else:
         from agents.pretraining import load_table, surrogate_evaluator
-        from dem.scenes.lifting_cylinder import LiftingCylinder, adjust_density
-        from dem.scenes.rotating_drum import RotatingDrum
 
         proxy, _ = surrogate_evaluator(*load_table())
-        bulk, _ = adjust_density(bulk)
-        static, drum = LiftingCylinder(bulk), RotatingDrum(bulk)
-        material = lambda p: (static.evaluate(p), drum.evaluate(p))  # noqa: E731
+        material = _scenes_live(args.material, args.cache_dir)
+        args.out.mkdir(parents=True, exist_ok=True)
+        if ckpt.exists():
+            done = json.loads(ckpt.read_text())
+            if done.get("budget") != args.budget or done.get("cache") != str(material.path):
+                print(f"{ckpt}: made with another budget or scene/code version; starting afresh", flush=True)
+                done = {}
+        print(f"live: {material.static.n_particles if material.static.n_particles else ''} cache "
+              f"{material.path} ({len(material)} states there already)", flush=True)
     agent = MorlA2C(CalibConfig(seed=0))
     pretrain(agent, proxy, target, args.pretrain_episodes, target_jitter_deg=args.jitter)
-    counts: dict[str, list[int]] = {"morl": [], "cma": [], "tpe": []}
-    for k in range(args.starts):
-        res = calibrate(copy.deepcopy(agent), material, target, args.budget, seed=1000 + k)
-        counts["morl"].append(res.evaluations if res.success else args.budget + 1)
-        counts["cma"].append(run_cma(material, target, args.budget, seed=k))
-        counts["tpe"].append(run_tpe(material, target, args.budget, seed=k))
-        print(f"start {k}: morl {counts['morl'][-1]}  cma {counts['cma'][-1]}  tpe {counts['tpe'][-1]}",
-              flush=True)
-    med = {k: float(np.median(v)) for k, v in counts.items()}
+    methods = args.methods.split(",")
+    counts: dict[str, list[int]] = {m: list(done.get("counts", {}).get(m, [])) for m in methods}
+    runners = {"morl": lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(
+                   calibrate(copy.deepcopy(agent), material, target, args.budget, seed=1000 + k)),
+               "cma": lambda k: run_cma(material, target, args.budget, k),
+               "tpe": lambda k: run_tpe(material, target, args.budget, k)}
+    todo = [(k, m) for k in range(args.starts) for m in methods if len(counts[m]) <= k]
+    for k, m in tqdm(todo, desc=f"{args.material} starts x methods", unit="run"):
+        if len(counts[m]) != k:
+            continue  # an earlier start of this method is missing (another --methods): keep order
+        counts[m].append(int(runners[m](k)))
+        print(f"start {k}: {m} {counts[m][-1]} evaluations", flush=True)
+        if args.mode == "live":
+            sim = material.simulated
+            ckpt.write_text(json.dumps({"budget": args.budget, "cache": str(material.path), "counts": counts,
+                                        "target": target.__dict__, "simulated_by_last_process": sim},
+                                       indent=1))
+            _plot(counts, args.budget, args.out / f"baselines_{args.material}_live.png",
+                  f"{args.material} live: evaluations until both angles within +-{target.tolerance_deg} deg")
+    med = {k: float(np.median(v)) for k, v in counts.items() if v}
     fails = {k: sum(c > args.budget for c in v) for k, v in counts.items()}
+    runs = {k: len(v) for k, v in counts.items()}
     print(f"mode {args.mode}, material {args.material}, target {target.static_deg}/{target.dynamic_deg} deg "
-          f"+-{target.tolerance_deg}, budget {args.budget}; medians {med}, over budget {fails}; "
-          f"MORL/CMA {med['morl'] / med['cma']:.2f}, MORL/TPE {med['morl'] / med['tpe']:.2f}")
-    print(f"BENCH morl_median={med['morl']:g} cma_median={med['cma']:g} tpe_median={med['tpe']:g} "
-          f"material={args.material} mode={args.mode} starts={args.starts}")
-
+          f"+-{target.tolerance_deg}, budget {args.budget}; runs {runs}; medians {med}, over budget {fails}")
+    if "morl" in med and "cma" in med and "tpe" in med:
+        print(f"MORL/CMA {med['morl'] / med['cma']:.2f}, MORL/TPE {med['morl'] / med['tpe']:.2f}")
+    print("BENCH " + " ".join(f"{k}_median={v:g}" for k, v in med.items()) +
+          f" material={args.material} mode={args.mode} starts={min(runs.values()) if runs else 0}")
 
 
 if __name__ == "__main__":

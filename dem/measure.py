@@ -83,13 +83,18 @@ def robust_line(u: np.ndarray, v: np.ndarray, iterations: int = 3,
 
 def static_angle(x: np.ndarray, radius: np.ndarray | float, floor_z: float | None = None,
                  center_xy: tuple[float, float] | None = None, layer_m: float | None = None,
-                 trim: float = 0.15, min_neighbours: int = 2) -> AngleResult:
+                 trim: float = 0.15, min_neighbours: int = 2, directions: int = 4) -> AngleResult:
     """Static angle of repose (deg) of a heap on a horizontal floor, z up (Fig. 5.12).
 
     ``floor_z`` defaults to the lowest particle; ``center_xy`` to the x-y of the highest part of
     the heap; ``layer_m`` to two mean diameters. The lowest and highest ``trim`` fraction of the
-    heap height are not fitted (the toe spreads, the top is rounded).
+    heap height are not fitted (the toe spreads, the top is rounded). ``directions``: the
+    reference's four sides (+x, -x, +y, -y), or more sides evenly spaced around the heap (the
+    outermost particle along each direction, as if photographed from that many angles): the mean
+    over more sides has less scatter on a small, lopsided heap.
     """
+    if directions < 1:
+        raise DemError(f"static_angle: directions={directions}; need at least 1 side")
     x = _check_positions(x, "static_angle")
     r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
     ok = connected(x, r, min_neighbours)
@@ -109,17 +114,22 @@ def static_angle(x: np.ndarray, radius: np.ndarray | float, floor_z: float | Non
         raise DemError(f"static_angle: heap height {top * 1e3:.1f} mm gives {len(edges) - 1} layers of "
                        f"{layer * 1e3:.1f} mm; pass a smaller layer_m")
     d = x[:, :2] - np.asarray(center_xy)
-    sides = ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0))
+    if directions == 4:
+        units = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    else:
+        phi = 2.0 * math.pi * np.arange(directions) / directions
+        units = np.stack([np.cos(phi), np.sin(phi)], axis=1)
     angles, counts = [], []
-    for axis, sign in sides:
+    for unit in units:
+        along = d @ unit
         pts_u, pts_v = [], []
         for a, b in zip(edges[:-1], edges[1:], strict=True):
             inl = (h >= a) & (h < b)
             if not np.any(inl):
                 continue
-            k = np.argmax(sign * d[inl, axis])
+            k = np.argmax(along[inl])
             pts_u.append(float(h[inl][k]))
-            pts_v.append(float(sign * d[inl, axis][k] + r[inl][k]))  # the heap's surface, not the centre
+            pts_v.append(float(along[inl][k] + r[inl][k]))  # the heap's surface, not the centre
         if len(pts_u) < 3:
             continue
         slope, _, n = robust_line(np.array(pts_u), np.array(pts_v))  # radius as a function of height
@@ -130,8 +140,19 @@ def static_angle(x: np.ndarray, radius: np.ndarray | float, floor_z: float | Non
     return AngleResult(float(np.mean(angles)), tuple(angles), tuple(counts))
 
 
+def _bed_top(w: np.ndarray, gap_m: float | None) -> int:
+    """Index of the surface particle of one column: the highest (``gap_m`` None), or the top of
+    the contiguous bed resting on the bottom (the first vertical gap between centres wider than
+    ``gap_m`` ends it: particles stuck to a drum's upper wall are not the bed's surface)."""
+    if gap_m is None:
+        return int(np.argmax(w))
+    order = np.argsort(w)
+    jumps = np.nonzero(np.diff(w[order]) > gap_m)[0]
+    return int(order[jumps[0]] if len(jumps) else order[-1])
+
+
 def _face_angle(xz: np.ndarray, r: np.ndarray, center_xz: tuple[float, float], drum_radius_m: float,
-                bin_m: float, middle: float) -> tuple[float, int]:
+                bin_m: float, middle: float, gap_m: float | None = None) -> tuple[float, int]:
     """Surface angle (deg, positive rising towards +x) of the particles (x, z) seen at one face."""
     u = xz[:, 0] - center_xz[0]
     w = xz[:, 1] - center_xz[1]
@@ -145,7 +166,7 @@ def _face_angle(xz: np.ndarray, r: np.ndarray, center_xz: tuple[float, float], d
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         inb = (u >= a) & (u < b)
         if np.any(inb):
-            k = np.argmax(w[inb])
+            k = _bed_top(w[inb], gap_m)
             pu.append(float(u[inb][k]))
             pv.append(float(w[inb][k] + r[inb][k]))
     if len(pu) < 3:
@@ -156,13 +177,16 @@ def _face_angle(xz: np.ndarray, r: np.ndarray, center_xz: tuple[float, float], d
 
 def dynamic_angle(x: np.ndarray, radius: np.ndarray | float, center: tuple[float, float, float],
                   drum_radius_m: float, length_m: float, face_slab_m: float | None = None,
-                  bin_m: float | None = None, middle: float = 0.6, min_neighbours: int = 2) -> AngleResult:
+                  bin_m: float | None = None, middle: float = 0.6, min_neighbours: int = 2,
+                  bed_only: bool = False) -> AngleResult:
     """Dynamic angle of repose (deg) in a drum whose axis is y, gravity -z (Fig. 5.13).
 
     At each end face the particles within ``face_slab_m`` (default three mean diameters) of the
     face are projected on x-z; the highest per bin of ``bin_m`` (default two diameters) in the
     ``middle`` fraction of the bed's width are fitted by a line. The angle is the magnitude of the
-    slope angle, averaged over both faces.
+    slope angle, averaged over both faces. ``bed_only``: per bin the top of the contiguous bed
+    from the bottom up, not the highest particle (a cohesive material coats the drum's upper
+    wall; those particles are the highest in their bins but not the bed's surface).
     """
     x = _check_positions(x, "dynamic_angle")
     r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
@@ -172,12 +196,14 @@ def dynamic_angle(x: np.ndarray, radius: np.ndarray | float, center: tuple[float
     slab = 3.0 * dm if face_slab_m is None else float(face_slab_m)
     bw = 2.0 * dm if bin_m is None else float(bin_m)
     yc = float(center[1])
+    gap = 1.5 * dm if bed_only else None
     angles, counts = [], []
     for face in (yc - 0.5 * length_m, yc + 0.5 * length_m):
         near = np.abs(x[:, 1] - face) <= slab
         if near.sum() < 10:
             continue
-        a, n = _face_angle(x[near][:, [0, 2]], r[near], (center[0], center[2]), drum_radius_m, bw, middle)
+        a, n = _face_angle(x[near][:, [0, 2]], r[near], (center[0], center[2]), drum_radius_m, bw, middle,
+                           gap)
         if math.isfinite(a):
             angles.append(abs(a))
             counts.append(n)
@@ -186,3 +212,111 @@ def dynamic_angle(x: np.ndarray, radius: np.ndarray | float, center: tuple[float
                        "within face_slab_m, or fewer than 3 surface bins); is the drum filled and are "
                        "center/length_m those of the drum?")
     return AngleResult(float(np.mean(angles)), tuple(angles), tuple(counts))
+
+
+def _cell_tops(xy: np.ndarray, top: np.ndarray, cell_m: float) -> np.ndarray:
+    """Index of the highest point per square cell of ``cell_m`` in the plane (one per cell)."""
+    cells = np.floor(xy / cell_m).astype(np.int64)
+    key = (cells[:, 0] - cells[:, 0].min()) * (int(cells[:, 1].max() - cells[:, 1].min()) + 1) + \
+        (cells[:, 1] - cells[:, 1].min())
+    order = np.lexsort((-top, key))  # by cell, highest first
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = key[order][1:] != key[order][:-1]
+    return order[first]
+
+
+def static_angle_surface(x: np.ndarray, radius: np.ndarray | float, floor_z: float = 0.0,
+                         center_xy: tuple[float, float] = (0.0, 0.0), cell_m: float | None = None,
+                         trim: float = 0.15, min_neighbours: int = 2) -> AngleResult:
+    """Static angle (deg) from the whole heap surface: a cone fitted to the height map.
+
+    The variant of Fig. 5.12 used by the live calibration: instead of one outermost particle per
+    layer on four sides (about 20 points on a heap a few particles high), the highest particle top
+    per x-y cell of ``cell_m`` (default one mean diameter) all around the heap gives (radius,
+    height) points; one robust line through those between ``trim`` and ``1 - trim`` of the heap's
+    height (and above the single layer on the floor) gives the slope. ``sides_deg``: the four
+    quadrants (+x, -x, +y, -y) fitted separately, for diagnostics.
+    """
+    x = _check_positions(x, "static_angle_surface")
+    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
+    ok = connected(x, r, min_neighbours)
+    if ok.sum() < 10:
+        raise DemError(f"static_angle_surface: only {int(ok.sum())} of {len(x)} particles touch others; "
+                       "no heap")
+    x, r = x[ok], r[ok]
+    d = 2.0 * float(np.mean(r))
+    cell = d if cell_m is None else float(cell_m)
+    top = x[:, 2] + r - float(floor_z)
+    k = _cell_tops(x[:, :2], top, cell)
+    rho_xy = x[k, :2] - np.asarray(center_xy)
+    rho, h = np.hypot(rho_xy[:, 0], rho_xy[:, 1]), top[k]
+    hmax = float(np.max(h))
+    sel = (h >= max(trim * hmax, 1.5 * d)) & (h <= (1.0 - trim) * hmax)
+    if sel.sum() < 6:
+        raise DemError(f"static_angle_surface: heap {hmax * 1e3:.1f} mm high gives {int(sel.sum())} surface "
+                       f"cells on its slope (need 6); the heap is too flat or too small for cells of "
+                       f"{cell * 1e3:.1f} mm")
+    slope, _, n = robust_line(rho[sel], h[sel])
+    angle = math.degrees(math.atan(max(-slope, 0.0)))
+    sides, counts = [], []
+    ang = np.arctan2(rho_xy[:, 1], rho_xy[:, 0])
+    for c in (0.0, math.pi, 0.5 * math.pi, -0.5 * math.pi):
+        q = sel & (np.abs(np.angle(np.exp(1j * (ang - c)))) <= 0.25 * math.pi)
+        if q.sum() >= 3:
+            s, _, m = robust_line(rho[q], h[q])
+            sides.append(math.degrees(math.atan(max(-s, 0.0))))
+            counts.append(m)
+    return AngleResult(angle, tuple(sides) or (angle,), tuple(counts) or (n,))
+
+
+def dynamic_angle_surface(x: np.ndarray, radius: np.ndarray | float, center: tuple[float, float, float],
+                          drum_radius_m: float, length_m: float, cell_m: float | None = None,
+                          middle: float = 0.6, min_neighbours: int = 2,
+                          bed_only: bool = False) -> AngleResult:
+    """Dynamic angle (deg) from the whole free surface of a drum bed (axis y, gravity -z).
+
+    The variant of Fig. 5.13 used by the live calibration on a short drum: the highest particle
+    top per x-y cell (default one mean diameter) over the whole length, in the ``middle`` fraction
+    of the bed's width, fitted by one robust line z(x). ``sides_deg``: the two halves of the drum
+    (towards each end face) fitted separately. ``bed_only``: as in ``dynamic_angle``.
+    """
+    x = _check_positions(x, "dynamic_angle_surface")
+    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
+    ok = connected(x, r, min_neighbours)
+    x, r = x[ok], r[ok]
+    d = 2.0 * float(np.mean(r))
+    cell = d if cell_m is None else float(cell_m)
+    inside = np.abs(x[:, 1] - center[1]) <= 0.5 * length_m
+    x, r = x[inside], r[inside]
+    if len(x) < 10:
+        raise DemError("dynamic_angle_surface: fewer than 10 particles in the drum; is it filled and are "
+                       "center/length_m those of the drum?")
+    top = x[:, 2] + r
+    if bed_only:  # cells' tops of the contiguous bed: drop what lies above a gap in its column
+        cells = np.floor(x[:, :2] / cell).astype(np.int64)
+        _, col = np.unique(cells, axis=0, return_inverse=True)
+        keep = np.zeros(len(x), dtype=bool)
+        for c in range(int(col.max()) + 1):
+            idx = np.nonzero(col.ravel() == c)[0]
+            z = x[idx, 2]
+            order = np.argsort(z)
+            jumps = np.nonzero(np.diff(z[order]) > 1.5 * d)[0]
+            keep[idx[order[: jumps[0] + 1]] if len(jumps) else idx] = True
+        top = np.where(keep, top, -np.inf)
+    k = _cell_tops(x[:, [0, 1]], top, cell)
+    k = k[np.isfinite(top[k])]
+    u, w, y = x[k, 0] - center[0], x[k, 2] + r[k] - center[2], x[k, 1] - center[1]
+    lo, hi = float(np.min(x[:, 0] - center[0])), float(np.max(x[:, 0] - center[0]))
+    c, span = 0.5 * (lo + hi), hi - lo
+    sel = np.abs(u - c) <= 0.5 * middle * span
+    if sel.sum() < 6:
+        raise DemError(f"dynamic_angle_surface: {int(sel.sum())} surface cells across the bed (need 6)")
+    slope, _, n = robust_line(u[sel], w[sel])
+    sides, counts = [], []
+    for half in (y < 0, y >= 0):
+        q = sel & half
+        if q.sum() >= 3:
+            s, _, m = robust_line(u[q], w[q])
+            sides.append(abs(math.degrees(math.atan(s))))
+            counts.append(m)
+    return AngleResult(abs(math.degrees(math.atan(slope))), tuple(sides), tuple(counts))

@@ -21,7 +21,7 @@ import numpy as np
 from dem.calibration_materials import BulkMaterial, apply, materials
 from dem.errors import DemError
 from dem.insertion import random_in_box
-from dem.measure import static_angle
+from dem.measure import static_angle, static_angle_surface
 from dem.simulation import Simulation
 
 FILL_PARAMS = {"cof": 0.5, "cor": 0.3, "corf": 0.1, "cohesion_j_m3": 0.0}
@@ -43,6 +43,15 @@ class LiftingCylinderConfig:
     settle_s: float = 0.5
     """Run on after the cylinder is clear, for the heap to come to rest."""
     seed: int = 0
+    measure: str = "sides"
+    """'sides': Fig. 5.12's outermost particle per layer on ``directions`` sides (dem.measure.static_angle);
+    'surface': a cone fitted to the whole heap surface (dem.measure.static_angle_surface)."""
+    directions: int = 4
+    """Sides of the heap measured by 'sides' (the reference: 4; more sides, less scatter)."""
+
+
+EVAL_ONLY = ("measure", "directions")
+"""Config fields that do not change the filled state (left out of the fill's cache key)."""
 
 
 def settle(sim: Simulation, max_s: float, speed_m_s: float = 0.01, chunk_s: float = 0.05) -> float:
@@ -56,8 +65,10 @@ def settle(sim: Simulation, max_s: float, speed_m_s: float = 0.01, chunk_s: floa
     return t
 
 
-def cache_key(kind: str, bulk: BulkMaterial, cfg) -> str:
-    blob = json.dumps({"kind": kind, "bulk": asdict(bulk), "cfg": asdict(cfg)}, sort_keys=True)
+def cache_key(kind: str, bulk: BulkMaterial, cfg, eval_only: tuple[str, ...] = ()) -> str:
+    """File stem of a filled scene: kind, material and the config fields that shape the fill."""
+    c = {k: v for k, v in asdict(cfg).items() if k not in eval_only}
+    blob = json.dumps({"kind": kind, "bulk": asdict(bulk), "cfg": c}, sort_keys=True)
     return f"{kind}_{bulk.name}_{hashlib.sha1(blob.encode()).hexdigest()[:10]}"
 
 
@@ -77,9 +88,10 @@ class LiftingCylinder:
     def __init__(self, bulk: BulkMaterial, cfg: LiftingCylinderConfig | None = None,
                  cache_dir: Path = CACHE_DIR):
         self.bulk, self.cfg = bulk, cfg or LiftingCylinderConfig()
-        self.path = Path(cache_dir) / f"{cache_key('lifting_cylinder', bulk, self.cfg)}.npz"
+        self.path = Path(cache_dir) / f"{cache_key('lifting_cylinder', bulk, self.cfg, EVAL_ONLY)}.npz"
         self.n_particles = 0
         self.bulk_density = math.nan
+        self.last_heap: tuple[np.ndarray, np.ndarray] | None = None
 
     def _walls(self) -> Simulation:
         c = self.cfg
@@ -115,6 +127,7 @@ class LiftingCylinder:
             settle(sim, 0.3)
             self.path.parent.mkdir(parents=True, exist_ok=True)
             sim.save(self.path)
+            sim = Simulation.load(self.path)  # every evaluation starts from the same restored state
         st = sim.state
         self.n_particles = st.n
         top = bed_top(st.x, st.radius, 0.5 * self.cfg.diameter_m - 2 * self.bulk.radius_max_m,
@@ -124,6 +137,22 @@ class LiftingCylinder:
 
     def evaluate(self, params: dict[str, float]) -> float:
         """Static angle of repose (deg) of one parameter set (a flat bed: its overall slope)."""
+        return self.evaluate_detail(params)[self.cfg.measure]
+
+    def evaluate_detail(self, params: dict[str, float]) -> dict[str, float]:
+        """Both measurements of one run: {'sides': deg, 'surface': deg, 'n_particles': N}."""
+        if self.cfg.measure not in ("sides", "surface"):
+            raise DemError(f"LiftingCylinderConfig.measure='{self.cfg.measure}': use 'sides' or 'surface'")
+        sim = self.run(params)
+        x, r = sim.state.x.copy(), sim.state.radius.copy()
+        self.last_heap = (x, r)  # the settled heap (m), for diagnostics
+        out = {"sides": _measured(lambda: static_angle(x, r, floor_z=0.0, center_xy=(0.0, 0.0),
+                                                       directions=self.cfg.directions), x, r),
+               "surface": _measured(lambda: static_angle_surface(x, r, 0.0, (0.0, 0.0)), x, r)}
+        return {**out, "n_particles": float(sim.state.n)}
+
+    def run(self, params: dict[str, float]) -> Simulation:
+        """Restore the fill, lift the cylinder at the configured speed, let the heap settle."""
         sim = self.fill()
         apply(sim, self.bulk, params)
         cyl = next(g for g in sim.geometries if g.name == "cylinder")
@@ -133,14 +162,17 @@ class LiftingCylinder:
         cyl.velocity = (0.0, 0.0, 0.0)
         cyl.active = False  # clear of the heap: no more contacts to look for
         settle(sim, self.cfg.settle_s)
-        x, r = sim.state.x, sim.state.radius
-        try:
-            return static_angle(x, r, floor_z=0.0, center_xy=(0.0, 0.0)).angle_deg
-        except DemError:
-            # no heap to fit (the bed ran out flat): the overall slope, height over the spread
-            spread = float(np.percentile(np.hypot(x[:, 0], x[:, 1]), 95))
-            slope = math.degrees(math.atan2(float(np.max(x[:, 2] - r)), max(spread, 1e-9)))
-            return max(slope, 0.1)  # 0 is reserved for 'left the grid' (eq. 5.8)
+        return sim
+
+
+def _measured(fit, x: np.ndarray, r: np.ndarray) -> float:
+    """The fitted angle, or for a bed too flat to fit its overall slope (height over spread)."""
+    try:
+        return fit().angle_deg
+    except DemError:
+        spread = float(np.percentile(np.hypot(x[:, 0], x[:, 1]), 95))
+        slope = math.degrees(math.atan2(float(np.max(x[:, 2] - r)), max(spread, 1e-9)))
+        return max(slope, 0.1)  # 0 is reserved for 'left the grid' (eq. 5.8)
 
 
 def _rebuilt_with(sim: Simulation, keep: np.ndarray, scene: LiftingCylinder) -> Simulation:
@@ -165,3 +197,19 @@ def adjust_density(bulk: BulkMaterial, cfg: LiftingCylinderConfig | None = None,
             break
         bulk = bulk.with_density(bulk.density * bulk.bulk_density / scene.bulk_density)
     return bulk, measured
+
+
+LIVE_DT_S = {"plastic_granulate": 8e-5, "wood_pellets": 8e-5, "wet_sand": 4.5e-5}
+"""Time steps of the live calibration: about 25 % of the smallest particle's Rayleigh time
+(measured: the angles at 8e-5 s agree with 5e-5 s within their scatter; docs/calibration.md)."""
+
+
+def live_config(material: str) -> LiftingCylinderConfig:
+    """The static scene of the live calibration of ``material`` (Table 5.1 name): the reference's
+    100 mm cylinder and lift speed, 16 sides measured; wet sand (particles down to 1 mm, 4x as many
+    per volume) in a 60 mm cylinder with a 40 mm bed so that an evaluation stays near a minute."""
+    dt = LIVE_DT_S.get(material, 5e-5)
+    if material == "wet_sand":
+        return LiftingCylinderConfig(diameter_m=0.06, fill_height_m=0.04, dt_s=dt, measure="sides",
+                                     directions=16)
+    return LiftingCylinderConfig(dt_s=dt, measure="sides", directions=16)

@@ -22,7 +22,7 @@ import numpy as np
 from dem.calibration_materials import BulkMaterial, apply, materials
 from dem.errors import DemError
 from dem.insertion import random_in_box
-from dem.measure import dynamic_angle
+from dem.measure import dynamic_angle, dynamic_angle_surface
 from dem.scenes.lifting_cylinder import CACHE_DIR, FILL_PARAMS, cache_key, settle
 from dem.simulation import Simulation
 
@@ -42,6 +42,18 @@ class RotatingDrumConfig:
     snapshots: int = 5
     snapshot_every_s: float = 0.2
     seed: int = 0
+    measure: str = "faces"
+    """'faces': Fig. 5.13's surface line at each end face (dem.measure.dynamic_angle); 'surface':
+    one line through the whole free surface (dynamic_angle_surface, less scatter)."""
+
+
+    bed_only: bool = False
+    """Read the surface as the top of the contiguous bed (not the highest particle): a cohesive bed
+    coats the drum's upper wall (dem.measure.dynamic_angle's ``bed_only``)."""
+
+
+EVAL_ONLY = ("measure", "bed_only")
+"""Config fields that do not change the filled state (left out of the fill's cache key)."""
 
 
 def _fill_height(radius: float, fraction: float) -> float:
@@ -61,7 +73,7 @@ class RotatingDrum:
     def __init__(self, bulk: BulkMaterial, cfg: RotatingDrumConfig | None = None,
                  cache_dir: Path = CACHE_DIR):
         self.bulk, self.cfg = bulk, cfg or RotatingDrumConfig()
-        self.path = Path(cache_dir) / f"{cache_key('rotating_drum', bulk, self.cfg)}.npz"
+        self.path = Path(cache_dir) / f"{cache_key('rotating_drum', bulk, self.cfg, EVAL_ONLY)}.npz"
         self.n_particles = 0
 
     def _walls(self) -> Simulation:
@@ -96,12 +108,20 @@ class RotatingDrum:
             settle(sim, 1.0)
             self.path.parent.mkdir(parents=True, exist_ok=True)
             sim.save(self.path)
+            sim = Simulation.load(self.path)  # every evaluation starts from the same restored state
         self.n_particles = sim.state.n
         return sim
 
     def evaluate(self, params: dict[str, float]) -> float:
         """Dynamic angle of repose (deg), the mean over the snapshots; 0.0 if none could be measured."""
+        return self.evaluate_detail(params)[self.cfg.measure]
+
+    def evaluate_detail(self, params: dict[str, float]) -> dict:
+        """Both measurements, each the mean over the snapshots (0.0 if none), and the per-snapshot
+        values: {'faces': deg, 'surface': deg, 'faces_snapshots': [...], 'surface_snapshots': [...]}."""
         c = self.cfg
+        if c.measure not in ("faces", "surface"):
+            raise DemError(f"RotatingDrumConfig.measure='{c.measure}': use 'faces' or 'surface'")
         sim = self.fill()
         apply(sim, self.bulk, params)
         om = c.rpm * 2 * math.pi / 60.0
@@ -110,10 +130,27 @@ class RotatingDrum:
         walls["face_lo"].omega = om  # the face's normal is +y: the same sense as the drum
         walls["face_hi"].omega = -om  # normal -y
         sim.run(c.spin_up_s)
-        angles = []
+        snaps: dict[str, list[float]] = {"faces": [], "surface": []}
+        fits = {"faces": dynamic_angle, "surface": dynamic_angle_surface}
         for _ in range(c.snapshots):
             sim.run(c.snapshot_every_s)
-            with contextlib.suppress(DemError):  # a snapshot without a readable surface is skipped
-                angles.append(dynamic_angle(sim.state.x, sim.state.radius, (0.0, 0.0, 0.0),
-                                            0.5 * c.diameter_m, c.length_m).angle_deg)
-        return float(np.mean(angles)) if angles else 0.0
+            for name, fit in fits.items():
+                with contextlib.suppress(DemError):  # a snapshot without a readable surface is skipped
+                    snaps[name].append(fit(sim.state.x, sim.state.radius, (0.0, 0.0, 0.0),
+                                           0.5 * c.diameter_m, c.length_m, bed_only=c.bed_only).angle_deg)
+        out: dict = {k: (float(np.mean(v)) if v else 0.0) for k, v in snaps.items()}
+        return {**out, **{f"{k}_snapshots": v for k, v in snaps.items()}, "n_particles": float(sim.state.n)}
+
+
+def live_config(material: str) -> RotatingDrumConfig:
+    """The drum of the live calibration of ``material``: ten snapshots 0.1 s apart after the
+    spin-up (more snapshots than the default's five, same cost), the surface read as the top of
+    the contiguous bed (cohesive beds coat the wall); wet sand in a 150 mm drum 30 mm long (its
+    particles go down to 1 mm)."""
+    from dem.scenes.lifting_cylinder import LIVE_DT_S
+
+    dt = LIVE_DT_S.get(material, 5e-5)
+    if material == "wet_sand":
+        return RotatingDrumConfig(diameter_m=0.15, length_m=0.03, dt_s=dt, snapshots=10, snapshot_every_s=0.1,
+                                  bed_only=True)
+    return RotatingDrumConfig(dt_s=dt, snapshots=10, snapshot_every_s=0.1, bed_only=True)

@@ -59,6 +59,17 @@ def test_calibrate_cli_on_a_tiny_scene(tmp_path):
     assert res["particles"]["static"] > 20 and res["particles"]["dynamic"] > 20
     assert (tmp_path / "out" / "calibration.png").stat().st_size > 1000
     assert (tmp_path / "cache").is_dir() and len(list((tmp_path / "cache").glob("*.npz"))) >= 2
+    assert res["simulated"] == 1 and res["from_disk_cache"] == 0
+    assert res["static_scene"]["directions"] == 16 and res["dynamic_scene"]["bed_only"]  # the live preset
+    # a second run of the same scenes reads the state from the disk cache: no DEM run, but the
+    # evaluation still counts for this run
+    again = subprocess.run([sys.executable, "-c", RUNNER, "calibrate", str(cfg), "--output-dir",
+                            str(tmp_path / "out2")], capture_output=True, text=True, timeout=600,
+                           cwd=Path(__file__).parents[2])
+    assert again.returncode == 0, again.stdout + again.stderr
+    res2 = json.loads((tmp_path / "out2" / "result.json").read_text())
+    assert res2["evaluations"] == 1 and res2["simulated"] == 0 and res2["from_disk_cache"] == 1
+    assert res2["angles_deg"] == res["angles_deg"] and "(from the disk cache)" in again.stdout
 
 
 def test_config_errors_name_file_and_field(tmp_path):

@@ -1,0 +1,101 @@
+"""Live DEM evaluations for the calibration, with a disk cache shared between runs (reference 5.4).
+
+``LiveEvaluator(static_scene, drum_scene)`` is an ``Evaluate``: params -> (static, dynamic) deg.
+Every result is appended to a JSON-lines file whose name is a hash of everything that decides it:
+the material (particle density after the cylinder fill included), both scene configs and the
+code version (a hash of the sources of the scenes, the measurement, the materials and the DEM
+engine). A state already simulated under the same key is read back instead of simulated again;
+this saves wall time only. The calibration's evaluation COUNT is unaffected: the per-run
+``agents.calibration.CachedEvaluator`` counts every distinct state a run asks for, whether it
+came from the DEM or from this file (a result another run left here still counts for this run).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CODE_FILES = ("dem/scenes/lifting_cylinder.py", "dem/scenes/rotating_drum.py", "dem/measure.py",
+              "dem/calibration_materials.py", "dem/bodies_clumps.py", "dem/materials.py", "dem/simulation.py",
+              "dem/state.py", "dem/io.py", "dem/geometry", "dem/contact", "dem/kernels")
+"""Sources whose change may change a live result (the cache key hashes their contents)."""
+
+
+def code_version(files: tuple[str, ...] = CODE_FILES) -> str:
+    """Hash of the contents of the ``.py`` files (and folders of them) that decide an evaluation."""
+    h = hashlib.sha1()
+    for name in files:
+        p = ROOT / name
+        for f in sorted(p.rglob("*.py")) if p.is_dir() else [p]:
+            if f.exists():
+                h.update(f.relative_to(ROOT).as_posix().encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _key(params: dict[str, float]) -> str:
+    return json.dumps({k: round(float(v), 9) for k, v in sorted(params.items())})
+
+
+class LiveEvaluator:
+    """The two live scenes of one material as an ``Evaluate``, cached on disk (see the module doc)."""
+
+    def __init__(self, static, drum, cache_dir: Path | str = "results/calibration_cache",
+                 run_id: str = "", use_cache: bool = True):
+        self.static, self.drum = static, drum
+        self.run_id = run_id or f"{os.getpid()}-{time.time():.0f}"
+        self.version = code_version()
+        blob = json.dumps({"material": static.bulk.provenance(), "static": asdict(static.cfg),
+                           "dynamic": asdict(drum.cfg), "code": self.version}, sort_keys=True, default=str)
+        self.key = hashlib.sha1(blob.encode()).hexdigest()[:12]
+        self.path = Path(cache_dir) / f"evals_{static.bulk.name}_{self.key}.jsonl"
+        self.use_cache = use_cache
+        self.simulated = 0
+        """Evaluations this process ran in the DEM (the rest came from the file)."""
+        self.from_disk = 0
+        self.wall_s = 0.0
+        self._known: dict[str, tuple[float, float]] = {}
+        if use_cache and not self.path.exists():
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.path.write_text(json.dumps({"header": json.loads(blob)}) + "\n")
+
+    def _reload(self) -> None:
+        if not (self.use_cache and self.path.exists()):
+            return
+        for line in self.path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:  # a line another process is still writing
+                continue
+            if "params" in row:
+                self._known[_key(row["params"])] = (float(row["static_deg"]), float(row["dynamic_deg"]))
+
+    def __call__(self, params: dict[str, float]) -> tuple[float, float]:
+        k = _key(params)
+        if k not in self._known:
+            self._reload()  # another run may have simulated it meanwhile
+        if k in self._known:
+            self.from_disk += 1
+            return self._known[k]
+        t0 = time.perf_counter()
+        s = float(self.static.evaluate(params))
+        d = float(self.drum.evaluate(params))
+        dt = time.perf_counter() - t0
+        self.simulated += 1
+        self.wall_s += dt
+        self._known[k] = (s, d)
+        if self.use_cache:
+            row = {"params": params, "static_deg": s, "dynamic_deg": d, "wall_s": round(dt, 2),
+                   "run": self.run_id}
+            with open(self.path, "a") as fh:  # one short line per append: safe between processes
+                fh.write(json.dumps(row) + "\n")
+        return s, d
+
+    def __len__(self) -> int:
+        self._reload()
+        return len(self._known)

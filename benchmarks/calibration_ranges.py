@@ -1,0 +1,121 @@
+"""What our DEM model produces: live (static, dynamic) angles at corners of the Table 5.2 grid.
+
+For each material the live scenes of the calibration (dem.scenes.*.live_config) are evaluated at
+the corners of a box in the grid (COF and CORF at their ends, cohesion off and at its maximum, COR
+in the middle) and at its centre; the angles reached are compared with the Table 5.1 targets.
+Results go through the calibration's disk cache (agents.calibration_live), so a rerun or a
+calibration that visits the same states costs nothing. Writes a CSV per material, a plot of all
+materials (results/calibration/ranges.png by default) and ends with one BENCH line per material.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+COF = (0.1, 1.0)
+CORF = (0.0, 1.0)
+COH = (0.0, 1e5)
+COR = 0.5
+CENTRE = {"cof": 0.5, "cor": 0.5, "corf": 0.5, "cohesion_j_m3": 5e4}
+
+
+def corners() -> list[dict[str, float]]:
+    pts = [{"cof": a, "cor": COR, "corf": b, "cohesion_j_m3": c}
+           for a, b, c in itertools.product(COF, CORF, COH)]
+    return [*pts, CENTRE]
+
+
+def live_scenes(material: str, cache_dir: Path):
+    from dem.calibration_materials import table_5_1
+    from dem.scenes.lifting_cylinder import LiftingCylinder, adjust_density
+    from dem.scenes.lifting_cylinder import live_config as static_cfg
+    from dem.scenes.rotating_drum import RotatingDrum
+    from dem.scenes.rotating_drum import live_config as drum_cfg
+
+    sc, dc = static_cfg(material), drum_cfg(material)
+    bulk, _ = adjust_density(table_5_1(material), sc, cache_dir)
+    return LiftingCylinder(bulk, sc, cache_dir), RotatingDrum(bulk, dc, cache_dir)
+
+
+def run_material(material: str, out: Path, cache_dir: Path, points: list[dict[str, float]]) -> list[dict]:
+    from agents.calibration_live import LiveEvaluator
+
+    static, drum = live_scenes(material, cache_dir)
+    ev = LiveEvaluator(static, drum, cache_dir, run_id=f"ranges-{material}")
+    rows = []
+    path = out / f"ranges_{material}.csv"
+    for p in tqdm(points, desc=f"{material} corners", unit="eval"):
+        t0 = time.perf_counter()
+        s, d = ev(p)
+        rows.append({**p, "static_deg": round(s, 3), "dynamic_deg": round(d, 3),
+                     "wall_s": round(time.perf_counter() - t0, 1)})
+        with open(path, "w", newline="") as fh:  # rewritten after every point: nothing is lost
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    meta = {"material": static.bulk.provenance(), "static_scene": static.cfg.__dict__,
+            "dynamic_scene": drum.cfg.__dict__, "particles": [static.n_particles, drum.n_particles],
+            "code_version": ev.version, "simulated": ev.simulated, "from_disk_cache": ev.from_disk}
+    (out / f"ranges_{material}.json").write_text(json.dumps(meta, indent=1, default=str))
+    return rows
+
+
+def plot(results: dict[str, list[dict]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dem.calibration_materials import table_5_1
+
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    for (mat, rows), colour in zip(results.items(), ("tab:blue", "tab:green", "tab:brown"), strict=False):
+        b = table_5_1(mat)
+        s = [r["static_deg"] for r in rows]
+        d = [r["dynamic_deg"] for r in rows]
+        ax.scatter(s, d, color=colour, s=18, label=f"{mat}: live corners")
+        for r in rows:
+            ax.annotate(f"{r['cof']:.1f}/{r['corf']:.1f}/{r['cohesion_j_m3'] / 1e3:.0f}k",
+                        (r["static_deg"], r["dynamic_deg"]), fontsize=6, color=colour)
+        t = b.tolerance_deg
+        ax.add_patch(plt.Rectangle((b.static_deg - t, b.dynamic_deg - t), 2 * t, 2 * t, color=colour,
+                                   alpha=0.3))
+        ax.plot(b.static_deg, b.dynamic_deg, "*", color=colour, ms=12, mec="k",
+                label=f"{mat}: Table 5.1 target")
+    ax.set_xlabel("static angle of repose (deg)")
+    ax.set_ylabel("dynamic angle of repose (deg)")
+    ax.set_title("Angles our DEM model reaches (labels COF/CORF/cohesion, COR 0.5)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--materials", default="plastic_granulate,wood_pellets,wet_sand")
+    ap.add_argument("--out", type=Path, default=Path("results/calibration"))
+    ap.add_argument("--cache-dir", type=Path, default=Path("results/calibration_cache"))
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    for mat in args.materials.split(","):
+        results[mat] = run_material(mat, args.out, args.cache_dir, corners())
+        plot(results, args.out / "ranges.png")
+    for mat, rows in results.items():
+        s = np.array([r["static_deg"] for r in rows])
+        d = np.array([r["dynamic_deg"] for r in rows])
+        print(f"BENCH material={mat} static_min={s.min():.1f} static_max={s.max():.1f} "
+              f"dynamic_min={d.min():.1f} dynamic_max={d.max():.1f} points={len(rows)}")
+
+
+if __name__ == "__main__":
+    main()

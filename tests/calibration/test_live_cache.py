@@ -1,0 +1,123 @@
+"""The disk cache of live evaluations (agents.calibration_live) and the measurements of the live scenes."""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.calibration import GRID, CachedEvaluator
+from agents.calibration_live import LiveEvaluator, code_version
+from dem.calibration_materials import table_5_1
+from dem.measure import dynamic_angle_surface, static_angle, static_angle_surface
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "dem"))
+from test_measure import R_P, cone_heap, drum_bed  # noqa: E402
+
+
+@dataclass(frozen=True)
+class _Cfg:
+    size: float = 1.0
+
+
+class _Scene:
+    """A scene stand-in that counts its runs: the angle is a known function of the parameters."""
+
+    def __init__(self, scale: float, size: float = 1.0):
+        self.bulk, self.cfg, self.scale, self.runs = table_5_1("plastic_granulate"), _Cfg(size), scale, 0
+
+    def evaluate(self, p: dict[str, float]) -> float:
+        self.runs += 1
+        return self.scale * (10.0 + 20.0 * p["cof"] + 5.0 * p["corf"] + 1e-4 * p["cohesion_j_m3"])
+
+
+def test_a_second_run_reads_the_disk_but_still_counts_its_evaluations(tmp_path):
+    states = [(1, 2, 3, 0), (2, 2, 3, 0), (1, 2, 3, 0), (1, 3, 3, 4)]
+    first = LiveEvaluator(_Scene(1.0), _Scene(1.2), tmp_path, run_id="a")
+    count_a = CachedEvaluator(first)
+    got_a = [count_a(s)[0] for s in states]
+    assert count_a.calls == 3 and first.simulated == 3 and first.static.runs == 3
+    p = GRID.params((1, 3, 3, 4))
+    assert got_a[3] == pytest.approx((10 + 20 * p["cof"] + 5 * p["corf"] + 1e-4 * p["cohesion_j_m3"],
+                                      1.2 * (10 + 20 * p["cof"] + 5 * p["corf"] + 1e-4 * p["cohesion_j_m3"])))
+    second = LiveEvaluator(_Scene(1.0), _Scene(1.2), tmp_path, run_id="b")
+    count_b = CachedEvaluator(second)
+    got_b = [count_b(s)[0] for s in states]
+    assert got_b == got_a
+    assert count_b.calls == 3  # a state another run simulated still counts for this run
+    assert second.simulated == 0 and second.from_disk == 3 and second.static.runs == 0
+    assert len(second) == 3
+
+
+def test_another_scene_config_or_material_density_is_another_cache(tmp_path):
+    a = LiveEvaluator(_Scene(1.0), _Scene(1.0), tmp_path)
+    b = LiveEvaluator(_Scene(1.0, size=2.0), _Scene(1.0), tmp_path)
+    s = _Scene(1.0)
+    s.bulk = s.bulk.with_density(1234.0)
+    c = LiveEvaluator(s, _Scene(1.0), tmp_path)
+    assert len({a.path, b.path, c.path}) == 3
+    a(GRID.params((0, 0, 0, 0)))
+    assert b(GRID.params((0, 0, 0, 0))) and b.simulated == 1 and b.from_disk == 0
+    assert len(code_version()) == 12 and code_version() == code_version()
+
+
+@pytest.mark.parametrize("angle", [25.7, 36.6, 60.7])
+def test_static_angle_on_sixteen_sides_of_a_synthetic_cone(angle):
+    x = cone_heap(angle, center=(0.0, 0.0))
+    four = static_angle(x, R_P, floor_z=0.0, center_xy=(0.0, 0.0))
+    sixteen = static_angle(x, R_P, floor_z=0.0, center_xy=(0.0, 0.0), directions=16)
+    assert len(sixteen.sides_deg) == 16 and len(four.sides_deg) == 4
+    assert abs(sixteen.angle_deg - angle) < 0.5, sixteen
+    surface = static_angle_surface(x, R_P, 0.0, (0.0, 0.0))
+    assert abs(surface.angle_deg - angle) < 0.5, surface
+
+
+def _lopsided_heap(phase: float, n: int = 20000) -> np.ndarray:
+    """A heap whose slope varies around it, 30 +- 6 deg with period pi/2 (phase in rad)."""
+    rng = np.random.default_rng(3)
+    base, top = 0.08, 0.04
+    q = rng.uniform([-base, -base, 0.0], [base, base, top], (n, 3))
+    phi = np.arctan2(q[:, 1], q[:, 0])
+    slope = np.tan(np.radians(30.0 + 6.0 * np.sin(4 * phi + phase)))
+    x = q[np.hypot(q[:, 0], q[:, 1]) <= (top - q[:, 2]) / slope]
+    x[:, 2] += R_P
+    return x
+
+
+def test_more_sides_scatter_less_on_lopsided_heaps():
+    # four sides at right angles all see the same phase of the lopsidedness; 32 sides average it
+    four, many = [], []
+    for phase in np.linspace(0.0, 0.5 * math.pi, 5, endpoint=False):
+        x = _lopsided_heap(phase)
+        four.append(static_angle(x, R_P, floor_z=0.0, center_xy=(0.0, 0.0)).angle_deg)
+        many.append(static_angle(x, R_P, floor_z=0.0, center_xy=(0.0, 0.0), directions=32).angle_deg)
+    assert np.ptp(four) > 2.0, four  # the heaps do differ as seen from four sides
+    assert np.ptp(many) < 0.3 * np.ptp(four), (four, many)
+
+
+@pytest.mark.parametrize("angle", [30.6, 42.8])
+def test_dynamic_surface_fit_of_a_synthetic_drum_bed(angle):
+    res = dynamic_angle_surface(drum_bed(angle), R_P, (0.0, 0.0, 0.0), 0.105, 0.275)
+    assert abs(res.angle_deg - angle) < 0.5 and len(res.sides_deg) == 2
+
+
+def _wall_coat(drum_r: float = 0.105, length: float = 0.275, n: int = 3000, seed: int = 2) -> np.ndarray:
+    """A layer of particles stuck to the drum's upper wall (a cohesive material carried round)."""
+    rng = np.random.default_rng(seed)
+    phi = rng.uniform(math.radians(40.0), math.radians(140.0), n)
+    rad = drum_r - R_P * rng.uniform(1.0, 3.0, n)
+    return np.stack([rad * np.cos(phi), rng.uniform(-0.5 * length, 0.5 * length, n), rad * np.sin(phi)], 1)
+
+
+def test_bed_only_reads_the_bed_under_a_coated_drum_wall():
+    from dem.measure import dynamic_angle
+
+    x = np.vstack([drum_bed(35.0), _wall_coat()])
+    fooled = dynamic_angle(x, R_P, (0.0, 0.0, 0.0), 0.105, 0.275)
+    bed = dynamic_angle(x, R_P, (0.0, 0.0, 0.0), 0.105, 0.275, bed_only=True)
+    assert abs(fooled.angle_deg - 35.0) > 5.0, fooled  # the coat's particles are the highest per bin
+    assert abs(bed.angle_deg - 35.0) < 0.5, bed
