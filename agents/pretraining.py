@@ -19,6 +19,7 @@ Run:  nice -n 19 python -m agents.pretraining --processes 2 --log results/pretra
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import datetime as _dt
 import itertools
@@ -26,11 +27,23 @@ import json
 import os
 import subprocess
 import time
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from agents.calibration import GRID, Evaluate, Grid
+from agents.calibration import (
+    GRID,
+    CachedEvaluator,
+    CalibConfig,
+    Evaluate,
+    Grid,
+    MorlA2C,
+    Target,
+    calibrate,
+    run_episodes,
+    table_evaluator,
+)
 
 DATA = Path(__file__).parent / "data"
 TABLE_CSV = DATA / "pretraining_proxy.csv"
@@ -60,8 +73,6 @@ def _git_commit() -> str:
 
 def proxy_provenance(scenes=None) -> dict:
     """What defines the proxy's numbers (a table is only extended by the same proxy)."""
-    from dataclasses import asdict
-
     static, drum = scenes or proxy_scenes()
     return {"material": {"name": "proxy", **asdict(static.material), "dt_s": static.material.dt_s,
                          "cohesion_scale": static.material.cohesion_scale},
@@ -122,7 +133,7 @@ def _write_meta(path: Path, meta: dict) -> None:
 
 
 def sweep(path: Path = TABLE_CSV, processes: int = 2, limit: int | None = None, progress: bool = True,
-          log: Path | None = None, log_every: int = 100) -> int:
+          log: Path | None = None, log_every: int = 100, cache_dir: Path | None = CACHE_DIR) -> int:
     """Simulate the states not yet in ``path`` (at most ``limit``); returns how many were added.
 
     Every ``log_every`` states a progress line goes to ``log`` and the json's run record is
@@ -133,7 +144,7 @@ def sweep(path: Path = TABLE_CSV, processes: int = 2, limit: int | None = None, 
 
     path.parent.mkdir(parents=True, exist_ok=True)
     global _SCENES
-    _SCENES = scenes = proxy_scenes()
+    _SCENES = scenes = proxy_scenes(cache_dir)
     proxy = proxy_provenance(scenes)  # makes the cached starts before the workers fork (they inherit them)
     meta = _read_meta(path, proxy)
     done = done_indices(path)
@@ -163,7 +174,7 @@ def sweep(path: Path = TABLE_CSV, processes: int = 2, limit: int | None = None, 
                        f"{run['states_total']}/{GRID.size} states, "
                        f"+{run['states_added']} in {run['wall_s']:.0f} s ({rate:.0f}/h, "
                        f"{run['worker_cpu_s'] / max(run['states_added'], 1):.2f} CPU s/state), "
-                       f"{'done' if final else f'ETA {left / 3600:.2f} h'}\n")
+                       f"{'done' if final else f'ETA {left:.2f} h'}\n")
             logf.flush()
 
     try:
@@ -248,6 +259,83 @@ def surrogate_evaluator(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GR
     return evaluate, rms
 
 
+@dataclass
+class Pretrained:
+    """The outcome of ``pretrain_on_table``: the agent, its episode returns and a summary."""
+
+    agent: MorlA2C
+    returns: list[float]
+    summary: dict = field(default_factory=dict)
+
+
+def table_evaluate(path: Path = TABLE_CSV) -> tuple[Evaluate, dict]:
+    """The table as an ``evaluate``: exact where simulated, the polynomial fit in the gaps."""
+    s, d = load_table(path)
+    if not np.isnan(s).any() and not np.isnan(d).any():
+        return table_evaluator(s, d), {"known_states": GRID.size, "degree": None}
+    return surrogate_evaluator(s, d)
+
+
+def evaluations_to_hit(agent: MorlA2C, evaluate: Evaluate, target: Target, starts: int = 20,
+                       max_evaluations: int = 100, seed: int = 1000) -> list[int]:
+    """Distinct states evaluated until both angles are in tolerance, per random start, without
+    learning (the agent is copied); ``max_evaluations + 1`` for a start that never got there."""
+    out = []
+    for k in range(starts):
+        res = calibrate(copy.deepcopy(agent), evaluate, target, max_evaluations, seed=seed + k, learn=False)
+        out.append(res.evaluations if res.success else max_evaluations + 1)
+    return out
+
+
+def pretrain_on_table(target: Target | str, path: Path = TABLE_CSV, episodes: int = 200, max_steps: int = 100,
+                      seed: int = 0, jitter_deg: float = 3.0, png: Path | None = None,
+                      progress: bool = True, check_starts: int = 20) -> Pretrained:
+    """Pre-train MORL-A2C on the proxy table (5.3.2) with a target (a Table 5.1 material's name or
+    a ``Target``); each episode's targets are drawn within +-``jitter_deg``. Writes the reward
+    curve to ``png``; the summary has the wall time, the table's coverage and, from
+    ``check_starts`` random starts on the table, the evaluations until the target was hit."""
+    from tqdm import tqdm
+
+    from agents.calibration_plots import plot_pretraining
+
+    name = target if isinstance(target, str) else "target"
+    if isinstance(target, str):
+        from dem.calibration_materials import table_5_1
+
+        m = table_5_1(target)
+        target = Target(m.static_deg, m.dynamic_deg, m.tolerance_deg)
+    evaluate, fit = table_evaluate(path)
+    agent = MorlA2C(CalibConfig(seed=seed))
+    ev = CachedEvaluator(evaluate, agent.grid)
+    rng = np.random.default_rng(seed)
+    returns: list[float] = []
+    t0 = time.perf_counter()
+    for _ in tqdm(range(episodes), desc=f"pre-training ({name})", unit="episode", disable=not progress):
+        j = rng.uniform(-jitter_deg, jitter_deg, 2) if jitter_deg > 0 else np.zeros(2)
+        t = Target(target.static_deg + j[0], target.dynamic_deg + j[1], target.tolerance_deg,
+                   target.w_static, target.w_dynamic)
+        returns += run_episodes(agent, ev, t, 1, max_steps, rng).episode_returns
+    wall = time.perf_counter() - t0
+    table_s = np.array([v[0] for v in ev.cache.values()])
+    table_d = np.array([v[1] for v in ev.cache.values()])
+    hits_in_table = int(np.sum((np.abs(table_s - target.static_deg) <= target.tolerance_deg)
+                               & (np.abs(table_d - target.dynamic_deg) <= target.tolerance_deg)))
+    counts = evaluations_to_hit(agent, evaluate, target, check_starts) if check_starts else []
+    summary = {"target": asdict(target), "episodes": episodes, "max_steps": max_steps,
+               "wall_s": round(wall, 1),
+               "table": str(path), **fit, "states_visited": len(ev.cache),
+               "visited_states_in_tolerance": hits_in_table,
+               "mean_return_first_20": float(np.mean(returns[:20])),
+               "mean_return_last_20": float(np.mean(returns[-20:])),
+               "evaluations_to_hit": counts,
+               "median_evaluations_to_hit": float(np.median(counts)) if counts else None}
+    if png is not None:
+        Path(png).parent.mkdir(parents=True, exist_ok=True)
+        plot_pretraining(returns, Path(png), name)
+        summary["png"] = str(png)
+    return Pretrained(agent, returns, summary)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description="Resumable sweep of the proxy material over Table 5.2's grid")
     ap.add_argument("--processes", type=int, default=2)
@@ -255,7 +343,19 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=TABLE_CSV)
     ap.add_argument("--log", type=Path, default=None, help="append a progress line every 100 states here")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar (background runs)")
+    ap.add_argument("--pretrain", metavar="MATERIAL", default=None,
+                    help="instead of sweeping: pre-train MORL-A2C on the table with this Table 5.1 "
+                         "material's targets (plastic_granulate, wood_pellets, wet_sand)")
+    ap.add_argument("--episodes", type=int, default=200, help="pre-training episodes (5.3.2: 200)")
+    ap.add_argument("--png", type=Path, default=None,
+                    help="reward curve (default results/pretraining_<material>.png)")
     args = ap.parse_args()
+    if args.pretrain:
+        png = args.png or Path(f"results/pretraining_{args.pretrain}.png")
+        res = pretrain_on_table(args.pretrain, args.out, args.episodes, png=png,
+                                progress=not args.no_progress)
+        print(json.dumps(res.summary, indent=1))
+        return
     sweep(args.out, args.processes, args.limit, progress=not args.no_progress, log=args.log)
 
 
