@@ -85,11 +85,28 @@ def sweep_order(grid: Grid = GRID, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).permutation(grid.size)
 
 
+def table_rows(path: Path) -> list[dict[str, str]]:
+    """The complete rows of a table (a last line still being written, or cut by a crash, is left out)."""
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    return list(csv.DictReader(text.splitlines()))
+
+
+def _drop_partial_line(path: Path) -> None:
+    """Cut a last line without its newline (a crash mid-write) before appending to the table."""
+    if path.exists() and path.stat().st_size:
+        data = path.read_bytes()
+        if not data.endswith(b"\n"):
+            with open(path, "r+b") as fh:
+                fh.truncate(data.rfind(b"\n") + 1)
+
+
 def done_indices(path: Path) -> set[int]:
+    """Flat indices of the states already in the table."""
     if not path.exists():
         return set()
-    with open(path, newline="") as fh:
-        return {int(row["flat"]) for row in csv.DictReader(fh)}
+    return {int(row["flat"]) for row in table_rows(path)}
 
 
 _SCENES = None
@@ -147,6 +164,7 @@ def sweep(path: Path = TABLE_CSV, processes: int = 2, limit: int | None = None, 
     _SCENES = scenes = proxy_scenes(cache_dir)
     proxy = proxy_provenance(scenes)  # makes the cached starts before the workers fork (they inherit them)
     meta = _read_meta(path, proxy)
+    _drop_partial_line(path)
     done = done_indices(path)
     todo = [int(k) for k in sweep_order() if int(k) not in done]
     if limit is not None:
@@ -210,10 +228,9 @@ def load_table(path: Path = TABLE_CSV, grid: Grid = GRID) -> tuple[np.ndarray, n
         raise FileNotFoundError(f"{path}: no pre-training table; run `python -m agents.pretraining`")
     s = np.full(grid.shape, np.nan)
     d = np.full(grid.shape, np.nan)
-    with open(path, newline="") as fh:
-        for row in csv.DictReader(fh):
-            idx = grid.unflat(int(row["flat"]))
-            s[idx], d[idx] = float(row["static_deg"]), float(row["dynamic_deg"])
+    for row in table_rows(path):
+        idx = grid.unflat(int(row["flat"]))
+        s[idx], d[idx] = float(row["static_deg"]), float(row["dynamic_deg"])
     return s, d
 
 
@@ -336,6 +353,45 @@ def pretrain_on_table(target: Target | str, path: Path = TABLE_CSV, episodes: in
     return Pretrained(agent, returns, summary)
 
 
+def table_trends(path: Path = TABLE_CSV, grid: Grid = GRID) -> dict[str, dict[str, list[float]]]:
+    """Per parameter: the median static and dynamic angle (deg) of the simulated states at each of
+    its grid values (the others varying over the grid): how the proxy responds on average."""
+    s, d = load_table(path, grid)
+    out = {}
+    for axis, (name, values) in enumerate(zip(grid.names, grid.values, strict=True)):
+        med_s, med_d = [], []
+        for k in range(len(values)):
+            sl = np.take(s, k, axis=axis)
+            dl = np.take(d, k, axis=axis)
+            med_s.append(round(float(np.nanmedian(sl)), 2) if np.any(~np.isnan(sl)) else float("nan"))
+            med_d.append(round(float(np.nanmedian(dl)), 2) if np.any(~np.isnan(dl)) else float("nan"))
+        out[name] = {"values": list(values), "static_median_deg": med_s, "dynamic_median_deg": med_d}
+    return out
+
+
+def plot_table(path: Path = TABLE_CSV, png: Path = DATA / "pretraining_proxy_trends.png") -> dict:
+    """Four panels, one per parameter: median angles over the rest of the grid; returns the trends."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tr = table_trends(path)
+    n = len(done_indices(path))
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.4), sharey=True)
+    for ax, (name, t) in zip(axes, tr.items(), strict=True):
+        ax.plot(t["values"], t["static_median_deg"], "o-", label="static")
+        ax.plot(t["values"], t["dynamic_median_deg"], "s-", label="dynamic")
+        ax.set_xlabel(name)
+    axes[0].set_ylabel("median angle over the grid (deg)")
+    axes[0].legend()
+    fig.suptitle(f"proxy table: {n} of {GRID.size} states")
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return tr
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description="Resumable sweep of the proxy material over Table 5.2's grid")
     ap.add_argument("--processes", type=int, default=2)
@@ -349,7 +405,12 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=200, help="pre-training episodes (5.3.2: 200)")
     ap.add_argument("--png", type=Path, default=None,
                     help="reward curve (default results/pretraining_<material>.png)")
+    ap.add_argument("--plot", action="store_true",
+                    help="instead of sweeping: plot the trends to agents/data/pretraining_proxy_trends.png")
     args = ap.parse_args()
+    if args.plot:
+        print(json.dumps(plot_table(args.out), indent=1))
+        return
     if args.pretrain:
         png = args.png or Path(f"results/pretraining_{args.pretrain}.png")
         res = pretrain_on_table(args.pretrain, args.out, args.episodes, png=png,

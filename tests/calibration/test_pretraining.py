@@ -46,6 +46,9 @@ def test_resume_sees_what_is_done_and_the_table_has_nans_elsewhere(tmp_path):
     assert done_indices(path) == {int(k) for k in flats}
     s, d = load_table(path)
     assert s.shape == GRID.shape and np.isnan(s).sum() == GRID.size - 300
+    with open(path, "a") as fh:  # a row being written (or cut by a crash) is not read
+        fh.write(f"{int(sweep_order()[300])},0.5,0.")
+    assert len(done_indices(path)) == 300 and np.isnan(load_table(path)[0]).sum() == GRID.size - 300
     k = GRID.unflat(int(flats[7]))
     assert (s[k], d[k]) == pytest.approx(surface(GRID.params(k)))
 
@@ -99,7 +102,10 @@ def test_proxy_angles_rise_with_friction_rolling_friction_and_cohesion(proxy_cac
 def test_sweep_appends_resumes_and_keeps_its_provenance(tmp_path, proxy_cache):
     path = tmp_path / "table.csv"
     assert sweep(path, processes=1, limit=2, progress=False, cache_dir=proxy_cache) == 2
+    with open(path, "a") as fh:
+        fh.write("5,0.0,0.1,0.")  # a run cut mid-row
     assert sweep(path, processes=1, limit=1, progress=False, cache_dir=proxy_cache) == 1
+    assert len(path.read_text().splitlines()) == 4  # header and three whole rows
     assert done_indices(path) == {int(k) for k in sweep_order()[:3]}  # the fixed order, no repeats
     meta = json.loads(path.with_suffix(".json").read_text())
     assert [r["states_added"] for r in meta["runs"]] == [2, 1] and meta["states_total"] == 3
