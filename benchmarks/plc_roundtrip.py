@@ -26,7 +26,6 @@ import statistics
 import struct
 import subprocess
 import sys
-import tempfile
 import textwrap
 import time
 from collections.abc import Callable, Iterator
@@ -150,50 +149,20 @@ def opcua_round_trips(url: str, ns_uri: str | None, read_id: str, write_id: str,
 
 
 def lockstep_cosim(s7_port: int, steps: int) -> tuple[float, float]:
-    """Steps per second of master + PLC participant (S7) + actuator FMU; and the final slide position."""
-    from cosim.master import Cosimulation
-    from cosim.scenario import load_scenario
+    """Steps per second of master + PLC participant (S7) + actuator FMU; and the final slide position.
 
-    scenario_text = textwrap.dedent(f"""
-        name: plc_lockstep_bench
-        start_time: 0.0
-        stop_time: {steps * 1e-3}
-        step_size: 0.001
-        algorithm: jacobi
-        participants:
-          - name: plc
-            kind: plc
-            source: {PSM_YAML}
-            start_values: {{sp: 2.0}}
-            options:
-              protocol: s7
-              address: 127.0.0.1:{s7_port}
-              clock: virtual
-              inputs: {{sp: unit1.slide_sp, camera_x: parcel_x}}
-              outputs: {{slide_cmd: unit1.slide_cmd, tilt_cmd: unit1.tilt_cmd, lift_cmd: unit1.lift_cmd}}
-          - name: actuator
-            kind: fmu
-            source: {ROOT / "fmu" / "actuator_fmu.py"}
-            parameters: {{unit: 1, command_mode: 3, initial_slide: 0.5, initial_tilt: 0.0,
-                          initial_stroke: 0.1}}
-        connections:
-          - {{from: plc.slide_cmd, to: actuator.set_slide}}
-          - {{from: plc.tilt_cmd, to: actuator.set_tilt}}
-          - {{from: plc.lift_cmd, to: actuator.set_stroke}}
-          - {{from: actuator.s_slide, to: plc.camera_x}}
-        recording:
-          variables: [actuator.s_slide]
-          every: 1000
-    """)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "bench.yaml"
-        path.write_text(scenario_text)
-        scenario, source = load_scenario(path)
-        sim = Cosimulation.from_scenario(scenario, path.parent, source, [])
-        t0 = time.perf_counter()
-        sim.run(progress=False)
-        wall = time.perf_counter() - t0
-        slide = sim.outputs().get("actuator.s_slide", float("nan"))
+    The loop of the PLC lock-step tests (cosim.plc_lockstep), at 1 ms steps against the soft-PLC
+    served on ``s7_port``, with the tilt axis wired too."""
+    from cosim.plc_lockstep import PlcActuatorLoop
+
+    loop = PlcActuatorLoop(protocol="s7", plc={"address": f"127.0.0.1:{s7_port}"}, stop_time_s=steps * 1e-3,
+                           step_size_s=1e-3, setpoint_m=2.0, axes=("slide", "tilt", "lift"),
+                           record=["actuator.s_slide"], record_every=1000)
+    sim = loop.cosimulation("plc_lockstep_bench")
+    t0 = time.perf_counter()
+    sim.run(progress=False)
+    wall = time.perf_counter() - t0
+    slide = sim.outputs().get("actuator.s_slide", float("nan"))
     return steps / wall, float(slide)
 
 

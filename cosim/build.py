@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import os
+import re
 import shutil
 import tempfile
 import zipfile
@@ -20,6 +21,12 @@ from pathlib import Path
 from cosim.errors import CosimError, Problem, ScenarioError
 from cosim.participant import Participant
 from cosim.scenario import ParticipantSpec, Scenario, SourceMap
+
+_PYTHONFMU3_IMPORT = re.compile(rb"^[ \t]*(?:from|import)[ \t]+pythonfmu3\b", re.MULTILINE)
+
+VALIDATE_CONNECT_S = 3.0
+"""s, how long `cosim validate` (and a report of a broken file) waits for the server of a served
+participant; a running one answers within ~0.1 s, while a run waits its transport.timeout_s."""
 
 
 class BuildProblem(ValueError):
@@ -48,12 +55,13 @@ def build_fmu_from_script(script: Path, project_files: list[Path] | None = None)
     script = Path(script).resolve()
     project_files = [Path(p).resolve() for p in project_files or []]
     text = script.read_bytes()
-    tool = "pythonfmu3" if b"pythonfmu3" in text else "pythonfmu"
+    # FMI 3.0 if the script imports pythonfmu3 (a mere mention, in a comment say, does not count)
+    tool = "pythonfmu3" if _PYTHONFMU3_IMPORT.search(text) else "pythonfmu"
     from importlib.metadata import version
 
     # the builder's version is part of the key: its embedded wrapper binary changes with it
     digest = hashlib.sha256(text + f"{tool}=={version(tool)}".encode())
-    for extra in project_files:
+    for extra in [*project_files, *_sibling_imports(script, text, project_files)]:
         digest.update(extra.read_bytes() if extra.is_file() else str(extra).encode())
     target = cache_dir() / f"{script.stem}-{digest.hexdigest()[:16]}.fmu"
     if target.is_file():
@@ -65,13 +73,74 @@ def build_fmu_from_script(script: Path, project_files: list[Path] | None = None)
         try:
             built = run_pythonfmu_builder(
                 script, Path(tmp), "3.0" if tool == "pythonfmu3" else "2.0",
-                handle_state=b"def _get_fmu_state" in text, project_files=tuple(project_files))
+                handle_state=_offers_state(script, text), project_files=tuple(project_files))
         except FmuBuildError as exc:
             raise BuildProblem("source", str(exc)) from exc
         part = target.with_suffix(f".{os.getpid()}.part")
         shutil.copyfile(built, part)
         os.replace(part, target)  # atomic: a parallel build of the same script is harmless
     return target
+
+
+def _sibling_imports(script: Path, text: bytes, known: list[Path]) -> list[Path]:
+    """Modules of the script's own package that it imports (``from fmu.fmu_vars import ...`` in
+    fmu/dem_fmu.py): they shape its model description, so they belong in the build's key even
+    where a spec forgets to list them as project_files (a served copy of the spec, say)."""
+    import ast
+
+    try:
+        tree = ast.parse(text)
+    except SyntaxError:
+        return []  # the builder reports it
+    package, found = script.parent, []
+    for node in ast.walk(tree):
+        names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                 else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+        for name in names:
+            parts = name.split(".")
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                rest = parts if name else []
+            elif parts[0] == package.name and len(parts) > 1:
+                rest = parts[1:]
+            else:
+                continue
+            path = package.joinpath(*rest).with_suffix(".py")
+            if path.is_file() and path not in known and path not in found and path != script:
+                found.append(path)
+    return sorted(found)
+
+
+_STATE_PROBE = """
+import importlib.util, sys
+spec = importlib.util.spec_from_file_location("_cosim_state_probe", sys.argv[1])
+module = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(module)
+def own(cls):  # defined by the script or a class it builds on, not by pythonfmu's default
+    for base in cls.__mro__:
+        if "_get_fmu_state" in vars(base):
+            return not base.__module__.startswith(("pythonfmu", "pythonfmu3"))
+    return False
+slaves = [c for c in vars(module).values() if isinstance(c, type) and c.__module__ == module.__name__
+          and any(b.__name__ in ("Fmi2Slave", "Fmi3Slave") for b in c.__mro__)]
+print(int(any(own(c) for c in slaves)))
+"""
+
+
+def _offers_state(script: Path, text: bytes) -> bool:
+    """Whether the script's slave class defines ``_get_fmu_state`` itself or through a base of ours.
+
+    Asked of a fresh interpreter (importing the script here would shadow the FMU's own copy
+    later); if the script cannot even be imported there, the builder will say why, so the text
+    decides.
+    """
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", _STATE_PROBE, str(script)], capture_output=True, text=True,
+                          timeout=120, cwd=script.parent)
+    if proc.returncode == 0 and proc.stdout.strip() in ("0", "1"):
+        return proc.stdout.strip() == "1"
+    return b"def _get_fmu_state" in text
 
 
 def pythonfmu_module(path: Path) -> str | None:
@@ -176,25 +245,38 @@ def build_participant(spec: ParticipantSpec, base_dir: Path, run_id: str) -> Par
     return _build_from_module("cosim.participants.agent", "AgentParticipant", spec, base_dir)
 
 
-def _build_remote(spec: ParticipantSpec, run_id: str) -> Participant:
+def _build_remote(spec: ParticipantSpec, run_id: str, connect_timeout_s: float | None) -> Participant:
+    """A proxy of a served participant, which has answered ``describe`` (so it is reachable)."""
     try:
         from cosim.transport.zenoh_client import RemoteParticipant
     except ImportError as exc:
         raise BuildProblem("transport", f"the zenoh transport is not available ({exc}); "
                            "use kind: local") from None
-    return RemoteParticipant(spec=spec, run_id=run_id)
+    timeout = spec.transport.timeout_s if connect_timeout_s is None else min(connect_timeout_s,
+                                                                            spec.transport.timeout_s)
+    remote = RemoteParticipant(spec=spec, run_id=run_id, connect_timeout_s=timeout)
+    try:
+        remote.variables()
+    except CosimError as exc:
+        remote.close()
+        raise BuildProblem("transport.endpoint", str(exc)) from None
+    return remote
 
 
-def build_all(scenario: Scenario, base_dir: Path, run_id: str,
-              source: SourceMap | None = None) -> dict[str, Participant]:
-    """Build every participant; raise one ScenarioError listing each that failed (and free the rest)."""
+def build_all(scenario: Scenario, base_dir: Path, run_id: str, source: SourceMap | None = None,
+              connect_timeout_s: float | None = None) -> dict[str, Participant]:
+    """Build every participant; raise one ScenarioError listing each that failed (and free the rest).
+
+    ``connect_timeout_s`` caps the wait for each served participant's server (`cosim validate`
+    asks for a short one; a run waits each participant's ``transport.timeout_s``).
+    """
     source = source or SourceMap("scenario", {})
     built: dict[str, Participant] = {}
     problems: list[Problem] = []
     for i, spec in enumerate(scenario.participants):
         try:
             if spec.transport.kind == "zenoh":
-                built[spec.name] = _build_remote(spec, run_id)
+                built[spec.name] = _build_remote(spec, run_id, connect_timeout_s)
             else:
                 built[spec.name] = build_participant(spec, base_dir, run_id)
         except BuildProblem as exc:

@@ -83,14 +83,41 @@ def _init_problem(sim: Cosimulation, source: SourceMap, exc: Exception) -> Probl
     return source.problem(path, f"initialisation failed: {exc}")
 
 
+def _report(exc: ScenarioError) -> int:
+    """Print every problem (errors red, warnings yellow) and the count; return exit code 1."""
+    for problem in exc.problems:
+        colour = typer.colors.RED if problem.severity == "error" else typer.colors.YELLOW
+        typer.secho(str(problem), fg=colour)
+    errors = sum(p.severity == "error" for p in exc.problems)
+    typer.secho(f"{errors} error(s), {len(exc.problems) - errors} warning(s)", fg=typer.colors.RED)
+    return 1
+
+
+def validate_file(path: Path, initialise: bool = True) -> int:
+    """`cosim validate`: a scenario (see :func:`validate_scenario`), or a training, RL-PLC or
+    calibration config under scenarios/, checked by its own model; return the exit code."""
+    from cosim.configs import file_kind, validate_config
+
+    kind = file_kind(path)
+    if kind == "scenario":
+        return validate_scenario(path, initialise)
+    try:
+        summary = validate_config(path, kind)
+    except ScenarioError as exc:
+        return _report(exc)
+    typer.echo(f"{path}: ok, {summary}")
+    return 0
+
+
 def validate_scenario(path: Path, initialise: bool = True) -> int:
     """Everything `cosim run` does up to t=0; print every problem; return the exit code."""
+    from cosim.build import VALIDATE_CONNECT_S
     from cosim.master import Cosimulation
     from cosim.salvage import load_or_explain
 
     try:
         scenario, source = load_or_explain(path)
-        sim = Cosimulation.from_scenario(scenario, path.parent, source)
+        sim = Cosimulation.from_scenario(scenario, path.parent, source, connect_timeout_s=VALIDATE_CONNECT_S)
         if initialise:
             try:
                 sim.reset()  # instantiate, set parameters and start values, enter/exit initialisation
@@ -99,12 +126,7 @@ def validate_scenario(path: Path, initialise: bool = True) -> int:
             finally:
                 sim.close()
     except ScenarioError as exc:
-        for problem in exc.problems:
-            colour = typer.colors.RED if problem.severity == "error" else typer.colors.YELLOW
-            typer.secho(str(problem), fg=colour)
-        errors = sum(p.severity == "error" for p in exc.problems)
-        typer.secho(f"{errors} error(s), {len(exc.problems) - errors} warning(s)", fg=typer.colors.RED)
-        return 1
+        return _report(exc)
     for warning in sim.warnings:
         typer.secho(str(warning), fg=typer.colors.YELLOW)
     sim.close()
@@ -173,13 +195,22 @@ def register(app: typer.Typer) -> None:
 
     @app.command()
     def validate(
-        scenario: Annotated[Path, typer.Argument(help="Scenario YAML to check.")],
+        scenarios: Annotated[list[Path], typer.Argument(
+            help="Scenario YAMLs to check (or training, RL-PLC or calibration configs), "
+            "e.g. scenarios/*.yaml.")],
         init: Annotated[bool, typer.Option("--init/--no-init", help="Also initialise at t=0.")] = True,
     ) -> None:
-        """Check a scenario up to t=0 (participants built and initialised) and list every problem."""
-        code = validate_scenario(scenario, init)
-        if code:
-            raise typer.Exit(code)
+        """Check scenarios up to t=0 (participants built and initialised) and list every problem.
+
+        Training (`algo:`), RL-PLC (`kind: plc_grid`) and calibration (`material:`) configs are
+        checked by their own models. Exits 1 if any file has an error."""
+        codes = [validate_file(path, init) for path in scenarios]
+        if any(codes):
+            if len(scenarios) > 1:
+                bad = [str(path) for path, code in zip(scenarios, codes, strict=True) if code]
+                typer.secho(f"{len(bad)} of {len(scenarios)} files have errors: {', '.join(bad)}",
+                            fg=typer.colors.RED)
+            raise typer.Exit(1)
 
     @app.command()
     def inspect(fmu: Annotated[Path, typer.Argument(help="An FMU file or a pythonfmu script.")]) -> None:

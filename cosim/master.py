@@ -7,8 +7,8 @@ communication step from t to t+dt reads like the FMI sequence:
     -> set_inputs -> start_step -> finish_step -> get_outputs -> publish -> record
 
 Jacobi does each phase for all active participants before the next (so remote steps
-overlap); Gauss-Seidel runs the whole sequence participant by participant in the order
-listed, so each sees the outputs that those before it produced in the same step. A
+overlap); Gauss-Seidel runs the whole sequence participant by participant in the scenario's
+``order`` (default: as listed), so each sees the outputs that those before it produced in the same step. A
 participant with ``step_multiple`` m steps every m-th communication step by m*dt (the
 last one cut at stop_time) and its outputs become visible when its macro step ends (no
 look-ahead; under Gauss-Seidel, to those after it in that last communication step).
@@ -130,7 +130,8 @@ class Cosimulation:
                 slot.plain.append((dv, self._pub[sp], sv))
             else:
                 slot.scaled.append((dv, self._pub[sp], sv, c.gain, c.offset))
-        self._order = list(self._slots.items())
+        # Gauss-Seidel steps in the scenario's order (default: as listed)
+        self._order = [(n, self._slots[n]) for n in (scenario.order or self._slots)]
         # Jacobi starts the steps that run elsewhere (an overridden start_step) first, so local
         # participants compute while the remote ones' requests are out
         self._starts_first = [(n, s) for n, s in self._order if _steps_elsewhere(s.participant)]
@@ -172,14 +173,18 @@ class Cosimulation:
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, base_dir: Path, source: SourceMap | None = None,
-                      recorders: Iterable[Recorder] = (), run_id: str | None = None) -> Cosimulation:
-        """Build and check an already validated scenario (paths relative to ``base_dir``)."""
+                      recorders: Iterable[Recorder] = (), run_id: str | None = None,
+                      connect_timeout_s: float | None = None) -> Cosimulation:
+        """Build and check an already validated scenario (paths relative to ``base_dir``).
+
+        ``connect_timeout_s`` caps the wait for the servers of served participants (see
+        ``cosim.build.build_all``)."""
         from cosim.build import build_all
         from cosim.checks import check
 
         source = source or SourceMap(f"{scenario.name}.yaml", {})
         run_id = run_id or f"{scenario.name}-{uuid.uuid4().hex[:8]}"
-        participants = build_all(scenario, Path(base_dir), run_id, source)
+        participants = build_all(scenario, Path(base_dir), run_id, source, connect_timeout_s)
         problems = check(scenario, participants, source)
         if any(p.severity == "error" for p in problems):
             for p in participants.values():
@@ -227,8 +232,10 @@ class Cosimulation:
             slot.dirty.clear()
             self._publish(name, slot.participant.get_outputs())
         self._ready = True
+        types = [self._slots[p].variables[v].type if v in self._slots[p].variables else "Real"
+                 for p, v in self._record_names]
         for rec in self.recorders:
-            rec.open(self.recorded_names)
+            rec.open(self.recorded_names, types)
         self._record()
         return self.outputs()
 
@@ -304,7 +311,7 @@ class Cosimulation:
                 slot.pending = outputs
 
     def _step_gauss_seidel(self, k: int, t: float) -> None:
-        """The whole sequence participant by participant, in the order listed.
+        """The whole sequence participant by participant, in the scenario's order.
 
         Outputs are published as soon as they belong to the end of this communication step, so
         the participants after them use them in this step: at once for a participant stepping

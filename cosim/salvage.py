@@ -21,6 +21,7 @@ from cosim.scenario import (
     Scenario,
     SourceMap,
     duplicate_names,
+    order_problems,
     problems_from,
     read_yaml,
     step_grid_problems,
@@ -100,6 +101,7 @@ def repair(data: dict, errors: list[dict], extra_bad: dict[str, set[int]] | None
 
 def problems_of_file(path: str | Path) -> list[Problem]:
     """Every problem of a scenario file: schema, names, grid, and those found by building it."""
+    from cosim.build import VALIDATE_CONNECT_S
     from cosim.master import Cosimulation
 
     path = Path(path)
@@ -131,8 +133,14 @@ def problems_of_file(path: str | Path) -> list[Problem]:
         first = remapped.maps  # compose: twice-repaired index -> repaired index -> file index
         maps = {k: [first[k][i] if k in first else i for i in v] for k, v in again.items()}
         scenario, remapped = Scenario.model_validate(repaired), RemappedSource(source, maps)
+    if scenario.order is not None:  # checked against every name in the file, broken entries too
+        raw = data.get("participants") if isinstance(data.get("participants"), list) else []
+        names = [p["name"] for p in raw if isinstance(p, dict) and isinstance(p.get("name"), str)]
+        problems += order_problems(scenario, remapped, names)
+        scenario = scenario.model_copy(update={"order": None})  # the checks below do not depend on it
     try:
-        sim = Cosimulation.from_scenario(scenario, path.parent, remapped)
+        sim = Cosimulation.from_scenario(scenario, path.parent, remapped,
+                                         connect_timeout_s=VALIDATE_CONNECT_S)
     except ScenarioError as exc:
         found = exc.problems
     else:

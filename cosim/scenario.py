@@ -137,6 +137,11 @@ class Scenario(_Model):
         "in the order listed, each sees the outputs of those before it from the same step."
     )
     participants: list[ParticipantSpec] = Field(..., min_length=1, description="The participants.")
+    order: list[str] | None = Field(
+        None, description="gauss-seidel: the order participants are stepped in, every participant's name "
+        "once; each sees the outputs of those before it from the same step. None = the order listed. "
+        "Jacobi ignores it."
+    )
     connections: list[Connection] = Field(default_factory=list, description="Output -> input wiring.")
     events: list[Event] = Field(default_factory=list, description="Variable changes at times.")
     recording: Recording = Field(default_factory=Recording, description="What is recorded.")
@@ -275,6 +280,32 @@ def duplicate_names(scenario: Scenario, source: SourceMap) -> list[Problem]:
     return problems
 
 
+def order_problems(scenario: Scenario, source: SourceMap, names: list[str] | None = None) -> list[Problem]:
+    """A problem for each name in ``order`` that is unknown or repeated, and one for those left out.
+
+    ``names``: the participants' names (default: the scenario's own)."""
+    if scenario.order is None:
+        return []
+    names = [spec.name for spec in scenario.participants] if names is None else names
+    problems, seen = [], {}
+    for i, name in enumerate(scenario.order):
+        if name not in names:
+            close = difflib.get_close_matches(name, names, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            problems.append(source.problem(("order", i), f"no participant '{name}' (participants: "
+                                           f"{', '.join(names)}){hint}"))
+        elif name in seen:
+            problems.append(source.problem(("order", i), f"'{name}' is already at order[{seen[name]}]; "
+                                           "list each participant once"))
+        seen.setdefault(name, i)
+    missing = [name for name in dict.fromkeys(names) if name not in seen]
+    if missing:
+        problems.append(source.problem(("order",), f"participants missing from the order: "
+                                       f"{', '.join(missing)}; list every participant once, or remove "
+                                       "order to step them in the order listed"))
+    return problems
+
+
 def step_grid_problems(scenario: Scenario, source: SourceMap) -> list[Problem]:
     """A problem if the run is not a whole number of communication steps."""
     span = (scenario.stop_time - scenario.start_time) / scenario.step_size
@@ -295,7 +326,8 @@ def load_scenario(path: str | Path) -> tuple[Scenario, SourceMap]:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(problems_from(exc, source)) from None
-    problems = duplicate_names(scenario, source) + step_grid_problems(scenario, source)
+    problems = (duplicate_names(scenario, source) + step_grid_problems(scenario, source)
+                + order_problems(scenario, source))
     if problems:
         raise ScenarioError(problems)
     return scenario, source
@@ -308,8 +340,8 @@ def with_overrides(scenario: Scenario, overrides: dict[str, Any], where: str = "
         changed = Scenario.model_validate({**scenario.model_dump(by_alias=True), **overrides})
     except ValidationError as exc:
         raise ScenarioError(problems_from(exc, source)) from None
-    if grid := step_grid_problems(changed, source):
-        raise ScenarioError(grid)
+    if problems := step_grid_problems(changed, source) + order_problems(changed, source):
+        raise ScenarioError(problems)
     return changed
 
 

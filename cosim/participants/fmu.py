@@ -44,29 +44,146 @@ def _status(exc: Exception) -> int:
     raise exc
 
 
-class _Fmi2:
-    """FMI 2.0 co-simulation calls in one vocabulary.
+class _FmiAdapter:
+    """FMI 2.0 and 3.0 co-simulation calls in one vocabulary: what both share.
 
     Cold calls (instantiate, initialise, state, terminate) go through fmpy's methods. The
     per-step calls are closures over fmpy's ctypes functions with preallocated arrays,
     returning the raw FMI status for ``FmuParticipant`` to check: fmpy's methods allocate
-    new ctypes arrays on every call, which costs more than a small FMU's doStep.
+    new ctypes arrays on every call, which costs more than a small FMU's doStep. A subclass
+    names fmpy's slave class, the C type names and state methods of its version, and
+    supplies instantiate, enter_initialization and the stepper.
     """
+
+    version: str
+    prefix: str  # of the C functions: fmi2, fmi3
+    ctypes: dict[str, Any]  # variable type -> ctypes type of its values
+    cname: dict[str, str]  # variable type -> C type name (fmi2GetReal, fmi3GetFloat64, ...)
+    counts_values = False  # FMI 3 get/set functions take the number of values after the values
+    state_methods: tuple[str, str, str, str, str]  # fmpy: get, serialize, deserialize, set, free state
+    names: dict[str, str]  # our call -> the FMI function it makes, for error messages
+
+    def __init__(self, md: Any, unzip_dir: str, instance_name: str):
+        self.fmu = self._slave_class()(guid=md.guid, unzipDirectory=unzip_dir,
+                                       modelIdentifier=md.coSimulation.modelIdentifier,
+                                       instanceName=instance_name)
+        self.getters = {kind: getattr(self.fmu, f"get{c}") for kind, c in self.cname.items()}
+        self.setters = {kind: getattr(self.fmu, f"set{c}") for kind, c in self.cname.items()}
+
+    @staticmethod
+    def _slave_class() -> type:
+        raise NotImplementedError
+
+    def exit_initialization(self) -> None:
+        self.fmu.exitInitializationMode()
+
+    # --- per-step closures: each returns the FMI status (and values, for getters) --------------
+
+    def _args(self, kind: str, vrs: list[int]) -> tuple[Any, tuple]:
+        """The value buffer and the argument tuple of a get/set of these value references."""
+        n = len(vrs)
+        buf = (self.ctypes[kind] * n)()
+        args = (self.fmu.component, (ctypes.c_uint * n)(*vrs), n, buf)
+        return buf, args + (n,) if self.counts_values else args
+
+    def _fn(self, op: str, kind: str) -> Callable:
+        return self.fmu._functions[f"{self.prefix}{op}{self.cname[kind]}"]
+
+    def setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
+        if kind not in self.ctypes:
+            return self._slow_setter(kind, vrs)
+        f, (buf, args) = self._fn("Set", kind), self._args(kind, vrs)
+
+        def set_values(values: list[Value]) -> int:
+            buf[:] = values
+            return f(*args)
+
+        return set_values
+
+    def getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
+        if kind not in self.ctypes:
+            return self._slow_getter(kind, vrs)
+        f, (buf, args) = self._fn("Get", kind), self._args(kind, vrs)
+        return lambda: (f(*args), buf[:])
+
+    def _slow_setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
+        fn = self.setters[kind]
+
+        def set_values(values: list[Value]) -> int:
+            try:
+                fn(vrs, values)
+            except Exception as exc:
+                return _status(exc)
+            return 0
+
+        return set_values
+
+    def _slow_getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
+        fn = self.getters[kind]
+
+        def get_values() -> tuple[int, list[Value]]:
+            try:
+                values = fn(vrs)
+            except Exception as exc:
+                return _status(exc), []
+            return 0, [v.decode() if isinstance(v, bytes) else v for v in values]
+
+        return get_values
+
+    # --- state and the end ---------------------------------------------------------------------
+
+    def keep_state(self) -> Any:
+        """A handle of the FMU's state, kept in the FMU (for FMUs that cannot serialize it)."""
+        return getattr(self.fmu, self.state_methods[0])()
+
+    def restore_kept(self, handle: Any) -> None:
+        getattr(self.fmu, self.state_methods[3])(handle)
+
+    def free_kept(self, handle: Any) -> None:
+        getattr(self.fmu, self.state_methods[4])(handle)
+
+    def get_state(self) -> bytes:
+        get, serialize, _, _, free = (getattr(self.fmu, m) for m in self.state_methods)
+        state = get()
+        try:
+            return serialize(state)
+        finally:
+            free(state)
+
+    def set_state(self, blob: bytes) -> None:
+        _, _, deserialize, set_, free = (getattr(self.fmu, m) for m in self.state_methods)
+        state = deserialize(blob)
+        try:
+            set_(state)
+        finally:
+            free(state)
+
+    def terminate(self) -> None:
+        self.fmu.terminate()
+
+    def free(self) -> None:
+        self.fmu.freeInstance()
+
+
+class _Fmi2(_FmiAdapter):
+    """FMI 2.0: fmpy's FMU2Slave, logging through fmi2CallbackFunctions."""
 
     version = "2.0"
     prefix = "fmi2"
     ctypes = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
     cname = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
+    state_methods = ("getFMUstate", "serializeFMUstate", "deSerializeFMUstate", "setFMUstate",
+                     "freeFMUstate")
+    names = {"instantiate": "fmi2Instantiate", "enter_initialization": "fmi2EnterInitializationMode",
+             "exit_initialization": "fmi2ExitInitializationMode", "do_step": "fmi2DoStep",
+             "get_state": "fmi2GetFMUstate", "set_state": "fmi2SetFMUstate", "terminate": "fmi2Terminate",
+             "free": "fmi2FreeInstance", "get": "fmi2Get{type}", "set": "fmi2Set{type}"}
 
-    def __init__(self, md: Any, unzip_dir: str, instance_name: str):
+    @staticmethod
+    def _slave_class() -> type:
         from fmpy.fmi2 import FMU2Slave
 
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
-        self.getters = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger,
-                        "Boolean": self.fmu.getBoolean, "String": self.fmu.getString}
-        self.setters = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
-                        "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}
+        return FMU2Slave
 
     def instantiate(self, log: Callable[[int, str], None]) -> None:
         from fmpy import calloc, free
@@ -97,108 +214,30 @@ class _Fmi2:
         self.fmu.setupExperiment(startTime=start_time)
         self.fmu.enterInitializationMode()
 
-    def exit_initialization(self) -> None:
-        self.fmu.exitInitializationMode()
-
-    # --- per-step closures: each returns the FMI status (and values, for getters) --------------
-
-    def _arrays(self, kind: str, vrs: list[int]) -> tuple[Any, Any, Any, int]:
-        n = len(vrs)
-        return self.fmu.component, (ctypes.c_uint * n)(*vrs), (self.ctypes[kind] * n)(), n
-
-    def _fn(self, op: str, kind: str) -> Callable:
-        return self.fmu._functions[f"{self.prefix}{op}{self.cname[kind]}"]
-
-    def setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
-        if kind not in self.ctypes:
-            return self._slow_setter(kind, vrs)
-        f, (comp, vr, buf, n) = self._fn("Set", kind), self._arrays(kind, vrs)
-
-        def set_values(values: list[Value]) -> int:
-            buf[:] = values
-            return f(comp, vr, n, buf)
-
-        return set_values
-
-    def getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
-        if kind not in self.ctypes:
-            return self._slow_getter(kind, vrs)
-        f, (comp, vr, buf, n) = self._fn("Get", kind), self._arrays(kind, vrs)
-        return lambda: (f(comp, vr, n, buf), buf[:])
-
     def stepper(self, no_set_prior: bool) -> Callable[[float, float], int | str]:
         f, comp, flag = self.fmu._functions["fmi2DoStep"], self.fmu.component, int(no_set_prior)
         return lambda t, dt: f(comp, t, dt, flag)
 
-    def _slow_setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
-        fn = self.setters[kind]
 
-        def set_values(values: list[Value]) -> int:
-            try:
-                fn(vrs, values)
-            except Exception as exc:
-                return _status(exc)
-            return 0
-
-        return set_values
-
-    def _slow_getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
-        fn = self.getters[kind]
-
-        def get_values() -> tuple[int, list[Value]]:
-            try:
-                values = fn(vrs)
-            except Exception as exc:
-                return _status(exc), []
-            return 0, [v.decode() if isinstance(v, bytes) else v for v in values]
-
-        return get_values
-
-    # --- state and the end ---------------------------------------------------------------------
-
-    def get_state(self) -> bytes:
-        state = self.fmu.getFMUstate()
-        try:
-            return self.fmu.serializeFMUstate(state)
-        finally:
-            self.fmu.freeFMUstate(state)
-
-    def set_state(self, blob: bytes) -> None:
-        state = self.fmu.deSerializeFMUstate(blob)
-        try:
-            self.fmu.setFMUstate(state)
-        finally:
-            self.fmu.freeFMUstate(state)
-
-    def terminate(self) -> None:
-        self.fmu.terminate()
-
-    def free(self) -> None:
-        self.fmu.freeInstance()
-
-    names = {"instantiate": "fmi2Instantiate", "enter_initialization": "fmi2EnterInitializationMode",
-             "exit_initialization": "fmi2ExitInitializationMode", "do_step": "fmi2DoStep",
-             "get_state": "fmi2GetFMUstate", "set_state": "fmi2SetFMUstate", "terminate": "fmi2Terminate",
-             "free": "fmi2FreeInstance", "get": "fmi2Get{type}", "set": "fmi2Set{type}"}
-
-
-class _Fmi3(_Fmi2):
-    """FMI 3.0 co-simulation calls, same vocabulary as ``_Fmi2`` (Real is Float64, Integer Int32)."""
+class _Fmi3(_FmiAdapter):
+    """FMI 3.0: fmpy's FMU3Slave (Real is Float64, Integer Int32); doStep reports early return."""
 
     version = "3.0"
     prefix = "fmi3"
     ctypes = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool}
     cname = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+    counts_values = True
+    state_methods = ("getFMUState", "serializeFMUState", "deserializeFMUState", "setFMUState",
+                     "freeFMUState")
+    names = {key: value.replace("fmi2", "fmi3").replace("FMUstate", "FMUState")
+             for key, value in _Fmi2.names.items()}
+    names["instantiate"] = "fmi3InstantiateCoSimulation"
 
-    def __init__(self, md: Any, unzip_dir: str, instance_name: str):
+    @staticmethod
+    def _slave_class() -> type:
         from fmpy.fmi3 import FMU3Slave
 
-        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzip_dir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
-        self.getters = {"Real": self.fmu.getFloat64, "Integer": self.fmu.getInt32,
-                        "Boolean": self.fmu.getBoolean, "String": self.fmu.getString}
-        self.setters = {"Real": self.fmu.setFloat64, "Integer": self.fmu.setInt32,
-                        "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}
+        return FMU3Slave
 
     def instantiate(self, log: Callable[[int, str], None]) -> None:
         def log_message(_env: Any, status: int, _category: bytes, message: bytes) -> None:
@@ -208,23 +247,6 @@ class _Fmi3(_Fmi2):
 
     def enter_initialization(self, start_time: float) -> None:
         self.fmu.enterInitializationMode(startTime=start_time)
-
-    def setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
-        if kind not in self.ctypes:
-            return self._slow_setter(kind, vrs)
-        f, (comp, vr, buf, n) = self._fn("Set", kind), self._arrays(kind, vrs)
-
-        def set_values(values: list[Value]) -> int:
-            buf[:] = values
-            return f(comp, vr, n, buf, n)
-
-        return set_values
-
-    def getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
-        if kind not in self.ctypes:
-            return self._slow_getter(kind, vrs)
-        f, (comp, vr, buf, n) = self._fn("Get", kind), self._arrays(kind, vrs)
-        return lambda: (f(comp, vr, n, buf, n), buf[:])
 
     def stepper(self, no_set_prior: bool) -> Callable[[float, float], int | str]:
         f, comp = self.fmu._functions["fmi3DoStep"], self.fmu.component
@@ -243,25 +265,6 @@ class _Fmi3(_Fmi2):
             return status
 
         return do_step
-
-    def get_state(self) -> bytes:
-        state = self.fmu.getFMUState()
-        try:
-            return self.fmu.serializeFMUState(state)
-        finally:
-            self.fmu.freeFMUState(state)
-
-    def set_state(self, blob: bytes) -> None:
-        state = self.fmu.deserializeFMUState(blob)
-        try:
-            self.fmu.setFMUState(state)
-        finally:
-            self.fmu.freeFMUState(state)
-
-    names = {key: value.replace("fmi2", "fmi3").replace("FMUstate", "FMUState")
-             for key, value in _Fmi2.names.items()}
-    names["instantiate"] = "fmi3InstantiateCoSimulation"
-    names["get"], names["set"] = "fmi3Get{type}", "fmi3Set{type}"
 
 
 def read_model(path: Path) -> Any:
@@ -316,7 +319,7 @@ class FmuParticipant(Participant):
         self._by_name = {v.name: v for v in self.md.modelVariables}
         self._kind = {v.name: v.type for v in self._variables}
         self._unzip_dir: str | None = None
-        self._api: _Fmi2 | None = None
+        self._api: _FmiAdapter | None = None
         self._time = 0.0
         self._outputs = [v.name for v in self._variables if v.causality == "output"]
         self._get_plan: list[tuple[str, Callable, list[str]]] = []
@@ -475,7 +478,7 @@ class FmuParticipant(Participant):
             return super().save_state()
         if self.md.coSimulation.canSerializeFMUstate:
             return self._call("get_state", self._api.get_state)
-        self._handles.append(self._call("get_state", self._api.fmu.getFMUState))
+        self._handles.append(self._call("get_state", self._api.keep_state))
         return _STATE_TOKEN + f"{self._generation}:{len(self._handles) - 1}".encode()
 
     def load_state(self, state: bytes) -> None:
@@ -488,7 +491,7 @@ class FmuParticipant(Participant):
         if generation != self._generation or index >= len(self._handles):
             raise ParticipantError(self.name, self._api.names["set_state"], "this FMU cannot serialize its "
                                    "state, so it loads only states it saved since its last setup", self._time)
-        self._call("set_state", self._api.fmu.setFMUState, self._handles[index])
+        self._call("set_state", self._api.restore_kept, self._handles[index])
 
     def terminate(self) -> None:
         """Terminate and free the instance; never raises, also after a failed call."""
@@ -497,7 +500,7 @@ class FmuParticipant(Participant):
         if api is not None:
             for handle in handles:
                 with contextlib.suppress(Exception):
-                    api.fmu.freeFMUState(handle)
+                    api.free_kept(handle)
             for op in ("terminate", "free"):
                 # the instance may already be broken after a failed call: free what we can
                 with contextlib.suppress(Exception):

@@ -68,7 +68,10 @@ class _Spec:
 class RemoteParticipant(Participant):
     """The master's proxy of a participant served over zenoh (see the module docstring)."""
 
-    def __init__(self, spec: _SpecLike, run_id: str):
+    def __init__(self, spec: _SpecLike, run_id: str, connect_timeout_s: float | None = None):
+        """``connect_timeout_s``: how long to wait for the server at first contact (default
+        ``transport.timeout_s``); `cosim validate` waits less than a run, which may start
+        before its servers."""
         self.name = check_key_chunk(spec.name, "participant name")
         self.run_id = check_key_chunk(run_id, "run id")
         self.endpoint = spec.transport.endpoint or DEFAULT_ENDPOINT
@@ -80,6 +83,7 @@ class RemoteParticipant(Participant):
         if not self.timeout_s > 0:
             raise ParticipantError(self.name, "connect",
                                    f"transport.timeout_s must be > 0 s, not {self.timeout_s}")
+        self.connect_timeout_s = self.timeout_s if connect_timeout_s is None else float(connect_timeout_s)
         self._session: zenoh.Session | None = None
         self._queriers: dict[str, zenoh.Querier] = {}
         self._connected = False
@@ -218,13 +222,13 @@ class RemoteParticipant(Participant):
                 what="declaring a querier", participant=self.name, call="connect",
             )
         probe = self._queriers["describe"]
-        deadline = _time.monotonic() + self.timeout_s
+        deadline = _time.monotonic() + self.connect_timeout_s
         while not zenoh_call(lambda: probe.matching_status.matching, what="matching", participant=self.name):
             if _time.monotonic() > deadline:
                 raise ParticipantError(
                     self.name, "connect",
                     f"nothing serves {key(self.run_id, self.name, '*')} at {self.endpoint} after "
-                    f"{self.timeout_s:g} s: start it there with `cosim serve PARTICIPANT.yaml "
+                    f"{self.connect_timeout_s:g} s: start it there with `cosim serve PARTICIPANT.yaml "
                     f"--endpoint {self.endpoint}` (and check the participant's name)",
                 )
             _time.sleep(_MATCH_POLL_S)

@@ -14,7 +14,7 @@ from cosim.commands import run_scenario
 from cosim.errors import ParticipantError
 from cosim.master import Cosimulation
 from cosim.participants.fmu import FmuParticipant
-from cosim.recorders import MemoryRecorder, read_series
+from cosim.recorders import Hdf5Recorder, MemoryRecorder, read_column, read_series
 from cosim.scenario import Scenario
 
 
@@ -178,9 +178,29 @@ def test_string_variables_pass_through(fmu_cache, tmp_path):
             "events": [{"time": 0.2, "variable": "t.who", "action": "set", "value": "cosim"}],
             "recording": {"variables": ["t.greeting", "t.n", "t.who"]}}
     rec = MemoryRecorder()
-    Cosimulation.from_scenario(Scenario.model_validate(data), tmp_path, recorders=[rec]).run()
+    h5 = Hdf5Recorder(tmp_path / "text.h5", flush_every=3)  # one flush mid-run, the rest at close
+    Cosimulation.from_scenario(Scenario.model_validate(data), tmp_path, recorders=[rec, h5]).run()
     assert list(rec["t.greeting"]) == ["", "hello world", "hello world", "hello cosim"]
     assert list(rec["t.n"]) == [0, 1, 2, 3] and rec["t.who"][-1] == "cosim"
+    # HDF5 keeps String variables as text (variable-length UTF-8), numbers as float64
+    assert list(read_column(tmp_path / "text.h5", "t.greeting")) == list(rec["t.greeting"])
+    assert list(read_column(tmp_path / "text.h5", "t.who")) == ["world", "world", "world", "cosim"]
+    np.testing.assert_array_equal(read_column(tmp_path / "text.h5", "t.n"), [0.0, 1.0, 2.0, 3.0])
+    columns, table = read_series(tmp_path / "text.h5")  # the float table: text columns are NaN there
+    assert columns == ["time", "t.greeting", "t.n", "t.who"]
+    assert np.isnan(table[:, 1]).all() and list(table[:, 2]) == [0.0, 1.0, 2.0, 3.0]
+
+
+def test_hdf5_without_types_takes_text_columns_from_the_first_row(tmp_path):
+    rec = Hdf5Recorder(tmp_path / "untyped.h5")
+    rec.open(["a.s", "a.x"])
+    rec.record(0.0, ["α", 1.5])
+    rec.record(0.1, ["b", 2.5])
+    rec.close()
+    assert list(read_column(tmp_path / "untyped.h5", "a.s")) == ["α", "b"]
+    np.testing.assert_array_equal(read_column(tmp_path / "untyped.h5", "a.x"), [1.5, 2.5])
+    with pytest.raises(KeyError, match=r"no column 'a.y' \(columns: time, a.s, a.x\)"):
+        read_column(tmp_path / "untyped.h5", "a.y")
 
 
 def test_state_tokens_when_the_fmu_cannot_serialize(tmp_path):

@@ -9,57 +9,22 @@ The master steps every 5 ms; the participant advances the PLC 5 scans of 1 ms pe
 from __future__ import annotations
 
 import math
-import textwrap
-from pathlib import Path
 
 import pytest
 from plc.plc_support import PSM_YAML
 
 from cosim.master import Cosimulation
-from cosim.scenario import load_scenario
-
-ROOT = Path(__file__).resolve().parents[2]
+from cosim.plc_lockstep import PlcActuatorLoop
 
 
-def _scenario(tmp_path: Path, protocol: str, stop_s: float = 1.5, where: str = "emulator: true") -> Path:
-    path = tmp_path / f"lockstep_{protocol}.yaml"
-    path.write_text(
-        textwrap.dedent(f"""
-        name: plc_lockstep_{protocol}
-        start_time: 0.0
-        stop_time: {stop_s}
-        step_size: 0.005
-        algorithm: jacobi
-        participants:
-          - name: plc
-            kind: plc
-            source: {PSM_YAML}
-            start_values: {{sp: 0.8}}
-            options:
-              protocol: {protocol}
-              {where}
-              clock: virtual
-              inputs: {{sp: unit1.slide_sp, camera_x: parcel_x}}
-              outputs: {{slide_cmd: unit1.slide_cmd, lift_cmd: unit1.lift_cmd, camera_seen: parcel_x}}
-          - name: actuator
-            kind: fmu
-            source: {ROOT / "fmu" / "actuator_fmu.py"}
-            parameters: {{unit: 1, command_mode: 3, initial_slide: 0.5, initial_tilt: 0.0,
-                          initial_stroke: 0.1}}
-        connections:
-          - {{from: plc.slide_cmd, to: actuator.set_slide}}
-          - {{from: plc.lift_cmd, to: actuator.set_stroke}}
-          - {{from: actuator.s_slide, to: plc.camera_x}}
-        recording:
-          variables: [plc.slide_cmd, actuator.s_slide]
-    """)
-    )
-    return path
+def _loop(protocol: str, stop_s: float = 1.5, **where: object) -> Cosimulation:
+    """The lock-step loop of cosim.plc_lockstep with the camera tag read back as plc.camera_seen."""
+    loop = PlcActuatorLoop(protocol=protocol, plc=dict(where) or {"emulator": True}, stop_time_s=stop_s,
+                           extra_outputs={"camera_seen": "parcel_x"})
+    return loop.cosimulation(f"plc_lockstep_{protocol}")
 
 
-def _run(path: Path) -> list[tuple[float, float, float]]:
-    scenario, source = load_scenario(path)
-    sim = Cosimulation.from_scenario(scenario, path.parent, source, [])
+def _run(sim: Cosimulation) -> list[tuple[float, float, float]]:
     trace = []
     try:
         sim.reset()
@@ -72,8 +37,8 @@ def _run(path: Path) -> list[tuple[float, float, float]]:
     return trace
 
 
-def test_the_psm_program_drives_the_actuator_fmu(tmp_path: Path) -> None:
-    trace = _run(_scenario(tmp_path, "s7"))
+def test_the_psm_program_drives_the_actuator_fmu() -> None:
+    trace = _run(_loop("s7"))
     t_move = 2.0 * math.sqrt(0.3 / 1.0)  # 0.3 m at 1 m/s^2: 1.095 s
     cmd, slide, seen = zip(*trace, strict=True)
     assert cmd[-1] == pytest.approx(0.8, abs=1e-6) and slide[-1] == pytest.approx(0.8, abs=1e-3)
@@ -83,22 +48,21 @@ def test_the_psm_program_drives_the_actuator_fmu(tmp_path: Path) -> None:
     assert seen[-1] == pytest.approx(slide[-2], abs=1e-6)  # the camera tag carried the FMU's output back
 
 
-def test_two_lock_step_co_simulations_are_identical(tmp_path: Path) -> None:
-    first = _run(_scenario(tmp_path, "s7", 0.6))
-    second = _run(_scenario(tmp_path, "s7", 0.6))
+def test_two_lock_step_co_simulations_are_identical() -> None:
+    first = _run(_loop("s7", 0.6))
+    second = _run(_loop("s7", 0.6))
     assert first == second and len(set(first)) > 50
 
 
-def test_opcua_and_s7_give_the_same_run(tmp_path: Path) -> None:
-    s7 = _run(_scenario(tmp_path, "s7", 0.15))
-    ua = _run(_scenario(tmp_path, "opcua", 0.15))
+def test_opcua_and_s7_give_the_same_run() -> None:
+    s7 = _run(_loop("s7", 0.15))
+    ua = _run(_loop("opcua", 0.15))
     assert s7 == ua  # the same REALs travel either way: equal to the bit
 
 
 @pytest.mark.parametrize("protocol", ["s7", "opcua"])
-def test_the_master_snapshots_and_restores_the_plc(tmp_path: Path, protocol: str) -> None:
-    scenario, source = load_scenario(_scenario(tmp_path, protocol, 1.0))
-    sim = Cosimulation.from_scenario(scenario, tmp_path, source, [])
+def test_the_master_snapshots_and_restores_the_plc(protocol: str) -> None:
+    sim = _loop(protocol, 1.0)
     n = 40 if protocol == "s7" else 12  # OPC UA round trips cost ~5 times more
     try:
         sim.advance(0.1)
@@ -112,13 +76,13 @@ def test_the_master_snapshots_and_restores_the_plc(tmp_path: Path, protocol: str
     assert first[0] != first[-1]  # the axis moved in between
 
 
-def test_a_cold_restart_at_setup_makes_runs_against_a_running_plc_reproducible(tmp_path: Path) -> None:
+def test_a_cold_restart_at_setup_makes_runs_against_a_running_plc_reproducible() -> None:
     from plc_emulator.host import ServeOptions, SoftPlc
 
     with SoftPlc(PSM_YAML, ServeOptions(s7="127.0.0.1:0")) as soft:
         host, port = soft.s7_address
-        path = _scenario(tmp_path, "s7", 0.4, where=f"address: {host}:{port}\n              restart: cold")
-        first, second = _run(path), _run(path)
-        again = _run(_scenario(tmp_path, "s7", 0.4, where=f"address: {host}:{port}"))
+        cold = {"address": f"{host}:{port}", "restart": "cold"}
+        first, second = _run(_loop("s7", 0.4, **cold)), _run(_loop("s7", 0.4, **cold))
+        again = _run(_loop("s7", 0.4, address=f"{host}:{port}"))
     assert first == second  # each run starts from the PLC's initial memory
     assert again[0][0] == pytest.approx(first[-1][0], abs=0.01)  # without a restart it goes on from there
