@@ -37,7 +37,8 @@ def main() -> None:
     dc = replace(RotatingDrumConfig(), **json.loads(args.dynamic))
     bulk, _ = adjust_density(table_5_1(args.material), replace(sc, seed=0))
     rows = []
-    for seed in range(args.seeds):
+    for k in range(args.seeds):
+        seed = k * sc.heaps  # a static evaluation uses fills seed .. seed + heaps - 1: no overlap
         row: dict = {"seed": seed}
         if args.skip != "static":
             st = LiftingCylinder(bulk, replace(sc, seed=seed))

@@ -84,10 +84,15 @@ def materials(bulk: BulkMaterial, params: dict[str, float]) -> Materials:
     return m
 
 
-def apply(sim, bulk: BulkMaterial, params: dict[str, float]) -> None:
-    """Set the pair properties of one calibration state on a simulation built with ``materials``."""
+def apply(sim, bulk: BulkMaterial, params: dict[str, float], wall_cohesion: bool = True) -> None:
+    """Set the pair properties of one calibration state on a simulation built with ``materials``.
+
+    ``wall_cohesion=False``: the walls get no cohesion (the calibrated cohesion is the material's
+    own; with it on the walls too, a cohesive bed sticks to the lifting cylinder and is carried
+    up with it, and coats the whole drum wall, so neither angle can be read)."""
     m = sim.materials
     cof, cor, corf, coh = (float(params[k]) for k in ("cof", "cor", "corf", "cohesion_j_m3"))
+    coh_wall = coh if wall_cohesion else 0.0
     m.set_pair("particle", "particle", cof, cor, corf, coh)
-    m.set_pair("particle", "steel", bulk.cof_steel, cor, corf, coh)
-    m.set_pair("particle", "painted", bulk.cof_painted, cor, corf, coh)
+    m.set_pair("particle", "steel", bulk.cof_steel, cor, corf, coh_wall)
+    m.set_pair("particle", "painted", bulk.cof_painted, cor, corf, coh_wall)

@@ -7,3 +7,6 @@ pretrain_max_steps: 100
 max_evaluations: 60
 restart_after: 30       # 5.4: a random restart after 30 iterations without success
 seed: 0
+scenes:
+  preset: live          # dem.scenes.*.live_config: 2 heaps measured over their whole surface, drum read as the contiguous bed
+eval_cache: true        # reuse live evaluations of the same state/scenes/code version (still counted per run)

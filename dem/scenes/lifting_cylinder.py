@@ -13,7 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -47,10 +47,16 @@ class LiftingCylinderConfig:
     """'sides': Fig. 5.12's outermost particle per layer on ``directions`` sides (dem.measure.static_angle);
     'surface': a cone fitted to the whole heap surface (dem.measure.static_angle_surface)."""
     directions: int = 4
-    """Sides of the heap measured by 'sides' (the reference: 4; more sides, less scatter)."""
+    """Sides of the heap measured by 'sides' (the reference: 4)."""
+    heaps: int = 1
+    """Heaps per evaluation, from fills of seeds seed, seed + 1, ...; the angle is their mean (one
+    heap of ~560 particles scatters by ~1.3 deg between fills, see docs/calibration.md)."""
+    wall_cohesion: bool = True
+    """Cohesion also between particles and walls (False: the material's own only; see
+    dem.calibration_materials.apply)."""
 
 
-EVAL_ONLY = ("measure", "directions")
+EVAL_ONLY = ("measure", "directions", "heaps", "wall_cohesion")
 """Config fields that do not change the filled state (left out of the fill's cache key)."""
 
 
@@ -139,10 +145,23 @@ class LiftingCylinder:
         """Static angle of repose (deg) of one parameter set (a flat bed: its overall slope)."""
         return self.evaluate_detail(params)[self.cfg.measure]
 
-    def evaluate_detail(self, params: dict[str, float]) -> dict[str, float]:
-        """Both measurements of one run: {'sides': deg, 'surface': deg, 'n_particles': N}."""
-        if self.cfg.measure not in ("sides", "surface"):
-            raise DemError(f"LiftingCylinderConfig.measure='{self.cfg.measure}': use 'sides' or 'surface'")
+    def evaluate_detail(self, params: dict[str, float]) -> dict:
+        """Both measurements, each the mean over ``cfg.heaps`` heaps: {'sides': deg, 'surface': deg,
+        'sides_heaps': [...], 'surface_heaps': [...], 'n_particles': N of the first heap}."""
+        c = self.cfg
+        if c.measure not in ("sides", "surface"):
+            raise DemError(f"LiftingCylinderConfig.measure='{c.measure}': use 'sides' or 'surface'")
+        if c.heaps < 1:
+            raise DemError(f"LiftingCylinderConfig.heaps={c.heaps}: need at least one heap")
+        runs = [self._one_heap(params)]
+        for k in range(1, c.heaps):
+            other = LiftingCylinder(self.bulk, replace(c, seed=c.seed + k, heaps=1), self.path.parent)
+            runs.append(other._one_heap(params))
+        out: dict = {m: float(np.mean([r[m] for r in runs])) for m in ("sides", "surface")}
+        out.update({f"{m}_heaps": [r[m] for r in runs] for m in ("sides", "surface")})
+        return {**out, "n_particles": runs[0]["n_particles"]}
+
+    def _one_heap(self, params: dict[str, float]) -> dict[str, float]:
         sim = self.run(params)
         x, r = sim.state.x.copy(), sim.state.radius.copy()
         self.last_heap = (x, r)  # the settled heap (m), for diagnostics
@@ -154,7 +173,7 @@ class LiftingCylinder:
     def run(self, params: dict[str, float]) -> Simulation:
         """Restore the fill, lift the cylinder at the configured speed, let the heap settle."""
         sim = self.fill()
-        apply(sim, self.bulk, params)
+        apply(sim, self.bulk, params, self.cfg.wall_cohesion)
         cyl = next(g for g in sim.geometries if g.name == "cylinder")
         top = float(np.max(sim.state.x[:, 2] + sim.state.radius))
         cyl.velocity = (0.0, 0.0, self.cfg.lift_speed_m_s)
@@ -199,17 +218,18 @@ def adjust_density(bulk: BulkMaterial, cfg: LiftingCylinderConfig | None = None,
     return bulk, measured
 
 
-LIVE_DT_S = {"plastic_granulate": 8e-5, "wood_pellets": 8e-5, "wet_sand": 4.5e-5}
-"""Time steps of the live calibration: about 25 % of the smallest particle's Rayleigh time
-(measured: the angles at 8e-5 s agree with 5e-5 s within their scatter; docs/calibration.md)."""
+LIVE_DT_S = {"plastic_granulate": 5e-5, "wood_pellets": 5e-5, "wet_sand": 3.6e-5}
+"""Time steps of the live calibration: 16-20 % of the smallest particle's Rayleigh time (at 8e-5 s,
+26 %, heaps of plastic granulate scattered twice as much between fills; docs/calibration.md)."""
 
 
 def live_config(material: str) -> LiftingCylinderConfig:
     """The static scene of the live calibration of ``material`` (Table 5.1 name): the reference's
-    100 mm cylinder and lift speed, 16 sides measured; wet sand (particles down to 1 mm, 4x as many
+    100 mm cylinder and lift speed, a 60 mm bed, the whole heap surface measured, the mean of two
+    heaps (two fills), no cohesion with the walls; wet sand (particles down to 1 mm, 4x as many
     per volume) in a 60 mm cylinder with a 40 mm bed so that an evaluation stays near a minute."""
     dt = LIVE_DT_S.get(material, 5e-5)
     if material == "wet_sand":
-        return LiftingCylinderConfig(diameter_m=0.06, fill_height_m=0.04, dt_s=dt, measure="sides",
-                                     directions=16)
-    return LiftingCylinderConfig(dt_s=dt, measure="sides", directions=16)
+        return LiftingCylinderConfig(diameter_m=0.06, fill_height_m=0.04, dt_s=dt, measure="surface",
+                                     heaps=2, wall_cohesion=False)
+    return LiftingCylinderConfig(dt_s=dt, measure="surface", heaps=2, wall_cohesion=False)

@@ -50,9 +50,12 @@ class RotatingDrumConfig:
     bed_only: bool = False
     """Read the surface as the top of the contiguous bed (not the highest particle): a cohesive bed
     coats the drum's upper wall (dem.measure.dynamic_angle's ``bed_only``)."""
+    wall_cohesion: bool = True
+    """Cohesion also between particles and walls (False: the material's own only; see
+    dem.calibration_materials.apply)."""
 
 
-EVAL_ONLY = ("measure", "bed_only")
+EVAL_ONLY = ("measure", "bed_only", "wall_cohesion")
 """Config fields that do not change the filled state (left out of the fill's cache key)."""
 
 
@@ -123,7 +126,7 @@ class RotatingDrum:
         if c.measure not in ("faces", "surface"):
             raise DemError(f"RotatingDrumConfig.measure='{c.measure}': use 'faces' or 'surface'")
         sim = self.fill()
-        apply(sim, self.bulk, params)
+        apply(sim, self.bulk, params, self.cfg.wall_cohesion)
         om = c.rpm * 2 * math.pi / 60.0
         walls = {g.name: g for g in sim.geometries}
         walls["drum"].omega = om
@@ -145,12 +148,12 @@ class RotatingDrum:
 def live_config(material: str) -> RotatingDrumConfig:
     """The drum of the live calibration of ``material``: ten snapshots 0.1 s apart after the
     spin-up (more snapshots than the default's five, same cost), the surface read as the top of
-    the contiguous bed (cohesive beds coat the wall); wet sand in a 150 mm drum 30 mm long (its
-    particles go down to 1 mm)."""
+    the contiguous bed, no cohesion with the walls (cohesive beds coat them); wet sand in a 150 mm
+    drum 30 mm long (its particles go down to 1 mm)."""
     from dem.scenes.lifting_cylinder import LIVE_DT_S
 
     dt = LIVE_DT_S.get(material, 5e-5)
     if material == "wet_sand":
         return RotatingDrumConfig(diameter_m=0.15, length_m=0.03, dt_s=dt, snapshots=10, snapshot_every_s=0.1,
-                                  bed_only=True)
-    return RotatingDrumConfig(dt_s=dt, snapshots=10, snapshot_every_s=0.1, bed_only=True)
+                                  bed_only=True, wall_cohesion=False)
+    return RotatingDrumConfig(dt_s=dt, snapshots=10, snapshot_every_s=0.1, bed_only=True, wall_cohesion=False)

@@ -60,7 +60,8 @@ def test_calibrate_cli_on_a_tiny_scene(tmp_path):
     assert (tmp_path / "out" / "calibration.png").stat().st_size > 1000
     assert (tmp_path / "cache").is_dir() and len(list((tmp_path / "cache").glob("*.npz"))) >= 2
     assert res["simulated"] == 1 and res["from_disk_cache"] == 0
-    assert res["static_scene"]["directions"] == 16 and res["dynamic_scene"]["bed_only"]  # the live preset
+    live = res["static_scene"]["measure"] == "surface" and res["static_scene"]["heaps"] == 2
+    assert live and res["dynamic_scene"]["bed_only"]  # the live preset
     # a second run of the same scenes reads the state from the disk cache: no DEM run, but the
     # evaluation still counts for this run
     again = subprocess.run([sys.executable, "-c", RUNNER, "calibrate", str(cfg), "--output-dir",
