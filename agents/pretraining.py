@@ -243,26 +243,51 @@ def _features(u: np.ndarray, degree: int) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
+def _cv_mse(phi: np.ndarray, y: np.ndarray, folds: int = 5, seed: int = 0) -> float:
+    """Mean squared error of a least-squares fit on held-out states (``folds``-fold)."""
+    parts = np.array_split(np.random.default_rng(seed).permutation(len(y)), folds)
+    err = []
+    for f in parts:
+        train = np.setdiff1d(np.arange(len(y)), f)
+        coef, *_ = np.linalg.lstsq(phi[train], y[train], rcond=None)
+        err.append(phi[f] @ coef - y[f])
+    return float(np.mean(np.concatenate(err) ** 2))
+
+
 def surrogate_evaluator(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GRID,
-                        degree: int | None = None) -> tuple[Evaluate, dict]:
+                        degree: int | None = None, max_degree: int = 5) -> tuple[Evaluate, dict]:
     """An ``evaluate`` that returns the table's value where simulated and a polynomial fit
-    elsewhere; also the fit's residual RMS (deg) on the simulated states. ``degree`` defaults
-    to the highest (up to 3) with at least twice as many simulated states as coefficients."""
+    elsewhere; also the fit's residual RMS (deg) on the simulated states and its 5-fold
+    cross-validated RMS (on held-out states: the error to expect in the gaps). ``degree``
+    defaults to the one (up to ``max_degree``) with the smallest cross-validated error among
+    those with at least 2.5 times as many simulated states as coefficients."""
     idx = np.array([grid.unflat(k) for k in range(grid.size)])
     u = idx / (np.array(grid.shape) - 1.0)
     known = ~(np.isnan(static.ravel()) | np.isnan(dynamic.ravel()))
+    n_known = int(known.sum())
+    ys = (static.ravel()[known], dynamic.ravel()[known])
+
+    def n_coef(d: int) -> int:
+        return _features(u[:1], d).shape[1]
+
+    cv: dict[int, float] = {}
     if degree is None:
-        degree = next((d for d in (3, 2, 1) if known.sum() >= 2 * _features(u[:1], d).shape[1]), 1)
-    n_feat = _features(u[:1], degree).shape[1]
-    if known.sum() < 2 * n_feat:
-        raise ValueError(f"the table has {int(known.sum())} simulated states; a degree-{degree} fit needs "
-                         f"at least {2 * n_feat}: run the sweep longer (python -m agents.pretraining)")
+        for d in range(1, max_degree + 1):
+            if n_known >= 2.5 * n_coef(d):
+                phi_k = _features(u[known], d)
+                cv[d] = sum(_cv_mse(phi_k, y) for y in ys)
+        degree = min(cv, key=cv.get) if cv else 1
+    if n_known < 2 * n_coef(degree):
+        raise ValueError(f"the table has {n_known} simulated states; a degree-{degree} fit needs "
+                         f"at least {2 * n_coef(degree)}: run the sweep longer "
+                         "(python -m agents.pretraining)")
     phi = _features(u, degree)
     fits, rms = [], {}
-    for name, arr in (("static", static), ("dynamic", dynamic)):
-        coef, *_ = np.linalg.lstsq(phi[known], arr.ravel()[known], rcond=None)
+    for name, y, arr in (("static", ys[0], static), ("dynamic", ys[1], dynamic)):
+        coef, *_ = np.linalg.lstsq(phi[known], y, rcond=None)
         pred = phi @ coef
-        rms[f"{name}_rms_deg"] = float(np.sqrt(np.mean((pred[known] - arr.ravel()[known]) ** 2)))
+        rms[f"{name}_rms_deg"] = float(np.sqrt(np.mean((pred[known] - y) ** 2)))
+        rms[f"{name}_cv_rms_deg"] = float(np.sqrt(_cv_mse(phi[known], y)))
         fits.append(np.where(known, arr.ravel(), pred).reshape(grid.shape))
     full_s, full_d = fits
 

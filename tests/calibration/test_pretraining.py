@@ -57,7 +57,8 @@ def test_surrogate_fills_gaps_close_to_the_truth(tmp_path):
     path = tmp_path / "t.csv"
     _write(path, sweep_order()[:400])
     ev, fit = surrogate_evaluator(*load_table(path))
-    assert fit["degree"] == 3 and fit["known_states"] == 400
+    assert fit["degree"] >= 3 and fit["known_states"] == 400  # chosen by cross-validation
+    assert fit["static_cv_rms_deg"] < 2.0 and fit["dynamic_cv_rms_deg"] < 2.0
     rng = np.random.default_rng(3)
     err = []
     for _ in range(200):
