@@ -3,11 +3,12 @@
 ``LiveEvaluator(static_scene, drum_scene)`` is an ``Evaluate``: params -> (static, dynamic) deg.
 Every result is appended to a JSON-lines file whose name is a hash of everything that decides it:
 the material (particle density after the cylinder fill included), both scene configs and the
-code version (a hash of the sources of the scenes, the measurement, the materials and the DEM
-engine). A state already simulated under the same key is read back instead of simulated again;
-this saves wall time only. The calibration's evaluation COUNT is unaffected: the per-run
-``agents.calibration.CachedEvaluator`` counts every distinct state a run asks for, whether it
-came from the DEM or from this file (a result another run left here still counts for this run).
+code version (a hash of the sources of the scenes, the measurement and the materials, and the
+last committed version of the DEM engine). A state already simulated under the same key is
+read back instead of simulated again; this saves wall time only. The calibration's evaluation
+COUNT is unaffected: the per-run ``agents.calibration.CachedEvaluator`` counts every distinct
+state a run asks for, whether it came from the DEM or from this file (a result another run left
+here still counts for this run).
 """
 
 from __future__ import annotations
@@ -15,19 +16,33 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import subprocess
 import time
 from dataclasses import asdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CODE_FILES = ("dem/scenes/lifting_cylinder.py", "dem/scenes/rotating_drum.py", "dem/measure.py",
-              "dem/calibration_materials.py", "dem/bodies_clumps.py", "dem/materials.py", "dem/simulation.py",
-              "dem/state.py", "dem/io.py", "dem/geometry", "dem/contact", "dem/kernels")
-"""Sources whose change may change a live result (the cache key hashes their contents)."""
+              "dem/calibration_materials.py", "dem/bodies_clumps.py")
+"""The calibration's own sources: their working-tree contents go into the code version."""
+ENGINE = ("dem/simulation.py", "dem/state.py", "dem/io.py", "dem/materials.py", "dem/geometry", "dem/contact",
+          "dem/kernels")
+"""The DEM engine: its last COMMITTED version goes into the code version (git object ids). Other
+engineers edit it in the shared tree all the time; hashing their work in progress would give
+every run its own cache."""
 
 
-def code_version(files: tuple[str, ...] = CODE_FILES) -> str:
-    """Hash of the contents of the ``.py`` files (and folders of them) that decide an evaluation."""
+def _git_object(path: str) -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", f"HEAD:{path}"], capture_output=True, text=True, cwd=ROOT,
+                             check=False, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        out = ""
+    return out or "uncommitted"
+
+
+def code_version(files: tuple[str, ...] = CODE_FILES, engine: tuple[str, ...] = ENGINE) -> str:
+    """Hash of the calibration sources' contents and of the committed DEM engine's git objects."""
     h = hashlib.sha1()
     for name in files:
         p = ROOT / name
@@ -35,6 +50,8 @@ def code_version(files: tuple[str, ...] = CODE_FILES) -> str:
             if f.exists():
                 h.update(f.relative_to(ROOT).as_posix().encode())
                 h.update(f.read_bytes())
+    for name in engine:
+        h.update(f"{name}={_git_object(name)}".encode())
     return h.hexdigest()[:12]
 
 
