@@ -47,7 +47,9 @@ from agents.calibration import (
 
 DATA = Path(__file__).parent / "data"
 TABLE_CSV = DATA / "pretraining_proxy.csv"
-CACHE_DIR = Path("results/calibration_cache")
+CACHE_DIR = DATA / "pretraining_proxy_starts"
+"""The proxy scenes' cached starts (one settled fill, one turning drum bed): committed with the table, so
+a resumed sweep starts every state from the same states as the rows already there."""
 COLUMNS = ["flat", "cof", "cor", "corf", "cohesion_j_m3", "static_deg", "dynamic_deg", "wall_s", "cpu_s"]
 RESUME = "nice -n 19 .venv/bin/python -m agents.pretraining --processes 2 --log results/pretraining_proxy.log"
 
@@ -243,15 +245,26 @@ def _features(u: np.ndarray, degree: int) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def _cv_mse(phi: np.ndarray, y: np.ndarray, folds: int = 5, seed: int = 0) -> float:
-    """Mean squared error of a least-squares fit on held-out states (``folds``-fold)."""
+def _lsq(phi: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least squares by the normal equations (with a 1e-10 relative ridge for conditioning).
+
+    Not np.linalg.lstsq: its SVD makes many small LAPACK calls, each waking OpenBLAS's threads,
+    which on this loaded 2-core machine took 0.2 s per 400 x 126 fit instead of 0.02 s."""
+    g = phi.T @ phi
+    g[np.diag_indices_from(g)] += 1e-10 * np.trace(g) / len(g)
+    return np.linalg.solve(g, phi.T @ y)
+
+
+def _cv_mse(phi: np.ndarray, y: np.ndarray, folds: int = 5, seed: int = 0) -> np.ndarray:
+    """Mean squared error per column of ``y`` (n, m) of a least-squares fit on held-out states
+    (``folds``-fold)."""
     parts = np.array_split(np.random.default_rng(seed).permutation(len(y)), folds)
     err = []
     for f in parts:
         train = np.setdiff1d(np.arange(len(y)), f)
-        coef, *_ = np.linalg.lstsq(phi[train], y[train], rcond=None)
+        coef = _lsq(phi[train], y[train])
         err.append(phi[f] @ coef - y[f])
-    return float(np.mean(np.concatenate(err) ** 2))
+    return np.mean(np.concatenate(err) ** 2, axis=0)
 
 
 def surrogate_evaluator(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GRID,
@@ -261,11 +274,11 @@ def surrogate_evaluator(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GR
     cross-validated RMS (on held-out states: the error to expect in the gaps). ``degree``
     defaults to the one (up to ``max_degree``) with the smallest cross-validated error among
     those with at least 2.5 times as many simulated states as coefficients."""
-    idx = np.array([grid.unflat(k) for k in range(grid.size)])
+    idx = np.array(np.unravel_index(np.arange(grid.size), grid.shape)).T
     u = idx / (np.array(grid.shape) - 1.0)
     known = ~(np.isnan(static.ravel()) | np.isnan(dynamic.ravel()))
     n_known = int(known.sum())
-    ys = (static.ravel()[known], dynamic.ravel()[known])
+    y = np.stack([static.ravel()[known], dynamic.ravel()[known]], axis=1)
 
     def n_coef(d: int) -> int:
         return _features(u[:1], d).shape[1]
@@ -274,21 +287,20 @@ def surrogate_evaluator(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GR
     if degree is None:
         for d in range(1, max_degree + 1):
             if n_known >= 2.5 * n_coef(d):
-                phi_k = _features(u[known], d)
-                cv[d] = sum(_cv_mse(phi_k, y) for y in ys)
+                cv[d] = float(np.sum(_cv_mse(_features(u[known], d), y)))
         degree = min(cv, key=cv.get) if cv else 1
     if n_known < 2 * n_coef(degree):
         raise ValueError(f"the table has {n_known} simulated states; a degree-{degree} fit needs "
                          f"at least {2 * n_coef(degree)}: run the sweep longer "
                          "(python -m agents.pretraining)")
     phi = _features(u, degree)
+    pred = phi @ _lsq(phi[known], y)
+    cv_mse = _cv_mse(phi[known], y)
     fits, rms = [], {}
-    for name, y, arr in (("static", ys[0], static), ("dynamic", ys[1], dynamic)):
-        coef, *_ = np.linalg.lstsq(phi[known], y, rcond=None)
-        pred = phi @ coef
-        rms[f"{name}_rms_deg"] = float(np.sqrt(np.mean((pred[known] - y) ** 2)))
-        rms[f"{name}_cv_rms_deg"] = float(np.sqrt(_cv_mse(phi[known], y)))
-        fits.append(np.where(known, arr.ravel(), pred).reshape(grid.shape))
+    for j, (name, arr) in enumerate((("static", static), ("dynamic", dynamic))):
+        rms[f"{name}_rms_deg"] = float(np.sqrt(np.mean((pred[known, j] - y[:, j]) ** 2)))
+        rms[f"{name}_cv_rms_deg"] = float(np.sqrt(cv_mse[j]))
+        fits.append(np.where(known, arr.ravel(), pred[:, j]).reshape(grid.shape))
     full_s, full_d = fits
 
     def evaluate(params: dict[str, float]) -> tuple[float, float]:
@@ -442,6 +454,11 @@ def main() -> None:
                                 progress=not args.no_progress)
         print(json.dumps(res.summary, indent=1))
         return
+    import numba
+
+    # one force buffer per thread: the summation order, hence the chaotic details of every run,
+    # depend on the thread count; the table's rows and cached starts were made with one
+    numba.set_num_threads(1)
     sweep(args.out, args.processes, args.limit, progress=not args.no_progress, log=args.log)
 
 
