@@ -4,6 +4,11 @@
 Hertz-Mindlin with history; again with EPSD2 rolling and SJKR cohesion on; a 50,000-sphere bed
 (same depth, a wider box); bytes per particle of our buffers; and, when the `lammps` module is
 importable, the same input run by LAMMPS (gran/hertz/history, one MPI rank) in this process.
+The 5000 bed also runs on one thread (serial kernels): its CPU-time rate against LAMMPS's is
+the per-core comparison that a loaded machine distorts least. The load average of each round
+is printed (2 cores shared by a team: wall rates of the 2-thread runs drop first).
+The beds are renumbered in cell order after insertion (Simulation.sort_particles, as LAMMPS
+sorts its atoms by default); the 50,000 bed also runs unsorted, to show what order costs.
 Settled beds are cached under results/bench_cache/ (checkpoints, computed once).
 
     .venv/bin/python benchmarks/dem_throughput.py [--steps 2000] [--repeats 3] [--no-50k]
@@ -17,6 +22,7 @@ import os
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numba
@@ -26,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import dem  # noqa: E402
+from dem.errors import DemWarning  # noqa: E402
 from dem.insertion import random_in_box  # noqa: E402
 from dem.materials import Materials  # noqa: E402
 
@@ -44,11 +51,17 @@ def materials(full: bool) -> Materials:
     return m
 
 
-def build_bed(n: int, side_m: float, settle_steps: int) -> Path:
-    """A settled bed of n spheres in a side x side box; cached as a checkpoint."""
+def build_bed(n: int, side_m: float, settle_steps: int, sort: bool = True) -> Path:
+    """A settled bed of n spheres in a side x side box; cached as a checkpoint. ``sort``: the same
+    bed with its particles renumbered in cell order (as LAMMPS sorts its atoms by default)."""
     CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f"bed_{n}_{settle_steps}.npz"
+    path = CACHE / f"bed_{n}_{settle_steps}{'_sorted' if sort else ''}.npz"
     if path.exists():
+        return path
+    if sort:
+        sim = dem.Simulation.load(build_bed(n, side_m, settle_steps, sort=False))
+        sim.sort_particles()
+        sim.save(path)
         return path
     height = 0.12 * max(1.0, n / 5000 * (0.1 / side_m) ** 2)
     x, r = random_in_box((0.003, 0.003, 0.003), (side_m - 0.003, side_m - 0.003, height - 0.003),
@@ -67,10 +80,12 @@ def build_bed(n: int, side_m: float, settle_steps: int) -> Path:
     return path
 
 
-def timed(path: Path, full: bool, steps: int, parallel: bool | None) -> dict:
+def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: int) -> dict:
     """One timed run on the cached bed: particle-steps per second (wall clock, process CPU time)."""
-    sim = dem.Simulation.load(path)
-    sim.parallel = parallel
+    with warnings.catch_warnings():  # a bed saved with 2 chunks, run with 1: fine for timing
+        warnings.simplefilter("ignore", DemWarning)
+        sim = dem.Simulation.load(path, threads=threads)
+    sim.parallel = False if threads == 1 else parallel
     if full:
         sim._materials = materials(True)
     sim.step(70)  # compile, warm up and (parallel=None) time serial against parallel
@@ -130,16 +145,22 @@ def main() -> None:
           f"dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
     bed5 = build_bed(5000, 0.1, args.settle)
     bed50 = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k)
+    bed50u = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k, sort=False)
     lmp = lammps_setup(args.settle)
     par = None if args.kernels == "auto" else args.kernels == "parallel"
     # rounds interleave ours and LAMMPS, so a neighbour's load hits both alike; best of the rounds
     best: dict[str, dict] = {}
+    loads = []
     for rnd in range(args.repeats):
-        runs = {"5k": (bed5, False, args.steps), "5k_full": (bed5, True, args.steps)}
+        loads.append(os.getloadavg()[0])
+        nt = args.threads
+        runs = {"5k": (bed5, False, args.steps, nt), "5k_full": (bed5, True, args.steps, nt),
+                "5k_1t": (bed5, False, args.steps, 1)}
         if bed50 is not None:
-            runs["50k"] = (bed50, False, args.steps // 2)
-        for key, (bed, full, steps) in runs.items():
-            r = timed(bed, full, steps, par)
+            runs["50k"] = (bed50, False, args.steps // 2, nt)
+            runs["50k_unsorted"] = (bed50u, False, args.steps // 4, nt)
+        for key, (bed, full, steps, threads) in runs.items():
+            r = timed(bed, full, steps, par, threads)
             if key not in best or r["psps"] > best[key]["psps"]:
                 best[key] = r
         if lmp is not None:
@@ -148,7 +169,8 @@ def main() -> None:
                 best["lammps"] = r
         print(f"  round {rnd + 1}: " + ", ".join(f"{k} {v['psps']:.3g}" for k, v in best.items()), flush=True)
     labels = {"5k": "5k  Hertz-Mindlin + history ", "5k_full": "5k  + EPSD2 rolling + SJKR  ",
-              "50k": "50k Hertz-Mindlin + history "}
+              "5k_1t": "5k  Hertz-Mindlin, 1 thread ", "50k": "50k Hertz-Mindlin + history ",
+              "50k_unsorted": "50k, particles not sorted   "}
     for key, label in labels.items():
         if key in best:
             r = best[key]
@@ -169,8 +191,14 @@ def main() -> None:
         lmp.close()
     else:
         print("LAMMPS: the `lammps` module is not installed (pip install 'lammps[mpi]' mpi4py)")
+    one = best["5k_1t"]
+    lam_cpu = best["lammps"]["psps_cpu"] if lam else 0.0
+    print(f"load average during the rounds: {', '.join(f'{x:.1f}' for x in loads)} (2 cores)")
     print(f"BENCH psps_5k={psps5:.4g} psps_5k_full={psps5f:.4g} psps_50k={psps50:.4g} lammps_psps={lam:.4g} "
-          f"ratio_lammps={psps5 / lam if lam else 0:.3g} bytes_per_particle={bpp}")
+          f"ratio_lammps={psps5 / lam if lam else 0:.3g} bytes_per_particle={bpp} "
+          f"psps_5k_1t={one['psps']:.4g} psps_5k_1t_cpu={one['psps_cpu']:.4g} lammps_psps_cpu={lam_cpu:.4g} "
+          f"ratio_lammps_1t_cpu={one['psps_cpu'] / lam_cpu if lam_cpu else 0:.3g} "
+          f"psps_50k_unsorted={best.get('50k_unsorted', {'psps': 0.0})['psps']:.4g} load={max(loads):.1f}")
 
 
 if __name__ == "__main__":

@@ -150,6 +150,7 @@ class Simulation:
         self._wref = np.full((nw, 4), np.inf)  # wall points/radii at the last build: rebuild first
         self._fbuf = np.zeros((self.nchunks, cap, 3))
         self._tbuf = np.zeros((self.nchunks, cap, 3))
+        self._bounds = np.full(self.nchunks + 1, -1, dtype=np.int64)  # chunks: recut at the next step
         self._cap, self._k = cap, k
 
     def _sync(self) -> None:
@@ -284,6 +285,9 @@ class Simulation:
         if self._dt_checked != key:
             check_timestep(self.dt, st.radius, st.mtype, self._materials)
             self._dt_checked = key
+        if self._bounds[-1] != st.n:  # after a restore or a resize: the cut the rebuild would make
+            p = int(self.ctl[driver.C_PARITY])
+            neighbours.chunk_bounds(self._cnt2[p, :st.n], self._bounds)
         if not self._forces_ready:
             self._rebuild()
             self._forces(0.0)  # setup forces with dt = 0: no history increment (as LIGGGHTS setup)
@@ -296,7 +300,8 @@ class Simulation:
             st = self.state
             longest = self._kern.rebuild(st.x, st.radius, st.flags, st.body_id, self._nbr2, self._cnt2,
                                          self._ht2, self._hr2, self._x0, self.ctl, self.skin,
-                                         self._wall_table, self._wref, self._wmask, self._hwt, self._hwr)
+                                         self._wall_table, self._wref, self._wmask, self._hwt, self._hwr,
+                                         self._bounds)
             if longest <= self._k:
                 return
             self._alloc(self._cap, max(longest + 4, int(1.5 * self._k)))
@@ -305,13 +310,13 @@ class Simulation:
     def _forces(self, dt: float, kick: bool = False) -> None:
         st, n, p = self.state, self.state.n, int(self.ctl[driver.C_PARITY])
         pp, rolling, coh = self.pair_table, self.rolling_on, self.cohesion_on
-        self._kern.pair_forces(st.x, st.v, st.omega, st.radius, st.mass, st.mtype, self._nbr2[p, :n],
-                           self._cnt2[p, :n], self._ht2[p, :n], self._hr2[p, :n], pp, dt, rolling, coh,
-                           self._fbuf, self._tbuf)
-        self._kern.finish_forces(st.x, st.v, st.omega, st.force, st.torque, st.radius, st.mass, st.inertia,
-                             st.mtype, st.flags, self._fbuf, self._tbuf, self._wall_table, self._wmask[:n],
-                             self._hwt[:n], self._hwr[:n], pp, self.gravity, dt, rolling, coh, kick, False,
-                             self._x0[:n])
+        self._kern.pair_forces(st.x, st.v, st.omega, st.radius, st.mass, st.mtype, st.flags,
+                               self._nbr2[p, :n], self._cnt2[p, :n], self._ht2[p, :n], self._hr2[p, :n],
+                               self._bounds, pp, dt, rolling, coh, self._wall_table, self._wmask[:n],
+                               self._hwt[:n], self._hwr[:n], st.force, st.torque, self._fbuf, self._tbuf)
+        self._kern.finish_forces(st.x, st.v, st.omega, st.force, st.torque, st.mass, st.inertia, st.flags,
+                                 self._fbuf, self._tbuf, self._bounds, self.gravity, dt, kick, False,
+                                 self._x0[:n])
 
     def _python_forces(self) -> None:
         for g in self.geometries:
@@ -329,7 +334,10 @@ class Simulation:
         if n <= 0:
             return
         self._prepare()
-        advance = self._python_steps if self._has_python_hooks else self._advance
+        if not self._has_python_hooks:
+            advance = self._advance
+        else:
+            advance = self._mesh_steps if self._compiled_meshes() else self._python_steps
         done = 0
         if self.parallel is None and self.n >= PARALLEL_MIN and n >= 9 and \
                 time.monotonic() - self._probed_at > PROBE_EVERY_S:
@@ -339,6 +347,50 @@ class Simulation:
     def _python_steps(self, n: int) -> None:
         for _ in range(n):
             self._python_step()
+
+    def _compiled_meshes(self) -> list:
+        """The Python-side geometries if they are all plain triangle meshes and there are no
+        interactions (then the compiled loop can run them), else an empty list."""
+        from dem.geometry.mesh import TriangleMesh
+
+        py = [g for g in self.geometries if g.wall_row() is None]
+        plain = all(isinstance(g, TriangleMesh) and type(g).add_forces is TriangleMesh.add_forces
+                    and type(g).update is TriangleMesh.update for g in py)
+        return py if py and plain and not self.interactions else []
+
+    def _mesh_steps(self, n: int) -> None:
+        """n steps with triangle meshes: compiled while their velocities are constant, a Python
+        step where a motion function or the end of a set_pose move needs one."""
+        from numba.typed import List
+
+        from dem.kernels import mesh_driver
+
+        meshes = self._compiled_meshes()
+        done = 0
+        while done < n:
+            k = min(m.compiled_steps(self.dt, n - done) for m in meshes)
+            if k == 0:
+                self._python_step()
+                done += 1
+                continue
+            packed = [m._pack(self) for m in meshes]
+            kern = mesh_driver.advance_meshes if self._kern.parallel else mesh_driver.advance_meshes_serial
+            steps, status = kern(k, *self._args(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0,
+                                 self.ctl, self._wall_table, self._wref, self._wmask, self._hwt, self._hwr,
+                                 self._bounds, self.pair_table, self.gravity, self.dt, self.skin,
+                                 self.rolling_on, self.cohesion_on, self._fbuf, self._tbuf, List(packed))
+            for m, pk in zip(meshes, packed, strict=True):
+                m._unpack(pk, steps + status, self.dt, self.n)
+            self.steps_done += steps
+            done += steps
+            if status == 1:  # a row overflowed after the drift and pose update: grow, finish the step
+                st = self.state
+                self._rebuild()
+                self._forces(self.dt)
+                self._python_forces()
+                self._kern.kick(st.v, st.omega, st.force, st.torque, st.mass, st.inertia, st.flags, self.dt)
+                self.steps_done += 1
+                done += 1
 
     def _probe(self, k: int, advance) -> int:
         """Time k steps with the serial and k with the parallel kernels; keep the faster.
@@ -364,7 +416,8 @@ class Simulation:
         while done < n:
             k, status = self._kern.advance(n - done, *self._args(), self._nbr2, self._cnt2, self._ht2,
                                            self._hr2, self._x0, self.ctl, self._wall_table, self._wref,
-                                           self._wmask, self._hwt, self._hwr, self.pair_table, self.gravity,
+                                           self._wmask, self._hwt, self._hwr, self._bounds, self.pair_table,
+                                           self.gravity,
                                            self.dt, self.skin, self.rolling_on, self.cohesion_on,
                                            self._fbuf, self._tbuf)
             self.steps_done += k
@@ -406,6 +459,54 @@ class Simulation:
         n = int(round(duration_s / self.dt))
         self.step(n)
         return n
+
+    def sort_particles(self) -> np.ndarray:
+        """Renumber the particles in cell order, so that neighbours lie near in memory (a 50,000
+        bed steps ~20% faster); returns ``order``: new particle k is old particle order[k].
+
+        Contact and wall histories move along (the run continues, not bitwise). Indices held
+        elsewhere change: call it after inserting and before anything records particle indices
+        (LAMMPS sorts its atoms the same way). Refused with meshes or interactions attached.
+        """
+        if self._has_python_hooks:
+            raise DemError("sort_particles: meshes or interactions keep particle indices; sort after "
+                           "inserting the particles and before adding those")
+        st, n = self.state, self.state.n
+        if n == 0:
+            return np.zeros(0, dtype=np.int64)
+        self._sync()
+        p, k = int(self.ctl[driver.C_PARITY]), self._k
+        rows, slots = np.nonzero(np.arange(k)[None, :] < self._cnt2[p, :n, None])
+        partners = self._nbr2[p, rows, slots].astype(np.int64)
+        ht, hr = self._ht2[p, rows, slots], self._hr2[p, rows, slots]
+        held = np.any(ht != 0.0, axis=1) | np.any(hr != 0.0, axis=1)  # only touching pairs hold any
+        rows, partners, ht, hr = rows[held], partners[held], ht[held], hr[held]
+        skin = self.skin if self.skin is not None else 0.4 * float(np.max(st.radius))
+        order = neighbours.bin_particles(st.x, 2.0 * float(np.max(st.radius)) + skin, 8 * n + 1000)[4]
+        inv = np.empty(n, dtype=np.int64)
+        inv[order] = np.arange(n)
+        walls = self._hwt[:n][order], self._hwr[:n][order], self._wmask[:n][order]
+        st.load_arrays({name: arr[order] for name, arr in st.arrays().items()})
+        self._alloc(st.capacity, k)
+        for buf in (self._nbr2, self._cnt2, self._ht2, self._hr2):
+            buf[:] = 0
+        self._hwt[:n], self._hwr[:n], self._wmask[:n] = walls
+        self.request_rebuild()
+        user_skin, self.skin = self.skin, skin  # None stays None: the first step picks the default
+        self._rebuild()
+        self.skin = user_skin
+        # a pair's history is that of the lower index relative to the higher: swapped, it flips sign
+        a, b = inv[rows], inv[partners]
+        sign = np.where(a < b, 1.0, -1.0)[:, None]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        p = int(self.ctl[driver.C_PARITY])
+        match = (self._nbr2[p, lo] == hi[:, None]) & (np.arange(self._k)[None, :] < self._cnt2[p, lo, None])
+        slot = np.argmax(match, axis=1)
+        if not np.all(match[np.arange(len(lo)), slot]):  # cannot happen: touching pairs are listed
+            raise DemError("sort_particles: a touching pair is missing from the new neighbour list")
+        self._ht2[p, lo, slot] = sign * ht
+        self._hr2[p, lo, slot] = sign * hr
+        return order
 
     # ------------------------------------------------------------------ queries
     def neighbour_list(self) -> tuple[np.ndarray, np.ndarray]:

@@ -356,6 +356,19 @@ class TriangleMesh(Geometry):
         self._hist_n, self._hist_tri, self._hist = hn, ht, hh
         self._overflow = np.zeros(cap, dtype=np.uint8)
 
+    def _prepare_contacts(self, sim: Simulation) -> np.ndarray:
+        """Grid, history buffers and material check for sim's particles; returns the pair table."""
+        st = sim.state
+        self._ensure_grid(float(st.radius.max()))
+        self._ensure_history(st.n)
+        table = sim.materials.pair_table()
+        if table is not self._table:  # a new table: check the type once, note whether rolling is on
+            if not 0 <= self.material_type < table.shape[0]:
+                raise DemError(f"mesh '{self.name}': material_type {self.material_type} does not exist "
+                               f"({table.shape[0]} types); add it with Materials.add_type")
+            self._table, self._rolling = table, bool(np.any(table[:, :, P_MUR] > 0))
+        return table
+
     def add_forces(self, sim: Simulation) -> None:
         """Add the contact forces of this mesh to the particles; sets ``force`` and ``torque``."""
         from dem.kernels.mesh_contact import CHUNK, MAX_CANDIDATES, mesh_forces, mesh_forces_serial
@@ -371,14 +384,7 @@ class TriangleMesh(Geometry):
         self.force, self.torque = np.zeros(3), np.zeros(3)
         if n == 0:
             return
-        self._ensure_grid(float(st.radius.max()))
-        self._ensure_history(n)
-        table = sim.materials.pair_table()
-        if table is not self._table:  # a new table: check the type once, note whether rolling is on
-            if not 0 <= self.material_type < table.shape[0]:
-                raise DemError(f"mesh '{self.name}': material_type {self.material_type} does not exist "
-                               f"({table.shape[0]} types); add it with Materials.add_type")
-            self._table, self._rolling = table, bool(np.any(table[:, :, P_MUR] > 0))
+        table = self._prepare_contacts(sim)
         lo, h, dims, start, tris = self._grid  # type: ignore[misc]
         pose = np.concatenate([self._origin, self._matrix().ravel()])
         motion = np.concatenate([self._vel, self._omega])
@@ -405,6 +411,61 @@ class TriangleMesh(Geometry):
                           f"keeps ({MAX_CANDIDATES} candidates, {SLOTS} contacts with history); some "
                           "contacts were left out: coarsen the mesh (triangles not much smaller than "
                           "the particles)", DemWarning, stacklevel=2)
+
+    # --- the compiled step loop (dem/kernels/mesh_driver.py) ---------------------------------
+    def compiled_steps(self, dt_s: float, limit: int) -> int:
+        """How many of the next steps (at most ``limit``) the compiled loop may take: all while the
+        velocities are constant, none with a motion function, up to the end of a set_pose move."""
+        if self._function is not None:
+            return 0
+        if self._segment is None:
+            return limit
+        remaining, k = self._segment[2], 0
+        while k < limit and not remaining <= dt_s * (1.0 + 1e-9):  # update()'s test of the last step
+            remaining -= dt_s
+            k += 1
+        return k
+
+    def _pack(self, sim: Simulation) -> tuple:
+        """The arrays the compiled loop advances in place (layout: dem/kernels/mesh_driver.py)."""
+        from dem.kernels.mesh_contact import CHUNK
+
+        n = sim.state.n
+        self._prepare_contacts(sim)
+        lo, h, dims, start, tris = self._grid  # type: ignore[misc]
+        nch = (n + CHUNK - 1) // CHUNK
+        if self._sums.shape[0] < nch:
+            self._sums = np.zeros((nch, 7))
+        pose = np.concatenate([self._origin, self._matrix().ravel()])
+        motion = np.concatenate([self._vel, self._omega])
+        scal = np.array([h, self.material_type, float(self._rolling), self._parity, 0.0])
+        return (self._verts_b, self.faces, self.tri_edges, self.edge_verts, self._normals_b, lo, dims, start,
+                tris, pose, motion, self._q.copy(), self._hist_n, self._hist_tri, self._hist, self._sums,
+                self._overflow, scal)
+
+    def _unpack(self, packed: tuple, steps: int, dt_s: float, n: int) -> None:
+        """Take back the pose, history parity and loads after ``steps`` compiled steps."""
+        from dem.kernels.mesh_contact import CHUNK, MAX_CANDIDATES
+
+        if steps == 0:
+            return
+        pose, q, scal = packed[9], packed[11], packed[17]
+        self._origin, self._q = pose[:3].copy(), q.copy()
+        self._parity = int(scal[3])
+        if self._segment is not None:
+            remaining = self._segment[2]
+            for _ in range(steps):  # as update() counts it, step by step
+                remaining -= dt_s
+            self._segment = (self._segment[0], self._segment[1], remaining)
+        total = self._sums[:(n + CHUNK - 1) // CHUNK].sum(axis=0)
+        self.force, self.torque = total[:3], total[3:6]
+        bad = int(scal[4])
+        if bad:
+            self.overflow_count += bad
+            warnings.warn(f"mesh '{self.name}': {bad} particle contact(s) over {steps} steps touched more "
+                          f"triangles than the kernel keeps ({MAX_CANDIDATES} candidates, {SLOTS} contacts "
+                          "with history); some contacts were left out: coarsen the mesh (triangles not "
+                          "much smaller than the particles)", DemWarning, stacklevel=3)
 
     def kept_contacts(self, x: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """(particle, triangle, region) of the contacts spheres (x, radius) would have now.

@@ -21,7 +21,7 @@ from dem.kernels.forces import (
     wall_shift,
 )
 from dem.kernels.integrate import kick_drift, kick_drift_serial, move_walls
-from dem.kernels.neighbours import bin_particles, build_rows, build_rows_serial
+from dem.kernels.neighbours import bin_particles, build_rows, build_rows_serial, chunk_bounds
 from dem.kernels.variants import serial_copy
 
 C_PARITY, C_NBUILD, C_LONGEST, C_REQUEST = 0, 1, 2, 3
@@ -29,9 +29,9 @@ C_PARITY, C_NBUILD, C_LONGEST, C_REQUEST = 0, 1, 2, 3
 
 @njit(cache=True, nogil=True)
 def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin, walls, wref, wmask, hwt,
-            hwr):  # pragma: no cover - compiled
+            hwr, bounds):  # pragma: no cover - compiled
     """Bin, fill the other buffer's rows carrying history over, swap, mark the walls near each
-    particle; returns the longest row."""
+    particle, cut the chunks (bounds); returns the longest row."""
     n = x.shape[0]
     rmax = 0.0
     for i in range(n):
@@ -49,6 +49,7 @@ def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin, wall
     ctl[C_NBUILD] += 1
     ctl[C_REQUEST] = 0
     x0[:n] = x
+    chunk_bounds(cnt2[new, :n], bounds)
     wall_candidates(x, radius, walls, skin, wmask[:n], hwt[:n], hwr[:n])
     for w in range(walls.shape[0]):
         for d in range(3):
@@ -59,8 +60,8 @@ def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin, wall
 
 @njit(cache=True, nogil=True)
 def advance(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
-            nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, pp, gravity, dt, skin, rolling,
-            cohesion, fbuf, tbuf):  # pragma: no cover - compiled
+            nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt, skin,
+            rolling, cohesion, fbuf, tbuf):  # pragma: no cover - compiled
     """Run up to nsteps velocity-Verlet steps; returns (steps completed, status)."""
     n = x.shape[0]
     half2 = 0.25 * skin * skin
@@ -69,15 +70,15 @@ def advance(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, fl
         move_walls(walls, dt)  # walls at t + dt too, before the forces
         moved = d2 > half2 or wall_shift(walls, wref) > 0.5 * skin
         if (moved or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl,
-                                                 skin, walls, wref, wmask, hwt, hwr) > nbr2.shape[2]:
+                                                 skin, walls, wref, wmask, hwt, hwr, bounds) > nbr2.shape[2]:
             return s, 1
         p = ctl[C_PARITY]
-        pair_forces(x, v, omega, radius, mass, mtype, nbr2[p, :n], cnt2[p, :n], ht2[p, :n], hr2[p, :n],
-                    pp, dt, rolling, cohesion, fbuf, tbuf)
+        pair_forces(x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n], hr2[p, :n],
+                    bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n], hwr[:n], force, torque,
+                    fbuf, tbuf)
         # the closing half kick, and (but after the last step) the next step's kick and drift
-        d2 = finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
-                           walls, wmask[:n], hwt[:n], hwr[:n], pp, gravity, dt, rolling, cohesion, True,
-                           s + 1 < nsteps, x0[:n])
+        d2 = finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
+                           True, s + 1 < nsteps, x0[:n])
     return nsteps, 0
 
 

@@ -1,8 +1,10 @@
-"""Pair forces (half list, per-chunk buffers) and the pass that sums them with walls and gravity.
+"""Pair and wall forces (half list, per-chunk buffers) and the pass that sums them with gravity.
 
-Race-free without atomics: chunk c of the particles writes only buffer c (rows >= its first
-particle, since partners have j > i); a second parallel pass over particles sums the buffers,
-adds the built-in walls (planes, cylinders) and gravity, and may apply the closing half kick.
+Race-free without atomics: the particles are cut into chunks of equal pair counts
+(neighbours.chunk_bounds); chunk c writes the rows of its own particles in force/torque and
+those of partners beyond its range (j > i) into its buffer c, and adds the built-in walls
+(planes, cylinders) of its particles. A second parallel pass over particles adds the buffers
+of the earlier chunks and gravity, and may apply the closing half kick and the next drift.
 """
 
 from __future__ import annotations
@@ -23,18 +25,31 @@ KIND_PLANE, KIND_CYL_IN, KIND_CYL_OUT = 0, 1, 2
 FROZEN, BODY_MEMBER = 1, 2
 
 
-@njit(parallel=True, cache=True, nogil=True, fastmath=True)
-def pair_forces(x, v, omega, radius, mass, mtype, nbr, cnt, ht, hr, pp, dt, rolling, cohesion,
-                fbuf, tbuf):  # pragma: no cover - compiled
-    """Contact forces of every listed pair into fbuf/tbuf (nchunks, N, 3); updates the history."""
+# error_model="numpy": no zero test before each division (a distance is never 0 for a listed pair)
+@njit(parallel=True, cache=True, nogil=True, fastmath=True, error_model="numpy")
+def pair_forces(x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bounds, pp, dt, rolling, cohesion,
+                walls, wmask, hwt, hwr, force, torque, fbuf, tbuf):  # pragma: no cover - compiled
+    """Contact forces of every listed pair and of the built-in walls near each particle.
+
+    Chunk c (particles bounds[c]..bounds[c+1]-1, balanced by pair count) writes the rows of its
+    own particles into force/torque and those of partners beyond its range into fbuf[c]/tbuf[c]
+    (rows >= bounds[c+1]); finish_forces adds the buffers of the earlier chunks. Updates the
+    pair history (ht, hr) and the wall history (hwt, hwr) of the walls in wmask[i].
+    Written out in one body: an inlined helper taking arrays costs reference counting per call.
+    """
     n = x.shape[0]
     nch = fbuf.shape[0]
+    nw = walls.shape[0]
     for c in prange(nch):
-        lo = c * n // nch
-        hi = (c + 1) * n // nch
+        lo = bounds[c]
+        hi = bounds[c + 1]
         fb = fbuf[c]
         tb = tbuf[c]
-        for i in range(lo, n):
+        for i in range(lo, hi):
+            for d in range(3):
+                force[i, d] = 0.0
+                torque[i, d] = 0.0
+        for i in range(hi, n):
             for d in range(3):
                 fb[i, d] = 0.0
                 tb[i, d] = 0.0
@@ -64,9 +79,10 @@ def pair_forces(x, v, omega, radius, mass, mtype, nbr, cnt, ht, hr, pp, dt, roll
                 inv = 1.0 / dist
                 nx, ny, nz = dx * inv, dy * inv, dz * inv
                 # velocity of i relative to j at the contact point: v_i - v_j - (r_i w_i + r_j w_j) x n
-                cx = ri * wix + rj * omega[j, 0]
-                cy = ri * wiy + rj * omega[j, 1]
-                cz = ri * wiz + rj * omega[j, 2]
+                wjx, wjy, wjz = omega[j, 0], omega[j, 1], omega[j, 2]
+                cx = ri * wix + rj * wjx
+                cy = ri * wiy + rj * wjy
+                cz = ri * wiz + rj * wjz
                 vrx = vix - v[j, 0] - (cy * nz - cz * ny)
                 vry = viy - v[j, 1] - (cz * nx - cx * nz)
                 vrz = viz - v[j, 2] - (cx * ny - cy * nx)
@@ -77,25 +93,23 @@ def pair_forces(x, v, omega, radius, mass, mtype, nbr, cnt, ht, hr, pp, dt, roll
                     # overlap-circle radius^2 = (4 d^2 r_i^2 - (d^2 - r_j^2 + r_i^2)^2) / (4 d^2)
                     t0 = d2 - rj * rj + ri * ri
                     area = math.pi * max(ri * ri - t0 * t0 / (4.0 * d2), 0.0)
+                q0 = q1 = q2 = 0.0
+                if rolling:
+                    q0, q1, q2 = hr[i, k, 0], hr[i, k, 1], hr[i, k, 2]
                 fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law_pre(
-                    nx, ny, nz, rsum - dist, vrx, vry, vrz,
-                    wix - omega[j, 0], wiy - omega[j, 1], wiz - omega[j, 2],
+                    nx, ny, nz, rsum - dist, vrx, vry, vrz, wix - wjx, wiy - wjy, wiz - wjz,
                     ri * rj / rsum, mi * mj / (mi + mj), pp[ti, tj, P_ESTAR], pp[ti, tj, P_GSTAR],
                     pp[ti, tj, P_SQRT_2E], pp[ti, tj, P_SQRT_8G], pp[ti, tj, P_BETA], pp[ti, tj, P_MU],
                     pp[ti, tj, P_MUR], pp[ti, tj, P_CED], area, ht[i, k, 0], ht[i, k, 1], ht[i, k, 2],
-                    hr[i, k, 0], hr[i, k, 1], hr[i, k, 2],
-                    dt, rolling)
+                    q0, q1, q2, dt, rolling)
                 ht[i, k, 0], ht[i, k, 1], ht[i, k, 2] = s0, s1, s2
-                hr[i, k, 0], hr[i, k, 1], hr[i, k, 2] = q0, q1, q2
+                hr[i, k, 0], hr[i, k, 1], hr[i, k, 2] = q0, q1, q2  # zeros while rolling is off
                 gx = fn * nx + ftx
                 gy = fn * ny + fty
                 gz = fn * nz + ftz
                 fx += gx
                 fy += gy
                 fz += gz
-                fb[j, 0] -= gx
-                fb[j, 1] -= gy
-                fb[j, 2] -= gz
                 # lever arm torque -r n x F_t on both (the contact point is -r_i n from i, +r_j n from j)
                 ax = ny * ftz - nz * fty
                 ay = nz * ftx - nx * ftz
@@ -103,25 +117,74 @@ def pair_forces(x, v, omega, radius, mass, mtype, nbr, cnt, ht, hr, pp, dt, roll
                 tx += -ri * ax + mrx
                 ty += -ri * ay + mry
                 tz += -ri * az + mrz
-                tb[j, 0] += -rj * ax - mrx
-                tb[j, 1] += -rj * ay - mry
-                tb[j, 2] += -rj * az - mrz
-            fb[i, 0] += fx
-            fb[i, 1] += fy
-            fb[i, 2] += fz
-            tb[i, 0] += tx
-            tb[i, 1] += ty
-            tb[i, 2] += tz
+                ux = -rj * ax - mrx
+                uy = -rj * ay - mry
+                uz = -rj * az - mrz
+                if j < hi:  # the chunk's own rows; no array-valued temporaries (reference counts)
+                    force[j, 0] -= gx
+                    force[j, 1] -= gy
+                    force[j, 2] -= gz
+                    torque[j, 0] += ux
+                    torque[j, 1] += uy
+                    torque[j, 2] += uz
+                else:
+                    fb[j, 0] -= gx
+                    fb[j, 1] -= gy
+                    fb[j, 2] -= gz
+                    tb[j, 0] += ux
+                    tb[j, 1] += uy
+                    tb[j, 2] += uz
+            mask = wmask[i]
+            if (mask != 0 or nw > 63) and not (flags[i] & FROZEN):
+                for w in range(nw):
+                    if w < 63 and not (mask >> w) & 1:
+                        continue
+                    px = xi - walls[w, W_P]
+                    py = yi - walls[w, W_P + 1]
+                    pz = zi - walls[w, W_P + 2]
+                    ax, ay, az = walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2]
+                    touching, delta, nx, ny, nz = wall_gap_s(walls[w, W_KIND], px, py, pz, ax, ay, az,
+                                                             walls[w, W_R], walls[w, W_LO], walls[w, W_HI],
+                                                             ri)
+                    if not touching or walls[w, W_ACTIVE] == 0.0:
+                        for e in range(3):
+                            hwt[i, w, e] = 0.0
+                            hwr[i, w, e] = 0.0
+                        continue
+                    tw = int(walls[w, W_MTYPE])
+                    q0 = q1 = q2 = 0.0
+                    if rolling:
+                        q0, q1, q2 = hwr[i, w, 0], hwr[i, w, 1], hwr[i, w, 2]
+                    gx, gy, gz, ux, uy, uz, s0, s1, s2, q0, q1, q2 = wall_law(
+                        px, py, pz, ax, ay, az, nx, ny, nz, delta, vix, viy, viz, wix, wiy, wiz, ri, mi,
+                        walls[w, W_V], walls[w, W_V + 1], walls[w, W_V + 2], walls[w, W_OMEGA],
+                        pp[ti, tw, P_ESTAR], pp[ti, tw, P_GSTAR], pp[ti, tw, P_SQRT_2E],
+                        pp[ti, tw, P_SQRT_8G], pp[ti, tw, P_BETA], pp[ti, tw, P_MU], pp[ti, tw, P_MUR],
+                        pp[ti, tw, P_CED], hwt[i, w, 0], hwt[i, w, 1], hwt[i, w, 2], q0, q1, q2, dt,
+                        rolling, cohesion)
+                    hwt[i, w, 0], hwt[i, w, 1], hwt[i, w, 2] = s0, s1, s2
+                    hwr[i, w, 0], hwr[i, w, 1], hwr[i, w, 2] = q0, q1, q2
+                    fx += gx
+                    fy += gy
+                    fz += gz
+                    tx += ux
+                    ty += uy
+                    tz += uz
+            force[i, 0] += fx
+            force[i, 1] += fy
+            force[i, 2] += fz
+            torque[i, 0] += tx
+            torque[i, 1] += ty
+            torque[i, 2] += tz
 
 
 @njit(inline="always", cache=True)
-def wall_gap(i, w, x, ri, walls):  # pragma: no cover - compiled
-    """(touching, overlap (m), unit normal from wall w to particle i of radius ri) of a built-in wall."""
-    kind = walls[w, W_KIND]
-    px = x[i, 0] - walls[w, W_P]
-    py = x[i, 1] - walls[w, W_P + 1]
-    pz = x[i, 2] - walls[w, W_P + 2]
-    ax, ay, az = walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2]
+def wall_gap_s(kind, px, py, pz, ax, ay, az, rad, lo, hi, ri):  # pragma: no cover - compiled
+    """(touching, overlap (m), unit normal to the particle) of a built-in wall, on scalars.
+
+    p: particle centre minus the wall's point (m); a: plane normal or cylinder axis; rad: the
+    cylinder's radius (m); lo, hi: its axial range; ri: the particle radius (m).
+    """
     along = px * ax + py * ay + pz * az
     if kind == KIND_PLANE:
         delta = ri - along
@@ -129,62 +192,89 @@ def wall_gap(i, w, x, ri, walls):  # pragma: no cover - compiled
     qx, qy, qz = px - along * ax, py - along * ay, pz - along * az
     rho = math.sqrt(qx * qx + qy * qy + qz * qz)
     inside = kind == KIND_CYL_IN
-    delta = ri - (walls[w, W_R] - rho if inside else rho - walls[w, W_R])
-    if not (delta > 0.0 and delta < 2.0 * ri and rho > 0.0 and walls[w, W_LO] <= along <= walls[w, W_HI]):
+    delta = ri - (rad - rho if inside else rho - rad)
+    if not (delta > 0.0 and delta < 2.0 * ri and rho > 0.0 and lo <= along <= hi):
         return False, delta, 0.0, 0.0, 0.0
     sgn = -1.0 / rho if inside else 1.0 / rho  # inside: the normal points to the axis
     return True, delta, sgn * qx, sgn * qy, sgn * qz
 
 
+# scalars only, so a plain call is cheap (numba cannot inline it: it inlines contact_law_pre itself)
+@njit(cache=True, fastmath=True, error_model="numpy")
+def wall_law(px, py, pz, ax, ay, az, nx, ny, nz, delta, vix, viy, viz, wix, wiy, wiz, ri, mi, vwx0, vwy0,
+             vwz0, om, estar, gstar, sqrt_2e, sqrt_8g, beta, mu, mu_r, ced, s0, s1, s2, q0, q1, q2, dt,
+             rolling, cohesion):  # pragma: no cover - compiled
+    """Force (3), torque (3) and histories of one touching wall contact, on scalars.
+
+    The wall moves at vw0 and spins at om about its axis a through its point (p = x_i - point).
+    """
+    # wall velocity at the contact point c = x - r n: V + Omega a x (c - p)
+    cpx, cpy, cpz = px - ri * nx, py - ri * ny, pz - ri * nz
+    vwx = vwx0 + om * (ay * cpz - az * cpy)
+    vwy = vwy0 + om * (az * cpx - ax * cpz)
+    vwz = vwz0 + om * (ax * cpy - ay * cpx)
+    vrx = vix - ri * (wiy * nz - wiz * ny) - vwx
+    vry = viy - ri * (wiz * nx - wix * nz) - vwy
+    vrz = viz - ri * (wix * ny - wiy * nx) - vwz
+    area = math.pi * (2.0 * ri * delta - delta * delta) if cohesion else 0.0
+    fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law_pre(
+        nx, ny, nz, delta, vrx, vry, vrz, wix - om * ax, wiy - om * ay, wiz - om * az,
+        ri, mi, estar, gstar, sqrt_2e, sqrt_8g, beta, mu, mu_r, ced, area, s0, s1, s2, q0, q1, q2, dt,
+        rolling)
+    tx = -ri * (ny * ftz - nz * fty) + mrx
+    ty = -ri * (nz * ftx - nx * ftz) + mry
+    tz = -ri * (nx * fty - ny * ftx) + mrz
+    return fn * nx + ftx, fn * ny + fty, fn * nz + ftz, tx, ty, tz, s0, s1, s2, q0, q1, q2
+
+
+@njit(inline="always", cache=True)
+def wall_gap(i, w, x, ri, walls):  # pragma: no cover - compiled
+    """wall_gap_s of particle i (radius ri) and wall w of the table (for the rebuild pass)."""
+    return wall_gap_s(walls[w, W_KIND], x[i, 0] - walls[w, W_P], x[i, 1] - walls[w, W_P + 1],
+                      x[i, 2] - walls[w, W_P + 2], walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2],
+                      walls[w, W_R], walls[w, W_LO], walls[w, W_HI], ri)
+
+
 @njit(inline="always", cache=True)
 def wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp, ht, hr, dt, rolling, cohesion,
                  ):  # pragma: no cover - compiled
-    """Force (3) and torque (3) of built-in wall w on particle i; updates history slot (i, w)."""
-    touching, delta, nx, ny, nz = wall_gap(i, w, x, radius[i], walls)
-    if not touching or walls[w, W_ACTIVE] == 0.0:
-        for e in range(3):
-            ht[i, w, e] = 0.0
-            hr[i, w, e] = 0.0
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    """Force (3) and torque (3) of built-in wall w on particle i; updates history slot (i, w).
+
+    The same physics as the wall part of pair_forces (one wall called on its own; not hot).
+    """
     ri = radius[i]
     px = x[i, 0] - walls[w, W_P]
     py = x[i, 1] - walls[w, W_P + 1]
     pz = x[i, 2] - walls[w, W_P + 2]
     ax, ay, az = walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2]
-    # wall velocity at the contact point c = x - r n: V + Omega a x (c - p)
-    om = walls[w, W_OMEGA]
-    cpx, cpy, cpz = px - ri * nx, py - ri * ny, pz - ri * nz
-    vwx = walls[w, W_V] + om * (ay * cpz - az * cpy)
-    vwy = walls[w, W_V + 1] + om * (az * cpx - ax * cpz)
-    vwz = walls[w, W_V + 2] + om * (ax * cpy - ay * cpx)
-    wix, wiy, wiz = omega[i, 0], omega[i, 1], omega[i, 2]
-    vrx = v[i, 0] - ri * (wiy * nz - wiz * ny) - vwx
-    vry = v[i, 1] - ri * (wiz * nx - wix * nz) - vwy
-    vrz = v[i, 2] - ri * (wix * ny - wiy * nx) - vwz
+    touching, delta, nx, ny, nz = wall_gap_s(walls[w, W_KIND], px, py, pz, ax, ay, az, walls[w, W_R],
+                                             walls[w, W_LO], walls[w, W_HI], ri)
+    if not touching or walls[w, W_ACTIVE] == 0.0:
+        for e in range(3):
+            ht[i, w, e] = 0.0
+            hr[i, w, e] = 0.0
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     ti = mtype[i]
     tw = int(walls[w, W_MTYPE])
-    area = math.pi * (2.0 * ri * delta - delta * delta) if cohesion else 0.0
-    fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law_pre(
-        nx, ny, nz, delta, vrx, vry, vrz, wix - om * ax, wiy - om * ay, wiz - om * az,
-        ri, mass[i], pp[ti, tw, P_ESTAR], pp[ti, tw, P_GSTAR], pp[ti, tw, P_SQRT_2E], pp[ti, tw, P_SQRT_8G],
-        pp[ti, tw, P_BETA], pp[ti, tw, P_MU],
-        pp[ti, tw, P_MUR], pp[ti, tw, P_CED], area,
-        ht[i, w, 0], ht[i, w, 1], ht[i, w, 2], hr[i, w, 0], hr[i, w, 1], hr[i, w, 2], dt, rolling)
+    q0 = q1 = q2 = 0.0
+    if rolling:
+        q0, q1, q2 = hr[i, w, 0], hr[i, w, 1], hr[i, w, 2]
+    gx, gy, gz, ux, uy, uz, s0, s1, s2, q0, q1, q2 = wall_law(
+        px, py, pz, ax, ay, az, nx, ny, nz, delta, v[i, 0], v[i, 1], v[i, 2], omega[i, 0], omega[i, 1],
+        omega[i, 2], ri, mass[i], walls[w, W_V], walls[w, W_V + 1], walls[w, W_V + 2], walls[w, W_OMEGA],
+        pp[ti, tw, P_ESTAR], pp[ti, tw, P_GSTAR], pp[ti, tw, P_SQRT_2E], pp[ti, tw, P_SQRT_8G],
+        pp[ti, tw, P_BETA], pp[ti, tw, P_MU], pp[ti, tw, P_MUR], pp[ti, tw, P_CED],
+        ht[i, w, 0], ht[i, w, 1], ht[i, w, 2], q0, q1, q2, dt, rolling, cohesion)
     ht[i, w, 0], ht[i, w, 1], ht[i, w, 2] = s0, s1, s2
     hr[i, w, 0], hr[i, w, 1], hr[i, w, 2] = q0, q1, q2
-    tx = -ri * (ny * ftz - nz * fty) + mrx
-    ty = -ri * (nz * ftx - nx * ftz) + mry
-    tz = -ri * (nx * fty - ny * ftx) + mrz
-    return fn * nx + ftx, fn * ny + fty, fn * nz + ftz, tx, ty, tz
+    return gx, gy, gz, ux, uy, uz
 
 
 @njit(parallel=True, cache=True, nogil=True)  # no fastmath: its kicks must match integrate.py bitwise
-def finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flags, fbuf, tbuf,
-                  walls, wmask, hwt, hwr, pp, gravity, dt, rolling, cohesion, kick, drift,
-                  x0):  # pragma: no cover - compiled
-    """force/torque = sum of pair buffers + built-in walls + m g; then, if kick, v += F dt / 2m.
+def finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
+                  kick, drift, x0):  # pragma: no cover - compiled
+    """force/torque += the buffers of the earlier chunks + m g; then, if kick, v += F dt / 2m.
 
-    Only the walls in bit mask wmask[i] (near particle i at the last list build) are checked.
     With ``drift`` (and kick) the next step's half kick and drift follow in the same pass (the
     same arithmetic as integrate.kick_drift); returns the largest squared displacement since
     x0 then, else 0.
@@ -192,30 +282,17 @@ def finish_forces(x, v, omega, force, torque, radius, mass, inertia, mtype, flag
     dmax = 0.0
     n = x.shape[0]
     nch = fbuf.shape[0]
-    nw = walls.shape[0]
     for i in prange(n):
-        fx = fy = fz = tx = ty = tz = 0.0
-        for c in range(nch):
-            if i >= c * n // nch:
+        fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
+        tx, ty, tz = torque[i, 0], torque[i, 1], torque[i, 2]
+        for c in range(nch - 1):
+            if i >= bounds[c + 1]:  # rows of partners beyond chunk c's own range
                 fx += fbuf[c, i, 0]
                 fy += fbuf[c, i, 1]
                 fz += fbuf[c, i, 2]
                 tx += tbuf[c, i, 0]
                 ty += tbuf[c, i, 1]
                 tz += tbuf[c, i, 2]
-        mask = wmask[i]
-        if (mask != 0 or nw > 63) and not (flags[i] & FROZEN):
-            for w in range(nw):
-                if w < 63 and not (mask >> w) & 1:
-                    continue
-                gx, gy, gz, ux, uy, uz = wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp,
-                                                      hwt, hwr, dt, rolling, cohesion)
-                fx += gx
-                fy += gy
-                fz += gz
-                tx += ux
-                ty += uy
-                tz += uz
         m = mass[i]
         force[i, 0] = fx + m * gravity[0]
         force[i, 1] = fy + m * gravity[1]

@@ -150,4 +150,26 @@ def points_query(x, radius, points, query_radius, cell_size):  # pragma: no cove
     return ptr, out[:m].copy()
 
 
+@njit(cache=True, nogil=True)
+def chunk_bounds(cnt, bounds):  # pragma: no cover - compiled
+    """Cut particles 0..n-1 into len(bounds) - 1 chunks of about equal work (a row of k pairs
+    weighs k + 2: the pairs plus the particle's own pass); bounds[0] = 0, bounds[-1] = n."""
+    n = cnt.shape[0]
+    nch = bounds.shape[0] - 1
+    total = 0
+    for i in range(n):
+        total += cnt[i] + 2
+    bounds[0] = 0
+    acc = 0
+    c = 1
+    for i in range(n):
+        while c < nch and acc * nch >= c * total:
+            bounds[c] = i
+            c += 1
+        acc += cnt[i] + 2
+    while c <= nch:
+        bounds[c] = n
+        c += 1
+
+
 build_rows_serial = serial_copy(build_rows)

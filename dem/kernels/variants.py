@@ -15,12 +15,13 @@ from numba import njit
 
 def serial_copy(dispatcher, replace: dict | None = None, suffix: str = "_serial"):
     """A ``njit(cache=True, nogil=True)`` copy of a numba dispatcher's Python function
-    (``fastmath`` as the original's)."""
+    (``fastmath`` and ``error_model`` as the original's)."""
     f = dispatcher.py_func
     glb = f.__globals__ if not replace else {**f.__globals__, **replace}
     g = types.FunctionType(f.__code__, glb, f.__name__ + suffix, f.__defaults__, f.__closure__)
     g.__qualname__ = f.__qualname__ + suffix
     g.__module__ = f.__module__
     g.__doc__ = f.__doc__
-    fastmath = dispatcher.targetoptions.get("fastmath", False)
-    return njit(cache=True, nogil=True, fastmath=fastmath)(g)
+    opts = {k: dispatcher.targetoptions[k] for k in ("fastmath", "error_model")
+            if k in dispatcher.targetoptions}
+    return njit(cache=True, nogil=True, **opts)(g)
