@@ -27,14 +27,12 @@ FMI get/set FMU state (serialisable), so a master can reset or branch the actuat
 from __future__ import annotations
 
 import math
-import pickle
 from typing import Any
 
 from pythonfmu import Fmi2Slave
-from pythonfmu.default_experiment import DefaultExperiment
 
 from fmu.actuator import ActuatorUnit, Geometry, Limits
-from fmu.fmu_vars import Var, check_description, register_fmi2
+from fmu.fmu_vars import Fmi2Binding, Var
 
 MODES = {0: "acceleration", 1: "relative", 2: "setpoint", 3: "axes_setpoint", 4: "axes_follow"}
 _G = Geometry()
@@ -92,7 +90,8 @@ ACTUATOR_VARIABLES: tuple[Var, ...] = (
     Var("at_rest", "output", "Boolean", None, "every axis stands still and no move is pending"),
 )
 
-_OUTPUTS = [v.name for v in ACTUATOR_VARIABLES if v.causality == "output"]
+ACTUATOR_DESCRIPTION = "PSM actuator-unit kinematics (reference 4.4.1, Table 4.1), SI units"
+ACTUATOR_EXPERIMENT = (0.0, 10.0, 0.02)  # s: start, stop, step
 
 
 class ActuatorLogic:
@@ -152,7 +151,7 @@ class ActuatorLogic:
         except ValueError as exc:
             raise ValueError(f"parameters initial_slide/tilt/stroke = {initial}: {exc}") from exc
 
-    def _start(self) -> None:
+    def _start(self, start_time: float, instance_name: str) -> None:
         """Build the unit from the parameters (end of initialisation)."""
         self._unit = self._make_unit()
         self._next_relative_t = -math.inf
@@ -245,36 +244,10 @@ class ActuatorLogic:
         self._update_outputs()
 
 
-class ActuatorFmu(ActuatorLogic, Fmi2Slave):
+class ActuatorFmu(ActuatorLogic, Fmi2Binding, Fmi2Slave):
     """One PSM actuator-unit (slide, tilt, lift) as an FMI 2.0 co-simulation slave."""
 
-    author = "dem-cosim"
-    description = "PSM actuator-unit kinematics (reference 4.4.1, Table 4.1), SI units"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.02)
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self._init_values()
-        register_fmi2(self, ACTUATOR_VARIABLES)
-        check_description(self, "actuator_fmu.py")
-
-    def exit_initialization_mode(self) -> None:
-        self._start()
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        self._advance(current_time, step_size)
-        return True
-
-    def _get_fmu_state(self) -> dict[str, Any]:
-        return self._logic_state()
-
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        self._restore_logic_state(state)
-
-    @staticmethod
-    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
-
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
-        return pickle.loads(state)
+    variables = ACTUATOR_VARIABLES
+    script = "actuator_fmu.py"
+    fmu_description = ACTUATOR_DESCRIPTION
+    fmu_experiment = ACTUATOR_EXPERIMENT

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -81,7 +82,8 @@ def resolve_source(name_or_source: str | Path) -> FmuSource:
     if not path.is_file():
         raise FmuBuildError(f"{path}: no such slave script; check the path")
     text = path.read_text(encoding="utf-8")
-    version = "3.0" if "Fmi3Slave" in text else "2.0"
+    # FMI 3.0 if the script imports pythonfmu3 (a mention in a comment does not count)
+    version = "3.0" if re.search(r"^[ \t]*(?:from|import)[ \t]+pythonfmu3\b", text, re.MULTILINE) else "2.0"
     return FmuSource(path.stem, path.resolve(), version)
 
 

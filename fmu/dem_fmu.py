@@ -1,13 +1,19 @@
-"""FMI 2.0 co-simulation FMU of a DEM scene (``psm`` first), over ``dem`` via ``fmu.dem_scenes``.
+"""FMI 2.0 co-simulation FMU of a DEM scene, over ``dem`` via ``fmu.dem_scenes`` (PSM) and
+``fmu.dem_scenes_calibration`` (lifting cylinder, rotating drum).
 
 Build with ``cosim build-fmus`` (``fmu/build/dem.fmu``). It runs inside the host's Python
-and imports ``dem`` and ``fmu.dem_scenes`` from the installed dem-cosim.
+and imports ``dem`` and ``fmu.*`` from the installed dem-cosim.
 
-- Parameter ``scene`` chooses the scene; the scene is built (or its settled state loaded
-  from the scene's cache) at the end of initialisation, not when the FMU is instantiated.
-- Each communication step of h seconds runs ``ceil(h / dem_dt)`` DEM sub-steps of h / n.
+- Parameter ``scene`` chooses the scene: ``psm`` (film, parcel, effectors; 4.2),
+  ``lifting_cylinder`` (static angle of repose) or ``rotating_drum`` (dynamic angle; 5.4.1);
+  the scene is built (or its settled state loaded from the scene's cache) at the end of
+  initialisation, not when the FMU is instantiated. The calibration scenes take the Table 5.2
+  parameters ``material_cof``, ``material_cor``, ``material_corf``, ``material_cohesion`` and
+  report ``aor_static`` / ``aor_dynamic`` with ``calibration_progress`` and ``calibration_valid``.
+- Each communication step of h seconds runs ``round(h / dem_dt)`` DEM steps (the remainder
+  carried to the next step); ``dem_substeps`` reports them.
   The effector inputs (pose at the start of the step and velocity) move each effector
-  kinematically through the step.
+  kinematically through the step (PSM).
 - FMI get/set FMU state carries the scene's checkpoint (particles, bonds, bodies, contact
   history), serialisable, so a reset or a branch costs a copy, not a re-initialisation.
 - Bulk particle positions are published on zenoh under ``cosim/<run_id>/<instance>/particles``
@@ -17,37 +23,59 @@ and imports ``dem`` and ``fmu.dem_scenes`` from the installed dem-cosim.
 from __future__ import annotations
 
 import math
-import pickle
 from typing import Any
 
+import numpy as np
 from pythonfmu import Fmi2Slave
-from pythonfmu.default_experiment import DefaultExperiment
 
-from fmu.dem_scenes import DEM_VARIABLES, MAX_EFFECTORS, default_values, open_scene
-from fmu.fmu_vars import check_description, register_fmi2
+from fmu.dem_scenes import DEM_VARIABLES, MAX_EFFECTORS, default_values
+from fmu.dem_scenes_calibration import calibration_defaults, open_dem_scene, surface_profile
+from fmu.fmu_vars import CALIBRATION_VARIABLES, Fmi2Binding, Var
 from fmu.particle_stream import ParticlePublisher
+
+DEM_FMU_VARIABLES: tuple[Var, ...] = (*DEM_VARIABLES, *CALIBRATION_VARIABLES)
+"""The DEM FMU's table: the PSM's (fmu.dem_scenes) and the calibration scenes' (fmu.fmu_vars)."""
+DEM_DESCRIPTION = "DEM digital twin of the PSM (reference 4.2) and the calibration scenes (5.4.1), SI units"
+DEM_EXPERIMENT = (0.0, 1.0, 0.02)  # s: start, stop, step
 
 
 class DemLogic:
-    """The DEM FMU without its FMI binding."""
+    """The DEM FMU without its FMI binding (shared by the FMI 2.0 and 3.0 slaves)."""
+
+    variables: tuple[Var, ...]
 
     def _init_values(self) -> None:
-        for name, value in default_values().items():
+        for name, value in {**default_values(), **calibration_defaults()}.items():
             setattr(self, name, value)
+        for var in self.variables:
+            if var.shape:  # FMI 3.0 arrays: numpy, which the FMI 3.0 getter flattens
+                setattr(self, var.name, np.zeros(var.shape))
         self._scene: Any = None
         self._publisher: ParticlePublisher | None = None
         self._time = 0.0
+        self._surface_edges: np.ndarray | None = None
 
     def _start(self, start_time: float, instance_name: str) -> None:
         """Build the scene from the parameters; the outputs show the initial (settled) state."""
-        params = {v.name: getattr(self, v.name) for v in DEM_VARIABLES if v.causality == "parameter"}
-        self._scene = open_scene(params)
+        params = {v.name: getattr(self, v.name) for v in self.variables if v.causality == "parameter"}
+        self._scene = open_dem_scene(params)
+        if any(v.name == "surface_z" for v in self.variables):
+            self._surface_edges = self._surface_bins(len(self.surface_z))
+            self.surface_x = 0.5 * (self._surface_edges[1:] + self._surface_edges[:-1])
         self._time = start_time
         self._publisher = ParticlePublisher(self.run_id, instance_name, self.zenoh_endpoint,
                                             float(self.particles_rate_hz))
         self._publisher.next_t = start_time
         self._update_outputs()  # the effectors stay at the scene's start pose until the first step
         self._publisher.maybe_publish(self._time, self._scene.particle_positions)
+
+    def _surface_bins(self, n: int) -> np.ndarray:
+        """Bin edges along x (m): the scene's range, else the extent of its particles at the start."""
+        span = getattr(self._scene, "surface_range_m", None)
+        if span is None:
+            x = np.asarray(self._scene.particle_positions())[:, 0]
+            span = (float(np.min(x)), float(np.max(x)) + 1e-9)
+        return np.linspace(span[0], span[1], n + 1)
 
     def _substeps(self, h: float) -> int:
         dt = self._scene.dt_s
@@ -71,9 +99,11 @@ class DemLogic:
         for name, value in self._scene.outputs().items():
             setattr(self, name, value)
         self.n_particles = int(self._scene.n_particles)
+        if self._surface_edges is not None:
+            self.surface_z = surface_profile(self._scene.particle_positions(), self._surface_edges)
 
     def _logic_state(self) -> dict[str, Any]:
-        outputs = {v.name: getattr(self, v.name) for v in DEM_VARIABLES if v.causality != "parameter"}
+        outputs = {v.name: getattr(self, v.name) for v in self.variables if v.causality != "parameter"}
         return {"scene": self._scene.save_state(), "values": outputs, "time": self._time,
                 "next_publish_t": self._publisher.next_t}
 
@@ -89,43 +119,10 @@ class DemLogic:
             self._publisher.close()
 
 
-class DemFmu(DemLogic, Fmi2Slave):
-    """A DEM digital twin (PSM: film, parcel, effectors) as an FMI 2.0 co-simulation slave."""
+class DemFmu(DemLogic, Fmi2Binding, Fmi2Slave):
+    """A DEM digital twin (PSM, lifting cylinder, rotating drum) as an FMI 2.0 co-simulation slave."""
 
-    author = "dem-cosim"
-    description = "DEM digital twin of the PSM (reference 4.2) and calibration scenes, SI units"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=0.02)
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self._init_values()
-        self._start_time = 0.0
-        register_fmi2(self, DEM_VARIABLES)
-        check_description(self, "dem_fmu.py")
-
-    def setup_experiment(self, start_time: float, *args: Any) -> None:
-        self._start_time = start_time
-
-    def exit_initialization_mode(self) -> None:
-        self._start(self._start_time, self.instance_name)
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        self._advance(current_time, step_size)
-        return True
-
-    def terminate(self) -> None:
-        self._close()
-
-    def _get_fmu_state(self) -> dict[str, Any]:
-        return self._logic_state()
-
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        self._restore_logic_state(state)
-
-    @staticmethod
-    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
-
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
-        return pickle.loads(state)
+    variables = DEM_FMU_VARIABLES
+    script = "dem_fmu.py"
+    fmu_description = DEM_DESCRIPTION
+    fmu_experiment = DEM_EXPERIMENT

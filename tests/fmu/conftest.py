@@ -24,3 +24,11 @@ def dem_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from fmu.build import build_fmu
 
     return build_fmu("dem", out_dir=tmp_path_factory.mktemp("dem_fmu"))
+
+
+@pytest.fixture(scope="session")
+def dem3_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The FMI 3.0 DEM FMU, freshly built."""
+    from fmu.build import build_fmu
+
+    return build_fmu("dem3", out_dir=tmp_path_factory.mktemp("dem3_fmu"))

@@ -19,13 +19,6 @@ from fmpy.validation import validate_fmu
 H = 0.02  # s, communication step of these tests
 
 
-@pytest.fixture(scope="module")
-def dem3_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from fmu.build import build_fmu
-
-    return build_fmu("dem3", out_dir=tmp_path_factory.mktemp("dem3_fmu"))
-
-
 def test_dem_fmus_validate(dem_fmu: Path, dem3_fmu: Path) -> None:
     for path in (dem_fmu, dem3_fmu):
         assert validate_fmu(str(path)) == []
