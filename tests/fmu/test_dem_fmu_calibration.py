@@ -173,3 +173,33 @@ def test_parameters_map_onto_the_scene_configs_and_bad_ones_are_named() -> None:
             LiftingCylinderAdapter.config({**defaults, **bad})
     with pytest.raises(ValueError, match="parameter 'fill_fraction' = 1.5"):
         RotatingDrumAdapter.config({**defaults, "fill_fraction": 1.5})
+
+
+def test_two_heaps_are_averaged_as_the_scene_does_and_a_state_crosses_the_heap_boundary(cache: Path) -> None:
+    """In-process (the adapter alone): aor_heaps = 2 measures the fills of seeds 0 and 1 one after
+    the other; the mean equals LiftingCylinder.evaluate with heaps = 2, and a state saved during
+    the second heap finishes the same."""
+    from dem.calibration_materials import PROXY
+    from dem.scenes.lifting_cylinder import LiftingCylinder
+    from fmu.dem_scenes import default_values
+    from fmu.dem_scenes_calibration import LiftingCylinderAdapter, calibration_defaults, open_dem_scene
+
+    params = {**default_values(), **calibration_defaults(), **runner.STATIC, "aor_heaps": 2,
+              "material_cof": 0.5, "cache_dir": str(cache)}
+    scene = open_dem_scene(params)
+    blob, heaps_at_save = None, 0
+    while scene.phase < 2:
+        scene.advance(0.1, 0)
+        if blob is None and scene.outputs()["calibration_progress"] > 0.6:
+            blob, heaps_at_save = scene.save_state(), len(scene._samples)
+    done = scene.outputs()
+    assert heaps_at_save == 1 and len(scene._samples) == 2  # saved while the second heap was lifted
+    assert done["aor_static"] == pytest.approx(math.radians(float(np.mean(scene._samples))), abs=1e-15)
+    scene.load_state(blob)
+    while scene.phase < 2:
+        scene.advance(0.1, 0)
+    assert scene.outputs() == done
+    cylinder = LiftingCylinder(PROXY, LiftingCylinderAdapter.config(params), cache)
+    assert cylinder.cfg.heaps == 2
+    expected = cylinder.evaluate({"cof": 0.5, "cor": 0.3, "corf": 0.1, "cohesion_j_m3": 0.0})
+    assert math.degrees(done["aor_static"]) == pytest.approx(expected, abs=1e-9)
