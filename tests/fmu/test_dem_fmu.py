@@ -241,3 +241,34 @@ def test_fmi3_dem_fmu_steps_like_the_fmi2_one(dem_fmu: Path, dem3_fmu: Path) -> 
     for name in ("parcel_x", "parcel_z", "parcel_vz"):
         assert three[name] == two[name]
     assert two["dem_substeps"][-1] > 1 and max(two["parcel_z"]) > min(two["parcel_z"])  # it stepped
+
+
+def test_fmi3_surface_arrays_show_the_sagging_film_and_the_parcel_on_it(dem3_fmu: Path) -> None:
+    """FMI 3.0 array outputs (64 Float64 each), read through fmpy: the highest particle centre per
+    x bin is the film's sag between its frozen edges, with the parcel's centre in its own bin."""
+    import json
+
+    from fmu.dem_scenes import default_values
+
+    code = (
+        "import fmpy, json, sys\n"
+        "r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.06, output_interval=0.02,\n"
+        "    output=['parcel_x', 'parcel_z', 'surface_x', 'surface_z'],\n"
+        "    start_values={'effector1_x': 0.95, 'effector1_z': 1.466})\n"
+        "print(json.dumps({n: r[n].tolist() for n in r.dtype.names}))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(dem3_fmu)], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    edge = default_values()["film_edge_height"]
+    for k in range(len(r["time"])):
+        x, z = np.array(r["surface_x"][k]), np.array(r["surface_z"][k])
+        assert x.shape == z.shape == (64,)
+        width = x[1] - x[0]
+        np.testing.assert_allclose(np.diff(x), width, rtol=1e-9)
+        assert z[0] == pytest.approx(edge, abs=0.01) and z[-1] == pytest.approx(edge, abs=0.01)
+        assert edge - z[len(z) // 2] > 0.2  # the film sags between its edges
+        i = int(np.floor((r["parcel_x"][k] - (x[0] - width / 2)) / width))
+        assert z[i] == r["parcel_z"][k]  # the parcel's centre is the highest point of its bin
+        assert z[i] > max(z[i - 1], z[i + 1])  # and stands above the film around it
