@@ -4,6 +4,8 @@
          <──aor_static / aor_dynamic, calibration_progress/phase/valid, surface_z[64] (FMI 3.0)──
     (fmu.dem_scenes_calibration -> dem.scenes.lifting_cylinder / rotating_drum, dem.measure)
 
+    cosim run (scenario: dem FMU alone, lifting cylinder) -> timeseries.csv: dem.aor_static
+
 Tiny scenes on the proxy material (126 spheres in the cylinder, 79 in the drum), their fills
 cached in a temporary folder. The FMUs run in one child process (calibration_fmu_runner.py).
 """
@@ -203,3 +205,40 @@ def test_two_heaps_are_averaged_as_the_scene_does_and_a_state_crosses_the_heap_b
     assert cylinder.cfg.heaps == 2
     expected = cylinder.evaluate({"cof": 0.5, "cor": 0.3, "corf": 0.1, "cohesion_j_m3": 0.0})
     assert math.degrees(done["aor_static"]) == pytest.approx(expected, abs=1e-9)
+
+
+def test_cosim_run_measures_the_static_angle_through_the_dem_fmu(runs: dict[str, Any], cache: Path,
+                                                                 tmp_path: Path) -> None:
+    """`cosim run` of a one-participant scenario (the DEM FMU's lifting cylinder, as a calibration
+    in a co-simulation would run it): the recorded angle is the one simulate_fmu measured."""
+    import csv
+    import os
+
+    import yaml
+
+    repo = Path(__file__).resolve().parents[2]
+    scenario = {
+        "name": "dem_fmu_lifting_cylinder", "start_time": 0.0, "stop_time": runner.STATIC_STOP,
+        "step_size": runner.H, "algorithm": "jacobi",
+        "participants": [{"name": "dem", "kind": "fmu", "source": str(repo / "fmu" / "dem_fmu.py"),
+                          "options": {"project_files": [str(repo / "fmu" / "dem_scenes.py"),
+                                                        str(repo / "fmu" / "fmu_vars.py")]},
+                          "parameters": {**runner.STATIC, "material_cof": runner.STATIC_COFS[1],
+                                         "cache_dir": str(cache)}}],
+        "connections": [],
+        "recording": {"variables": ["dem.aor_static", "dem.calibration_progress", "dem.calibration_phase"],
+                      "every": 1, "format": "csv"},
+    }
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml.safe_dump(scenario))
+    results = tmp_path / "results"
+    env = {**os.environ, "COSIM_CACHE_DIR": str(tmp_path / "fmu_cache")}  # a fresh build of the script
+    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(path), "--results", str(results),
+                           "--quiet"], capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (run_dir,) = (results / "dem_fmu_lifting_cylinder").iterdir()
+    rows = list(csv.DictReader((run_dir / "timeseries.csv").open()))
+    progress = [float(r["dem.calibration_progress"]) for r in rows]
+    assert progress[-1] == 1.0 and float(rows[-1]["dem.calibration_phase"]) == 2
+    angle = _final(runs["static"][1], "aor_static")  # rad, by simulate_fmu
+    assert float(rows[-1]["dem.aor_static"]) == pytest.approx(angle, abs=1e-12)
