@@ -38,7 +38,6 @@ import numpy as np
 
 from fmu.fmu_vars import CALIBRATION_VARIABLES
 
-CALIBRATION_SCENES = ("lifting_cylinder", "rotating_drum")
 SETTLE_CHUNK_S = 0.05  # s, as dem.scenes.lifting_cylinder.settle
 SETTLE_SPEED_M_S = 0.01  # m/s: the heap is at rest below this peak speed (same source)
 MATERIALS = ("proxy", "plastic_granulate", "wood_pellets", "wet_sand")
