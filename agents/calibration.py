@@ -157,9 +157,17 @@ class MorlA2C:
     def probs(self, obs: np.ndarray) -> np.ndarray:
         return np.exp(log_softmax(self.actor.forward(obs[None])[0]))
 
-    def act(self, obs: np.ndarray, greedy: bool = False) -> int:
+    def act(self, obs: np.ndarray, greedy: bool = False, valid: np.ndarray | None = None) -> int:
+        """Sample (or the most probable) action; ``valid``: a mask, the others get probability 0."""
         p = self.probs(obs)
+        if valid is not None and valid.any():
+            p = np.where(valid, p, 0.0)
+            p = p / p.sum() if p.sum() > 0 else valid / valid.sum()
         return int(np.argmax(p)) if greedy else int(self.rng.choice(N_ACTIONS, p=p))
+
+    def valid_actions(self, idx) -> np.ndarray:
+        """Mask of the actions that stay on the grid from state ``idx``."""
+        return np.array([self.grid.inside(self.grid.step(idx, a)) for a in range(N_ACTIONS)])
 
     def remember(self, obs, action: int, r: float, next_obs, terminal: bool) -> None:
         """Store a transition; update once ``n_steps`` are stored or the episode ended."""
@@ -243,10 +251,11 @@ class CachedEvaluator:
 def run_episodes(agent: MorlA2C, ev: CachedEvaluator, target: Target, episodes: int, max_steps: int,
                  rng: np.random.Generator, max_evaluations: int | None = None,
                  restart_after: int | None = None, on_step: Callable[[Step], None] | None = None,
-                 learn: bool = True) -> CalibResult:
+                 learn: bool = True, mask_off_grid: bool = False) -> CalibResult:
     """Train/act from random starts. Stops at the first hit when ``max_evaluations`` is set
     (calibration); otherwise runs all episodes (pre-training). ``restart_after``: iterations
-    without success before a fresh random state (5.4: 30)."""
+    without success before a fresh random state (5.4: 30). ``mask_off_grid``: never step off
+    the grid (eq. 5.8's -1 is then never paid; see ``calibrate``)."""
     history: list[Step] = []
     returns: list[float] = []
     it = 0
@@ -262,7 +271,7 @@ def run_episodes(agent: MorlA2C, ev: CachedEvaluator, target: Target, episodes: 
             return CalibResult(True, agent.grid.params(idx), angles, ev.calls, it, history, returns)
         for t in range(max_steps):
             obs = agent.observe(idx, angles, target)
-            a = agent.act(obs)
+            a = agent.act(obs, valid=agent.valid_actions(idx) if mask_off_grid else None)
             nxt = agent.grid.step(idx, a)
             it += 1
             if not agent.grid.inside(nxt):
@@ -313,12 +322,17 @@ def pretrain(agent: MorlA2C, table: Evaluate, target: Target, episodes: int = 20
 
 def calibrate(agent: MorlA2C, evaluate: Evaluate, target: Target, max_evaluations: int = 100,
               restart_after: int = 30, seed: int = 0, on_step: Callable[[Step], None] | None = None,
-              learn: bool = True) -> CalibResult:
-    """Re-training against ``evaluate`` (live DEM) until both angles are within tolerance."""
+              learn: bool = True, mask_off_grid: bool = False) -> CalibResult:
+    """Re-training against ``evaluate`` (live DEM) until both angles are within tolerance.
+
+    ``mask_off_grid``: actions that would leave the grid are not sampled. Deviation from 5.3.1
+    (eq. 5.8 pays -1 and keeps the state) for the live runs: a policy pre-trained on a proxy whose
+    response differs pushes against the grid's edge (e.g. more cohesion at the maximum) for whole
+    30-iteration episodes, which costs no evaluation but ends in a random restart."""
     ev = CachedEvaluator(evaluate, agent.grid)
     return run_episodes(agent, ev, target, episodes=10**6, max_steps=10**6, rng=np.random.default_rng(seed),
                         max_evaluations=max_evaluations, restart_after=restart_after, on_step=on_step,
-                        learn=learn)
+                        learn=learn, mask_off_grid=mask_off_grid)
 
 
 def table_evaluator(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GRID) -> Evaluate:

@@ -48,6 +48,8 @@ class CalibrationConfig(BaseModel):
                                               "material's per pre-training episode (generalisation).")
     max_evaluations: int = Field(60, ge=1, description="Live DEM evaluations before giving up.")
     restart_after: int = Field(30, ge=1, description="Iterations without success before a random restart.")
+    mask_off_grid: bool = Field(True, description="Live re-training never steps off the grid (false: the "
+                                "reference's -1 with the state kept, eq. 5.8).")
     seed: int = Field(0, description="Seed of the agent and of the start states.")
     validate_draw_down: bool = Field(True, description="Run the draw-down validation on the calibrated set.")
     scenes: SceneSizes = Field(default_factory=SceneSizes)
@@ -193,7 +195,7 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
 
     t0 = time.perf_counter()
     res = calibrate(agent, live, target, cfg.max_evaluations, cfg.restart_after, seed=cfg.seed + 1,
-                    on_step=show)
+                    on_step=show, mask_off_grid=cfg.mask_off_grid)
     summary = {"material": bulk.provenance(), "target": target.__dict__, "success": res.success,
                "params": res.params, "angles_deg": res.angles, "evaluations": res.evaluations,
                "iterations": res.iterations, "live_wall_s": round(time.perf_counter() - t0, 1),

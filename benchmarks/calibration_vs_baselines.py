@@ -172,7 +172,8 @@ def main() -> None:
     methods = args.methods.split(",")
     counts: dict[str, list[int]] = {m: list(done.get("counts", {}).get(m, [])) for m in methods}
     runners = {"morl": lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(
-                   calibrate(copy.deepcopy(agent), material, target, args.budget, seed=1000 + k)),
+                   calibrate(copy.deepcopy(agent), material, target, args.budget, seed=1000 + k,
+                             mask_off_grid=args.mode == "live")),
                "cma": lambda k: run_cma(material, target, args.budget, k),
                "tpe": lambda k: run_tpe(material, target, args.budget, k)}
     todo = [(k, m) for k in range(args.starts) for m in methods if len(counts[m]) <= k]

@@ -225,6 +225,28 @@ def _cell_tops(xy: np.ndarray, top: np.ndarray, cell_m: float) -> np.ndarray:
     return order[first]
 
 
+def orthogonal_slope_angle(u: np.ndarray, v: np.ndarray, iterations: int = 3, k_mad: float = 3.0) -> float:
+    """Angle (deg, 0-90) of the line through points (u, v) by orthogonal regression (the principal
+    axis), refitted after dropping points more than k_mad MADs off it: unlike v(u) or u(v) least
+    squares it is not biased towards flat or steep by the scatter in either coordinate, and a
+    vertical wall reads 90 deg."""
+    pts = np.stack([u, v], axis=1)
+    keep = np.ones(len(pts), dtype=bool)
+    axis = np.array([1.0, 0.0])
+    for _ in range(iterations + 1):
+        q = pts[keep] - pts[keep].mean(axis=0)
+        _, _, vt = np.linalg.svd(q, full_matrices=False)
+        axis = vt[0]
+        normal = np.array([-axis[1], axis[0]])
+        dist = (pts - pts[keep].mean(axis=0)) @ normal
+        mad = float(np.median(np.abs(dist[keep] - np.median(dist[keep]))))
+        new = np.abs(dist - np.median(dist[keep])) <= max(k_mad * 1.4826 * mad, 1e-12)
+        if np.array_equal(new, keep) or new.sum() < 3:
+            break
+        keep = new
+    return math.degrees(math.atan2(abs(axis[1]), abs(axis[0])))
+
+
 def static_angle_surface(x: np.ndarray, radius: np.ndarray | float, floor_z: float = 0.0,
                          center_xy: tuple[float, float] = (0.0, 0.0), cell_m: float | None = None,
                          trim: float = 0.15, min_neighbours: int = 2) -> AngleResult:
@@ -234,8 +256,9 @@ def static_angle_surface(x: np.ndarray, radius: np.ndarray | float, floor_z: flo
     layer on four sides (about 20 points on a heap a few particles high), the highest particle top
     per x-y cell of ``cell_m`` (default one mean diameter) all around the heap gives (radius,
     height) points; one robust line through those between ``trim`` and ``1 - trim`` of the heap's
-    height (and above the single layer on the floor) gives the slope. ``sides_deg``: the four
-    quadrants (+x, -x, +y, -y) fitted separately, for diagnostics.
+    height (and above the single layer on the floor), fitted by orthogonal regression (a column
+    left standing by a cohesive material reads about 90 deg), gives the slope. ``sides_deg``: the
+    four quadrants (+x, -x, +y, -y) fitted separately, for diagnostics.
     """
     x = _check_positions(x, "static_angle_surface")
     r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
@@ -256,17 +279,15 @@ def static_angle_surface(x: np.ndarray, radius: np.ndarray | float, floor_z: flo
         raise DemError(f"static_angle_surface: heap {hmax * 1e3:.1f} mm high gives {int(sel.sum())} surface "
                        f"cells on its slope (need 6); the heap is too flat or too small for cells of "
                        f"{cell * 1e3:.1f} mm")
-    slope, _, n = robust_line(rho[sel], h[sel])
-    angle = math.degrees(math.atan(max(-slope, 0.0)))
+    angle = orthogonal_slope_angle(rho[sel], h[sel])
     sides, counts = [], []
     ang = np.arctan2(rho_xy[:, 1], rho_xy[:, 0])
     for c in (0.0, math.pi, 0.5 * math.pi, -0.5 * math.pi):
         q = sel & (np.abs(np.angle(np.exp(1j * (ang - c)))) <= 0.25 * math.pi)
         if q.sum() >= 3:
-            s, _, m = robust_line(rho[q], h[q])
-            sides.append(math.degrees(math.atan(max(-s, 0.0))))
-            counts.append(m)
-    return AngleResult(angle, tuple(sides) or (angle,), tuple(counts) or (n,))
+            sides.append(orthogonal_slope_angle(rho[q], h[q]))
+            counts.append(int(q.sum()))
+    return AngleResult(angle, tuple(sides) or (angle,), tuple(counts) or (int(sel.sum()),))
 
 
 def dynamic_angle_surface(x: np.ndarray, radius: np.ndarray | float, center: tuple[float, float, float],

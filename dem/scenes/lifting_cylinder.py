@@ -57,6 +57,8 @@ class LiftingCylinderConfig:
 
 
 EVAL_ONLY = ("measure", "directions", "heaps", "wall_cohesion")
+STOOD_FRACTION = 0.1
+"""Below this share of the particles outside the cylinder's footprint the bed stood as a column."""
 """Config fields that do not change the filled state (left out of the fill's cache key)."""
 
 
@@ -168,6 +170,11 @@ class LiftingCylinder:
         out = {"sides": _measured(lambda: static_angle(x, r, floor_z=0.0, center_xy=(0.0, 0.0),
                                                        directions=self.cfg.directions), x, r),
                "surface": _measured(lambda: static_angle_surface(x, r, 0.0, (0.0, 0.0)), x, r)}
+        outside = float(np.mean(np.hypot(x[:, 0], x[:, 1]) > 0.5 * self.cfg.diameter_m))
+        if outside < STOOD_FRACTION:
+            # the bed stood as a column (cohesion): its flat top is no slope; its wall is, as the
+            # outermost particles per layer read it
+            out["surface"] = out["sides"]
         return {**out, "n_particles": float(sim.state.n)}
 
     def run(self, params: dict[str, float]) -> Simulation:

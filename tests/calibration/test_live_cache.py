@@ -121,3 +121,18 @@ def test_bed_only_reads_the_bed_under_a_coated_drum_wall():
     bed = dynamic_angle(x, R_P, (0.0, 0.0, 0.0), 0.105, 0.275, bed_only=True)
     assert abs(fooled.angle_deg - 35.0) > 5.0, fooled  # the coat's particles are the highest per bin
     assert abs(bed.angle_deg - 35.0) < 0.5, bed
+
+
+def test_orthogonal_fit_reads_slopes_and_walls_without_bias():
+    from dem.measure import orthogonal_slope_angle
+
+    rng = np.random.default_rng(5)
+    u = rng.uniform(0.0, 0.05, 300)
+    for angle in (10.0, 30.0, 60.0):
+        v = math.tan(math.radians(angle)) * u
+        # scatter in both coordinates (cell positions and heights), and a few far outliers
+        uu, vv = u + rng.normal(0, 2e-3, len(u)), v + rng.normal(0, 2e-3, len(u))
+        vv[:6] += 0.03
+        assert abs(orthogonal_slope_angle(uu, vv) - angle) < 1.0, angle
+    wall = orthogonal_slope_angle(0.046 + rng.normal(0, 1e-3, 100), rng.uniform(0.01, 0.05, 100))
+    assert wall > 85.0
