@@ -24,6 +24,7 @@ import csv
 import datetime as _dt
 import itertools
 import json
+import math
 import os
 import subprocess
 import time
@@ -189,15 +190,17 @@ def sweep(path: Path = TABLE_CSV, processes: int = 2, limit: int | None = None, 
         _write_meta(path, meta)
         if logf:
             rate = run["states_added"] / max(run["wall_s"], 1e-9) * 3600
-            left = (GRID.size - run["states_total"]) / max(rate, 1e-9)
+            left = (GRID.size - run["states_total"]) / rate if rate > 0 else math.inf
+            end = ("complete" if run["finished"] else "stopped") if final else f"ETA {left:.2f} h"
             logf.write(f"{_dt.datetime.now(_dt.UTC):%H:%M:%S} "
                        f"{run['states_total']}/{GRID.size} states, "
                        f"+{run['states_added']} in {run['wall_s']:.0f} s ({rate:.0f}/h, "
                        f"{run['worker_cpu_s'] / max(run['states_added'], 1):.2f} CPU s/state), "
-                       f"{'done' if final else f'ETA {left:.2f} h'}\n")
+                       f"{end}\n")
             logf.flush()
 
     try:
+        record()  # the json exists (and names this run) from the start
         with open(path, "a", newline="") as fh, mp.get_context("fork").Pool(processes) as pool:
             w = csv.writer(fh)
             if new_file:
@@ -454,8 +457,14 @@ def main() -> None:
                                 progress=not args.no_progress)
         print(json.dumps(res.summary, indent=1))
         return
+    import signal
+
     import numba
 
+    def stop(signum, frame):  # noqa: ARG001
+        raise SystemExit(f"stopped by signal {signum}")  # the sweep's finally records the run
+
+    signal.signal(signal.SIGTERM, stop)
     # one force buffer per thread: the summation order, hence the chaotic details of every run,
     # depend on the thread count; the table's rows and cached starts were made with one
     numba.set_num_threads(1)
