@@ -9,7 +9,10 @@ communication step for:
   (ii)  our master in-process, one FMU whose output feeds its input (one set, doStep, get);
   (iii) our master with that FMU served by `cosim serve` in another process (zenoh1), and
         with two such FMUs in two processes, coupled both ways under Jacobi (zenoh2);
-  (iv)  a bare zenoh get round trip to another process, with payloads of a step's size;
+  (iv)  a bare zenoh get round trip to another process, with payloads of a step's size, on
+        the low-latency transport our steps take; and two at once to two processes (rt2, both
+        queries out before either reply is awaited, as the master does): the floor of zenoh2,
+        as on 2 cores the master and both servers burn CPU on every round trip;
   (v)   two served Python participants whose steps sleep 1 ms each, coupled both ways: under
         Jacobi the master overlaps their steps (~1 ms + a round trip), under Gauss-Seidel it
         cannot (~2 ms + two round trips).
@@ -20,7 +23,8 @@ taking turns within each repeat
 (2 shared cores: many short runs give the best figure a chance of a quiet moment; medians and
 the load average are printed too). Ends with
 ``BENCH fmpy_us=... inproc_us=... inproc_ratio=... zenoh1_us=... zenoh2_us=... zenoh_rt_us=...
-zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the round trip).
+zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the round trip),
+then zenoh_rt2_us, zenoh1_ratio and zenoh2_over_rt2 (two remotes over their floor) and the rest.
 
     .venv/bin/python benchmarks/cosim_overhead.py [--steps 2000] [--remote-steps 200] [--repeats 25]
 """
@@ -177,12 +181,13 @@ def stop(procs: list[subprocess.Popen]) -> None:
 
 
 def bare_server(endpoint: str) -> None:
-    """A queryable answering with a reply of a step reply's size: zenoh and nothing else."""
+    """A queryable answering with a reply of a step reply's size: zenoh and nothing else (on the
+    low-latency transport our servers use, so that the reference is as fast as zenoh gets)."""
     from cosim.transport import protocol
     from cosim.transport.session import open_session
 
     reply = protocol.pack({"y": 0.123456789, "n_steps": 12345})
-    session = open_session(listen=[endpoint])
+    session = open_session(listen=[endpoint], low_latency=True)
     session.declare_queryable(BARE_KEY, lambda q: q.reply(q.key_expr, reply))
     stopped = []
     signal.signal(signal.SIGTERM, lambda *_: stopped.append(1))
@@ -192,26 +197,35 @@ def bare_server(endpoint: str) -> None:
     session.close()
 
 
-def bare_loop(endpoint: str) -> tuple[Callable[[int], float], Callable[[], None]]:
+def bare_loop(endpoints: list[str]) -> tuple[Callable[[int], float], Callable[[], None]]:
+    """(iv) get round trips to bare servers, one session each (as one RemoteParticipant each):
+    with two, both queries go out before either reply is awaited, as the master does."""
     import zenoh
 
     from cosim.transport import protocol
     from cosim.transport.session import open_session
 
-    session = open_session(connect=[endpoint])
-    querier = session.declare_querier(BARE_KEY, consolidation=zenoh.ConsolidationMode.NONE, timeout=30.0)
-    while not querier.matching_status.matching:
-        time.sleep(0.01)
+    sessions = [open_session(connect=[endpoint], low_latency=True) for endpoint in endpoints]
+    queriers = [s.declare_querier(BARE_KEY, consolidation=zenoh.ConsolidationMode.NONE, timeout=30.0)
+                for s in sessions]
+    for querier in queriers:
+        while not querier.matching_status.matching:
+            time.sleep(0.01)
     payload = protocol.pack([0.001, DT, {"u": 0.5}])
 
     def run(n: int) -> float:
         start = time.perf_counter()
         for _ in range(n):
-            reply = querier.get(payload=payload).recv()
-            protocol.unpack(reply.ok.payload.to_bytes())
+            pending = [querier.get(payload=payload) for querier in queriers]
+            for replies in pending:
+                protocol.unpack(replies.recv().ok.payload.to_bytes())
         return time.perf_counter() - start
 
-    return run, session.close
+    def close() -> None:
+        for session in sessions:
+            session.close()
+
+    return run, close
 
 
 # -- the whole benchmark --------------------------------------------------------------------
@@ -258,7 +272,7 @@ def interleaved(cases: dict[str, tuple[Callable[[int], float], int]], repeats: i
 
 
 def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
-                bare: Callable[[int], float]) -> dict[str, Figure]:
+                bare: dict[str, Callable[[int], float]]) -> dict[str, Figure]:
     """Every case on one FMU, servers of the remote cases all up at once."""
     local_steps = args.steps * (args.repeats + 1)
     remote_steps = args.remote_steps * (args.repeats + 1)
@@ -280,7 +294,8 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
                             4 * args.repeats, f"{label}, in-process")
         remote = interleaved({"zenoh1": (remote_runs["zenoh1"], args.remote_steps),
                               "zenoh2": (remote_runs["zenoh2"], args.remote_steps),
-                              "rt": (bare, args.remote_steps)}, args.repeats, f"{label}, over zenoh",
+                              "rt": (bare["rt"], args.remote_steps), "rt2": (bare["rt2"], args.remote_steps)},
+                             args.repeats, f"{label}, over zenoh",
                              per_step=True)
         return {**local, **remote}
 
@@ -349,12 +364,15 @@ def main() -> None:
     load_before = os.getloadavg()[0]
     results: dict[str, dict[str, Figure]] = {}
     with tempfile.TemporaryDirectory(prefix="cosim_overhead_") as tmp, contextlib.ExitStack() as stack:
-        endpoint = free_endpoint()
-        proc = _wait_ready(subprocess.Popen([sys.executable, __file__, "--bare-server", endpoint],
-                                            stdout=subprocess.PIPE, text=True), "bare: ready")
-        stack.callback(stop, [proc])
-        bare, close = bare_loop(endpoint)
-        stack.callback(close)
+        endpoints = [free_endpoint(), free_endpoint()]
+        procs = [_wait_ready(subprocess.Popen([sys.executable, __file__, "--bare-server", endpoint],
+                                              stdout=subprocess.PIPE, text=True), "bare: ready")
+                 for endpoint in endpoints]
+        stack.callback(stop, procs)
+        bare = {}
+        for case, eps in (("rt", endpoints[:1]), ("rt2", endpoints)):
+            bare[case], close = bare_loop(eps)
+            stack.callback(close)
         for kind, fmu in fmus.items():
             results[kind] = measure_fmu(fmu, Path(tmp), args, kind, bare)
         slow = slow_pair(Path(tmp), args)
@@ -372,7 +390,7 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
     print(f"{'case':<34}{'compiled':>28}{'pythonfmu':>28}")
     labels = {"fmpy": "(i) fmpy loop set/doStep/get", "inproc": "(ii) master, in-process",
               "zenoh1": "(iii) master, 1 FMU over zenoh", "zenoh2": "(iii) master, 2 FMUs over zenoh",
-              "rt": "(iv) bare zenoh get round trip"}
+              "rt": "(iv) bare zenoh get round trip", "rt2": "(iv) 2 bare round trips at once"}
     for case, label in labels.items():
         cells = ""
         for kind in kinds:
@@ -392,6 +410,10 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
     print(f"over zenoh / bare round trip (compiled): 1 remote {c['zenoh1'] / c['rt']:.2f}x, 2 remote "
           f"{c['zenoh2'] / c['rt']:.2f}x; by 10th percentiles {q['zenoh1'] / q['rt']:.2f}x and "
           f"{q['zenoh2'] / q['rt']:.2f}x (goal <= 1.3x)")
+    print(f"the floor of 2 remotes: two bare round trips at once cost {c['rt2']:.1f} us "
+          f"({c['rt2'] / c['rt']:.2f}x one) on {os.cpu_count()} cores, where 3 processes (master and 2 "
+          f"servers) each burn CPU on every round trip; 2 remotes over that floor: "
+          f"{c['zenoh2'] / c['rt2']:.2f}x (10th percentiles {q['zenoh2'] / q['rt2']:.2f}x)")
     print(f"(v) two remote participants stepping {SLOW_STEP_S * 1e3:g} ms each: Jacobi (pipelined) "
           f"{slow['jacobi'][0]:.0f} us, Gauss-Seidel (one after the other) {slow['gauss-seidel'][0]:.0f} us "
           f"per step")
@@ -399,7 +421,8 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
         print("\nprofile of the in-process master (compiled FMU):\n" + profile)
     print(f"BENCH fmpy_us={c['fmpy']:.2f} inproc_us={c['inproc']:.2f} inproc_ratio={inproc_ratio:.2f} "
           f"zenoh1_us={c['zenoh1']:.1f} zenoh2_us={c['zenoh2']:.1f} zenoh_rt_us={c['rt']:.1f} "
-          f"zenoh_ratio={zenoh_ratio:.2f} zenoh_ratio_p10={zenoh_ratio_p10:.2f} "
+          f"zenoh_ratio={zenoh_ratio:.2f} zenoh_ratio_p10={zenoh_ratio_p10:.2f} zenoh_rt2_us={c['rt2']:.1f} "
+          f"zenoh1_ratio={c['zenoh1'] / c['rt']:.2f} zenoh2_over_rt2={c['zenoh2'] / c['rt2']:.2f} "
           f"py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} py_zenoh1_us={p['zenoh1']:.1f} "
           f"py_zenoh2_us={p['zenoh2']:.1f} slow2_jacobi_us={slow['jacobi'][0]:.0f} "
           f"slow2_gs_us={slow['gauss-seidel'][0]:.0f}")

@@ -32,6 +32,10 @@ from cosim.errors import ParticipantError
 from cosim.participant import Variable
 
 OPS = ("describe", "setup", "set", "step", "save_state", "load_state", "terminate")
+BULK_OPS = ("describe", "save_state", "load_state")
+"""Ops a master sends over a normal zenoh session, as their payloads (variable lists, a DEM
+checkpoint) may exceed what one low-latency message carries; the others take its low-latency
+session (:mod:`cosim.transport.session`) and must fit LOW_LATENCY_MAX_BYTES."""
 OUTPUTS_OP = "outputs"
 MASTER_TOKEN = "master"
 """Liveliness token ``cosim/<run>/<participant>/master`` a master holds from setup to terminate."""

@@ -7,6 +7,14 @@ when the user passes such an endpoint explicitly.
 
 Every zenoh call of the transport goes through :func:`zenoh_call` (STYLE.md rule 4),
 which turns a ``zenoh.ZError`` into our own error naming what failed.
+
+``low_latency``: zenoh's low-latency unicast transport (``transport.unicast.lowlatency``,
+QoS off), which writes a message from the calling thread instead of handing it to a
+batching thread: a bare get round trip between two processes took 60-64 us with it
+against 69-105 us without (load 11-13 on 2 cores), two concurrent ones 148-163 against
+180-217 us. It does not fragment, so a message must fit one batch (64 KiB); a link
+between a low-latency and a normal session falls back to the normal transport, so a
+server can be low-latency and still serve big payloads to a normal session.
 """
 
 from __future__ import annotations
@@ -57,11 +65,17 @@ def is_loopback(endpoint: str) -> bool:
     return host in _LOOPBACK_HOSTS
 
 
-def session_config(*, listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
+LOW_LATENCY_MAX_BYTES = 65_000
+"""Largest message (payload plus a few hundred bytes of headers) a low-latency link carries."""
+
+
+def session_config(*, listen: list[str] | None = None, connect: list[str] | None = None,
+                   low_latency: bool = False) -> zenoh.Config:
     """A peer-mode config with scouting off, listening and connecting exactly where told.
 
     Zenoh's own default for a peer is to listen on every interface (``tcp/[::]:0``);
-    an empty ``listen`` here really means "listen nowhere".
+    an empty ``listen`` here really means "listen nowhere". ``low_latency``: see the module
+    docstring.
     """
     config = {
         "mode": "peer",
@@ -70,14 +84,17 @@ def session_config(*, listen: list[str] | None = None, connect: list[str] | None
         # delay 0: without it, opening waits up to 500 ms for scouting that is switched off anyway.
         "scouting": {"delay": 0, "multicast": {"enabled": False}, "gossip": {"enabled": False}},
     }
+    if low_latency:
+        config["transport"] = {"unicast": {"lowlatency": True, "qos": {"enabled": False}}}
     return zenoh_call(lambda: zenoh.Config.from_json5(json.dumps(config)), what="building the zenoh config")
 
 
-def open_session(*, listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Session:
+def open_session(*, listen: list[str] | None = None, connect: list[str] | None = None,
+                 low_latency: bool = False) -> zenoh.Session:
     """Open a zenoh session with :func:`session_config`; a failure names the endpoints."""
     for endpoint in [*(listen or []), *(connect or [])]:
         check_endpoint(endpoint)
-    config = session_config(listen=listen, connect=connect)
+    config = session_config(listen=listen, connect=connect, low_latency=low_latency)
     where = ", ".join([*(f"listen {e}" for e in listen or []), *(f"connect {e}" for e in connect or [])])
     hint = " (is the port already in use? choose another with --endpoint)" if listen else ""
     return zenoh_call(lambda: zenoh.open(config), what=f"opening a zenoh session ({where}){hint}")

@@ -7,6 +7,10 @@ and the step and returns at once; ``finish_step`` waits for the reply, which car
 outputs, cached for ``get_outputs``. The master starts the steps of every participant
 of a Jacobi group before it finishes any, so remote round trips overlap.
 
+Two zenoh sessions reach the server: a low-latency one (``cosim.transport.session``) for
+setup, set, step and terminate, whose messages must fit 64 KiB, and a normal one, opened at
+the first ``describe`` / ``save_state`` / ``load_state``, for payloads of any size.
+
 A server that has died makes zenoh close the reply channel without a reply; a silent one
 (hung, stopped, or slower than ``transport.timeout_s``) makes the query time out. Both
 become a ParticipantError naming the participant, the call and the endpoint.
@@ -27,6 +31,7 @@ from cosim.participant import Participant, Value, Variable
 from cosim.transport import protocol
 from cosim.transport.session import (
     DEFAULT_ENDPOINT,
+    LOW_LATENCY_MAX_BYTES,
     TransportError,
     check_endpoint,
     check_key_chunk,
@@ -39,6 +44,7 @@ log = logging.getLogger(__name__)
 
 DEFAULT_TIMEOUT_S = 10.0
 _MATCH_POLL_S = 0.005
+
 
 
 class _TransportLike(Protocol):
@@ -84,7 +90,8 @@ class RemoteParticipant(Participant):
             raise ParticipantError(self.name, "connect",
                                    f"transport.timeout_s must be > 0 s, not {self.timeout_s}")
         self.connect_timeout_s = self.timeout_s if connect_timeout_s is None else float(connect_timeout_s)
-        self._session: zenoh.Session | None = None
+        self._session: zenoh.Session | None = None  # low latency: setup, set, step, terminate
+        self._bulk: zenoh.Session | None = None  # normal: protocol.BULK_OPS, opened at their first use
         self._queriers: dict[str, zenoh.Querier] = {}
         self._connected = False
         self._description: dict[str, Any] | None = None
@@ -186,14 +193,16 @@ class RemoteParticipant(Participant):
                                      call="setup")
 
     def close(self) -> None:
-        """Close the zenoh session (idempotent)."""
-        session, self._session = self._session, None
+        """Close the zenoh sessions (idempotent)."""
+        sessions = [self._session, self._bulk]
+        self._session = self._bulk = None
         self._token = None  # closing the session withdraws it
         self._queriers.clear()
         self._connected = False
-        if session is not None:
-            zenoh_call(session.close, what="closing the zenoh session",
-                       participant=self.name, call="terminate")
+        for session in sessions:
+            if session is not None:
+                zenoh_call(session.close, what="closing the zenoh session",
+                           participant=self.name, call="terminate")
 
     # -- zenoh ------------------------------------------------------------------------------
 
@@ -202,17 +211,15 @@ class RemoteParticipant(Participant):
             self._description = self._query("describe")
         return self._description
 
-    def _connect(self) -> None:
-        """Open the session and wait (up to timeout_s) until the server's queryable is seen."""
-        if self._connected:
-            return
-        if self._session is None:
-            try:
-                self._session = open_session(connect=[self.endpoint])
-            except TransportError as exc:
-                raise ParticipantError(self.name, "connect", str(exc)) from None
-        session = self._session
-        for op in protocol.OPS:
+    def _open(self, low_latency: bool) -> zenoh.Session:
+        try:
+            return open_session(connect=[self.endpoint], low_latency=low_latency)
+        except TransportError as exc:
+            raise ParticipantError(self.name, "connect", str(exc)) from None
+
+    def _declare(self, session: zenoh.Session, ops: tuple[str, ...]) -> None:
+        """Queriers of ``ops`` on ``session``; wait (up to connect_timeout_s) until the server is seen."""
+        for op in ops:
             self._queriers[op] = zenoh_call(
                 lambda op=op: session.declare_querier(
                     key(self.run_id, self.name, op),
@@ -221,7 +228,7 @@ class RemoteParticipant(Participant):
                 ),
                 what="declaring a querier", participant=self.name, call="connect",
             )
-        probe = self._queriers["describe"]
+        probe = self._queriers[ops[0]]
         deadline = _time.monotonic() + self.connect_timeout_s
         while not zenoh_call(lambda: probe.matching_status.matching, what="matching", participant=self.name):
             if _time.monotonic() > deadline:
@@ -232,10 +239,32 @@ class RemoteParticipant(Participant):
                     f"--endpoint {self.endpoint}` (and check the participant's name)",
                 )
             _time.sleep(_MATCH_POLL_S)
+
+    def _connect(self) -> None:
+        """The low-latency session of the per-step ops (see :data:`protocol.BULK_OPS` for the others)."""
+        if self._connected:
+            return
+        if self._session is None:
+            self._session = self._open(low_latency=True)
+        self._declare(self._session, tuple(op for op in protocol.OPS if op not in protocol.BULK_OPS))
         self._connected = True
 
+    def _connect_bulk(self) -> None:
+        """The normal session of the ops whose payloads may not fit a low-latency batch."""
+        if self._bulk is None:
+            self._bulk = self._open(low_latency=False)
+            self._declare(self._bulk, protocol.BULK_OPS)
+
     def _send(self, op: str, payload: bytes | None) -> Any:
-        self._connect()
+        if op in protocol.BULK_OPS:
+            self._connect_bulk()
+        else:
+            self._connect()
+            if payload is not None and len(payload) > LOW_LATENCY_MAX_BYTES:
+                raise ParticipantError(
+                    self.name, op, f"its inputs take {len(payload)} bytes, more than the "
+                    f"{LOW_LATENCY_MAX_BYTES} a step's message may carry over zenoh's low-latency link; "
+                    "pass big data another way (a file, a zenoh topic of its own)", self._time)
         querier = self._queriers[op]
         return zenoh_call(lambda: querier.get(payload=payload), what=f"query {op}",
                           participant=self.name, call=op, time=self._time)

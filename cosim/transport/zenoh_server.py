@@ -5,7 +5,7 @@ is given, so one server can be reached by any run of a master) answers the ops o
 :mod:`cosim.transport.protocol`. Calls reach the participant one at a time, under a
 lock, in zenoh's callback thread. After each step the outputs are also published on
 ``cosim/<run>/<participant>/outputs`` (after the reply, so subscribers cost the master
-nothing).
+nothing; and only while a subscriber listens, so that no one listening costs nothing).
 
 The participant itself comes from a factory ``run_id -> Participant``: a ``terminate``
 drops it and the next ``setup`` builds a fresh one, so a server outlives many runs. It
@@ -29,6 +29,7 @@ from cosim.participant import Participant, Value
 from cosim.transport import protocol
 from cosim.transport.session import (
     DEFAULT_ENDPOINT,
+    LOW_LATENCY_MAX_BYTES,
     TransportError,
     check_key_chunk,
     key,
@@ -80,6 +81,8 @@ class ParticipantServer:
         self._queryable: Any = None
         self._masters: Any = None
         self._publisher: zenoh.Publisher | None = None
+        self._watched = False  # a subscriber matches the publisher: only then are outputs packed and sent
+        self._watch: Any = None
         self._handlers: dict[str, Callable[[str, bytes], Any]] = {
             "describe": self._describe,
             "setup": self._setup,
@@ -97,7 +100,9 @@ class ParticipantServer:
 
     def start(self) -> ParticipantServer:
         """Open the session (listening on the endpoint), declare the queryable, watch masters."""
-        self._session = open_session(listen=[self.endpoint])
+        # low latency for the masters' per-step sessions; their normal sessions fall back to the
+        # normal transport on the same endpoint (cosim.transport.session)
+        self._session = open_session(listen=[self.endpoint], low_latency=True)
         session = self._session
         self._queryable = zenoh_call(
             lambda: session.declare_queryable(self.key_expr, self._on_query),
@@ -149,7 +154,12 @@ class ParticipantServer:
                     raise ParticipantError(self.name, op, f"unknown op (known: {', '.join(protocol.OPS)})")
                 result = handler(run, payload)
                 reply = protocol.pack(result)
-                if op in _PUBLISHING_OPS:
+                if len(reply) > LOW_LATENCY_MAX_BYTES and op not in protocol.BULK_OPS:
+                    raise ParticipantError(
+                        self.name, op, f"its reply takes {len(reply)} bytes, more than the "
+                        f"{LOW_LATENCY_MAX_BYTES} a step's message may carry over zenoh's low-latency "
+                        "link; give big data another way (a file, a zenoh topic of its own)", self._time)
+                if op in _PUBLISHING_OPS and self._watched:
                     published = (self._time, result)
             except Exception as exc:  # noqa: BLE001 - a server outlives its participant's failures
                 log.warning("participant '%s': %s failed: %s", self.name, op, exc)
@@ -241,13 +251,21 @@ class ParticipantServer:
     def _declare_publisher(self, run: str) -> None:
         if self._publisher is not None:
             zenoh_call(self._publisher.undeclare, what="undeclaring the outputs publisher")
-            self._publisher = None
+            self._publisher = self._watch = None
+            self._watched = False
         session = self._session
         if session is not None:
             out_key = key(run, self.name, protocol.OUTPUTS_OP)
-            self._publisher = zenoh_call(
+            self._publisher = publisher = zenoh_call(
                 lambda: session.declare_publisher(out_key), what=f"declaring the publisher {out_key}"
             )
+            self._watched = publisher.matching_status.matching
+
+            def on_matching(status: zenoh.MatchingStatus) -> None:
+                self._watched = status.matching
+
+            self._watch = zenoh_call(lambda: publisher.declare_matching_listener(on_matching),
+                                     what=f"watching the subscribers of {out_key}")
 
     def _set(self, run: str, payload: bytes) -> dict[str, Any]:
         participant = self._require_setup("set", run)

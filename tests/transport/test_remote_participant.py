@@ -9,6 +9,7 @@ values bit for bit and calls the participant in the same order.
 from __future__ import annotations
 
 import math
+import pickle
 import time
 
 import pytest
@@ -16,6 +17,7 @@ import zenoh
 from transport.lag_participant import PyLag
 
 from cosim.errors import ParticipantError
+from cosim.participant import Variable
 from cosim.transport.zenoh_client import OutputsWatcher, RemoteParticipant
 from cosim.transport.zenoh_server import ParticipantServer
 
@@ -294,3 +296,44 @@ def test_a_server_started_after_the_master_is_found(endpoint):
         remote.close()
         for server in servers:
             server.close()
+
+
+class _BigLag(PyLag):
+    """A PyLag with a 2 MB saved state, and a String output that grows past 64 KiB once u > 5."""
+
+    pad = bytes(range(256)) * 8192  # 2 MiB
+
+    def variables(self) -> list[Variable]:
+        return [*super().variables(), Variable("note", "output", "String", start="")]
+
+    def get_outputs(self) -> dict:
+        return {**super().get_outputs(), "note": "x" * (100_000 if self.u > 5 else 3)}
+
+    def save_state(self) -> bytes:
+        return pickle.dumps((super().save_state(), self.pad))
+
+    def load_state(self, state: bytes) -> None:
+        inner, pad = pickle.loads(state)
+        assert pad == self.pad
+        super().load_state(inner)
+
+
+def test_big_states_travel_and_a_step_too_big_for_the_low_latency_link_is_named(endpoint):
+    with ParticipantServer(lambda run: _BigLag("big"), "big", endpoint=endpoint):
+        remote = RemoteParticipant.at("big", endpoint, run_id="r9", timeout_s=10.0)
+        try:
+            remote.setup(0.0, {})
+            remote.set_inputs({"u": 1.0})
+            remote.step(0.0, 0.1)
+            saved = remote.save_state()  # over the normal session: 2 MiB do not fit one low-latency batch
+            assert len(saved) > 2 * 2**20
+            y1 = remote.get_outputs()["y"]
+            remote.step(0.1, 0.1)
+            remote.load_state(saved)
+            assert remote.get_outputs() == {"y": y1, "n_steps": 1, "note": "xxx"}
+            remote.set_inputs({"u": 10.0})
+            with pytest.raises(ParticipantError, match=r"'big': step failed at t=0\.2 s: its reply takes "
+                               r"1000\d\d bytes, more than the 65000 a step's message may carry"):
+                remote.step(0.1, 0.1)
+        finally:
+            remote.terminate()
