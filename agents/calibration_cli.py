@@ -108,6 +108,8 @@ def _scenes(cfg: CalibrationConfig, bulk):
     return LiftingCylinder(bulk, sc, Path(cfg.cache_dir)), RotatingDrum(bulk, dc, Path(cfg.cache_dir))
 
 
+HISTORY_HEADER = "iteration,cof,cor,corf,cohesion_j_m3,static_deg,dynamic_deg,reward,evaluations"
+
 DRAW_DOWN_MEASURED = {"wood_pellets": {"shear_angle_deg": 40.0, "aor_platform_deg": 54.0},
                       "wet_sand": {"aor_platform_deg": 66.0}}
 """The physical draw-down tests of Tables 5.6 and 5.7 (5.5's numbers are not in the text)."""
@@ -182,9 +184,14 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
          "simulated still counts as an evaluation of this run)" if cfg.eval_cache else
          "live evaluation cache off")
     disk = {"n": 0}
+    partial = out / "history_partial.csv"  # one line per iteration as it happens: a cut run keeps them
+    partial.write_text(HISTORY_HEADER + "\n")
 
     def show(st) -> None:
         p = st.params
+        with open(partial, "a") as fh:
+            fh.write(",".join(f"{v:.6g}" for v in (st.iteration, *p.values(), st.static_deg, st.dynamic_deg,
+                                                   st.reward, st.evaluations)) + "\n")
         src = ""
         if st.new:
             src = " (from the disk cache)" if live.from_disk > disk["n"] else ""
@@ -208,8 +215,7 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
     (out / "result.json").write_text(json.dumps(summary, indent=1, default=float))
     hist = [[s.iteration, *s.params.values(), s.static_deg, s.dynamic_deg, s.reward, s.evaluations]
             for s in res.history]
-    np.savetxt(out / "history.csv", np.array(hist), delimiter=",", fmt="%.6g",
-               header="iteration,cof,cor,corf,cohesion_j_m3,static_deg,dynamic_deg,reward,evaluations")
+    np.savetxt(out / "history.csv", np.array(hist), delimiter=",", fmt="%.6g", header=HISTORY_HEADER)
     plot_calibration(res.history, target, out / "calibration.png", cfg.material)
     if res.success:
         echo(f"calibrated {cfg.material} after {res.evaluations} DEM evaluations: {res.params}, static "

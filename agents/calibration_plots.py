@@ -52,3 +52,23 @@ def plot_pretraining(returns, path: Path, title: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def history_from_log(path: Path) -> list:
+    """The iterations printed by ``cosim calibrate`` (its log), as ``agents.calibration.Step``s:
+    the plots of a run that was cut before it wrote its results."""
+    import re
+
+    from agents.calibration import Step
+
+    pat = re.compile(r"iter\s+(\d+)\s+COF ([\d.]+) COR ([\d.]+) CORF ([\d.]+) coh\s+([\d.]+)"
+                     r"\s+static\s+([-\d.]+)\s+dynamic\s+([-\d.]+)\s+reward ([-+\d.]+)\s+evals (\d+)(.*)")
+    steps = []
+    for line in Path(path).read_text().splitlines():
+        m = pat.match(line.strip())
+        if m:
+            g = m.groups()
+            params = dict(zip(("cof", "cor", "corf", "cohesion_j_m3"), map(float, g[1:5]), strict=True))
+            steps.append(Step(int(g[0]), params, float(g[5]), float(g[6]), float(g[7]), int(g[8]),
+                              "off the grid" not in g[9] and "(cached)" not in g[9]))
+    return steps

@@ -71,6 +71,16 @@ def test_calibrate_cli_on_a_tiny_scene(tmp_path):
     res2 = json.loads((tmp_path / "out2" / "result.json").read_text())
     assert res2["evaluations"] == 1 and res2["simulated"] == 0 and res2["from_disk_cache"] == 1
     assert res2["angles_deg"] == res["angles_deg"] and "(from the disk cache)" in again.stdout
+    # a cut run keeps its iterations: one CSV line per iteration as it happens, and the log parses
+    from agents.calibration_plots import history_from_log
+
+    rows = (tmp_path / "out" / "history_partial.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[0].startswith("iteration,cof")
+    log = tmp_path / "run.log"
+    log.write_text(proc.stdout)
+    steps = history_from_log(log)
+    assert len(steps) == 1 and steps[0].static_deg == pytest.approx(s, abs=0.01)
+    assert steps[0].dynamic_deg == pytest.approx(d, abs=0.01) and steps[0].evaluations == 1
 
 
 def test_config_errors_name_file_and_field(tmp_path):
