@@ -4,10 +4,11 @@
 Hertz-Mindlin with history; again with EPSD2 rolling and SJKR cohesion on; a 50,000-sphere bed
 (same depth, a wider box); bytes per particle of our buffers; and, when the `lammps` module is
 importable, the same input run by LAMMPS (gran/hertz/history, one MPI rank) in this process.
-The 5000 bed also runs on one thread (serial kernels): its CPU-time rate against LAMMPS's is
-the per-core comparison that a loaded machine distorts least. The load average of each round
-is printed (2 cores shared by a team: wall rates of the 2-thread runs drop first).
-The beds are renumbered in cell order after insertion (Simulation.sort_particles, as LAMMPS
+The 5000 bed also runs on one thread (serial kernels; its CPU-time rate against LAMMPS's is
+the per-core comparison that a loaded machine distorts least) and on two threads with the
+parallel kernels forced (the other runs let the simulation time both and keep the faster).
+The load average of each round is printed (2 cores shared by a team: wall rates of the
+2-thread runs drop first). The beds are renumbered in cell order (Simulation.sort_particles, as LAMMPS
 sorts its atoms by default); the 50,000 bed also runs unsorted, to show what order costs.
 Settled beds are cached under results/bench_cache/ (checkpoints, computed once).
 
@@ -84,8 +85,9 @@ def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: in
     """One timed run on the cached bed: particle-steps per second (wall clock, process CPU time)."""
     with warnings.catch_warnings():  # a bed saved with 2 chunks, run with 1: fine for timing
         warnings.simplefilter("ignore", DemWarning)
-        sim = dem.Simulation.load(path, threads=threads)
-    sim.parallel = False if threads == 1 else parallel
+        sim = dem.Simulation.load(path, threads=abs(threads))
+    # 1 thread: the serial kernels; -2: the parallel ones on 2 threads whatever the load
+    sim.parallel = False if threads == 1 else (True if threads < 0 else parallel)
     if full:
         sim._materials = materials(True)
     sim.step(70)  # compile, warm up and (parallel=None) time serial against parallel
@@ -155,7 +157,7 @@ def main() -> None:
         loads.append(os.getloadavg()[0])
         nt = args.threads
         runs = {"5k": (bed5, False, args.steps, nt), "5k_full": (bed5, True, args.steps, nt),
-                "5k_1t": (bed5, False, args.steps, 1)}
+                "5k_1t": (bed5, False, args.steps, 1), "5k_2t": (bed5, False, args.steps, -2)}
         if bed50 is not None:
             runs["50k"] = (bed50, False, args.steps // 2, nt)
             runs["50k_unsorted"] = (bed50u, False, args.steps // 4, nt)
@@ -169,7 +171,8 @@ def main() -> None:
                 best["lammps"] = r
         print(f"  round {rnd + 1}: " + ", ".join(f"{k} {v['psps']:.3g}" for k, v in best.items()), flush=True)
     labels = {"5k": "5k  Hertz-Mindlin + history ", "5k_full": "5k  + EPSD2 rolling + SJKR  ",
-              "5k_1t": "5k  Hertz-Mindlin, 1 thread ", "50k": "50k Hertz-Mindlin + history ",
+              "5k_1t": "5k  Hertz-Mindlin, 1 thread ", "5k_2t": "5k  Hertz-Mindlin, 2 threads",
+              "50k": "50k Hertz-Mindlin + history ",
               "50k_unsorted": "50k, particles not sorted   "}
     for key, label in labels.items():
         if key in best:
@@ -197,6 +200,7 @@ def main() -> None:
     print(f"BENCH psps_5k={psps5:.4g} psps_5k_full={psps5f:.4g} psps_50k={psps50:.4g} lammps_psps={lam:.4g} "
           f"ratio_lammps={psps5 / lam if lam else 0:.3g} bytes_per_particle={bpp} "
           f"psps_5k_1t={one['psps']:.4g} psps_5k_1t_cpu={one['psps_cpu']:.4g} lammps_psps_cpu={lam_cpu:.4g} "
+          f"psps_5k_2t={best['5k_2t']['psps']:.4g} "
           f"ratio_lammps_1t_cpu={one['psps_cpu'] / lam_cpu if lam_cpu else 0:.3g} "
           f"psps_50k_unsorted={best.get('50k_unsorted', {'psps': 0.0})['psps']:.4g} load={max(loads):.1f}")
 
