@@ -66,9 +66,10 @@ def test_gauss_seidel_consumer_sees_the_same_step(tmp_path):
     np.testing.assert_array_equal(rec["b.y"][1:], 2 * rec["a.y"][1:])
 
 
-def test_multi_rate_outputs_appear_when_the_macro_step_ends(tmp_path):
-    data = {
-        "name": "rates", "stop_time": 1.0, "step_size": 0.1,
+def multi_rate_scenario(algorithm: str) -> dict:
+    """    slow (clock, step_multiple 3) --slow.t--> fast (y = 2u), steps of 0.1 s to 1 s"""
+    return {
+        "name": f"rates_{algorithm}", "stop_time": 1.0, "step_size": 0.1, "algorithm": algorithm,
         "participants": [
             {"name": "slow", "kind": "python", "source": f"{PYPARTS}:clock", "step_multiple": 3,
              "options": {"inputs": {}, "outputs": {"t": 0.0, "calls": 0}}},
@@ -77,7 +78,10 @@ def test_multi_rate_outputs_appear_when_the_macro_step_ends(tmp_path):
         "connections": [{"from": "slow.t", "to": "fast.u"}],
         "recording": {"variables": ["slow.t", "fast.y"]},
     }
-    rec = run(data, tmp_path)
+
+
+def test_multi_rate_outputs_appear_when_the_macro_step_ends(tmp_path):
+    rec = run(multi_rate_scenario("jacobi"), tmp_path)
     # the slow one steps 0->0.3, 0.3->0.6, 0.6->0.9 and, cut at stop_time, 0.9->1.0: no look-ahead,
     # held in between
     np.testing.assert_allclose(rec["slow.t"], [0, 0, 0, .3, .3, .3, .6, .6, .6, .9, 1.0], atol=1e-12)
@@ -180,26 +184,10 @@ def test_snapshot_and_restore_branch_exactly(msd_scenario, write_scenario):
 
 
 def test_snapshot_needs_every_participant_to_save_state(tmp_path):
-    class NoState(Participant):  # the default contract: no save_state
-        def variables(self):
-            return [Variable("y", "output", start=0.0)]
-
-        def setup(self, start_time, parameters):
-            pass
-
-        def set_inputs(self, values):
-            pass
-
-        def step(self, t, dt):
-            pass
-
-        def get_outputs(self):
-            return {"y": 0.0}
-
     scenario = Scenario.model_validate(
         {"name": "ns", "stop_time": 1.0, "step_size": 0.5,
          "participants": [{"name": "plain", "kind": "python", "source": "x:y"}]})
-    sim = Cosimulation(scenario, {"plain": NoState()})
+    sim = Cosimulation(scenario, {"plain": Tracked()})  # the default contract: no save_state
     sim.reset()
     with pytest.raises(SimulationError, match="participants plain cannot save their state"):
         sim.snapshot()
@@ -297,17 +285,7 @@ def test_readme_library_example_runs():
 
 
 def test_multi_rate_under_gauss_seidel_publishes_at_the_end_of_the_macro_step(tmp_path):
-    data = {
-        "name": "rates_gs", "stop_time": 1.0, "step_size": 0.1, "algorithm": "gauss-seidel",
-        "participants": [
-            {"name": "slow", "kind": "python", "source": f"{PYPARTS}:clock", "step_multiple": 3,
-             "options": {"inputs": {}, "outputs": {"t": 0.0, "calls": 0}}},
-            doubler("fast"),
-        ],
-        "connections": [{"from": "slow.t", "to": "fast.u"}],
-        "recording": {"variables": ["slow.t", "fast.y"]},
-    }
-    rec = run(data, tmp_path)
+    rec = run(multi_rate_scenario("gauss-seidel"), tmp_path)
     np.testing.assert_allclose(rec["slow.t"], [0, 0, 0, .3, .3, .3, .6, .6, .6, .9, 1.0], atol=1e-12)
     # Gauss-Seidel: the fast one sees the slow one's output of the same communication step
     np.testing.assert_allclose(rec["fast.y"][1:], 2 * rec["slow.t"][1:], atol=1e-12)
