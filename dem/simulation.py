@@ -29,6 +29,7 @@ from dem.timestep import check_timestep
 K_START = 12  # neighbour row width (a settled monodisperse bed needs <= 11); grows on overflow
 PARALLEL_MIN = 1000  # below this many particles the serial kernels are faster (thread wake-up)
 PROBE_EVERY_S = 30.0  # wall-clock seconds between serial/parallel timing probes (parallel=None)
+MESH_COMPILED_MIN = 16  # steps worth one compiled call with meshes (packing them costs ~0.7 ms)
 
 
 class _Kernels:
@@ -337,7 +338,8 @@ class Simulation:
         if not self._has_python_hooks:
             advance = self._advance
         else:
-            advance = self._mesh_steps if self._compiled_meshes() else self._python_steps
+            compiled = n >= MESH_COMPILED_MIN and self._compiled_meshes()
+            advance = self._mesh_steps if compiled else self._python_steps
         done = 0
         if self.parallel is None and self.n >= PARALLEL_MIN and n >= 9 and \
                 time.monotonic() - self._probed_at > PROBE_EVERY_S:
@@ -369,9 +371,10 @@ class Simulation:
         done = 0
         while done < n:
             k = min(m.compiled_steps(self.dt, n - done) for m in meshes)
-            if k == 0:
-                self._python_step()
-                done += 1
+            if k < MESH_COMPILED_MIN:  # a motion function, or few steps to the end of a move
+                for _ in range(max(k, 1)):
+                    self._python_step()
+                done += max(k, 1)
                 continue
             packed = [m._pack(self) for m in meshes]
             kern = mesh_driver.advance_meshes if self._kern.parallel else mesh_driver.advance_meshes_serial

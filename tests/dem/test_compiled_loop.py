@@ -80,10 +80,23 @@ def test_mesh_overflow_warning_survives_the_compiled_loop():
     mesh = sim.add_mesh((verts, faces), 0, name="fine")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sim.step(5)
+        sim.step(20)  # one compiled call
     assert sim._compiled_meshes()
-    assert mesh.overflow_count > 0
-    assert any(issubclass(w.category, DemWarning) and "fine" in str(w.message) for w in caught)
+    assert mesh.overflow_count >= 20
+    said = [str(w.message) for w in caught if issubclass(w.category, DemWarning)]
+    assert any("mesh 'fine'" in m and "over 20 steps" in m for m in said), said
+
+
+def test_a_few_steps_with_meshes_stay_in_python():
+    """Packing the meshes for a compiled call costs more than a handful of Python steps."""
+    sim, floor = _scene(True, False)
+    sim.step(1)
+    calls = []
+    sim._mesh_steps = lambda n: calls.append(n)
+    sim.step(dem.simulation.MESH_COMPILED_MIN - 1)
+    assert calls == []
+    sim.step(dem.simulation.MESH_COMPILED_MIN)
+    assert calls == [dem.simulation.MESH_COMPILED_MIN]
 
 
 @pytest.mark.parametrize("nch", [1, 2, 3, 8])
