@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import time
 
 import numpy as np
@@ -57,6 +58,7 @@ def main() -> None:
           f"({params.film_length_m} x {params.film_width_m} m section), {len(scene.bonds.pairs)} bonds, "
           f"dt = {params.dt_s:g} s")
     print(f"machine load average (1 min): {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared)")
+    print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
     print(f"wall per simulated {args.seconds} s: best {wall:.2f} s, all {np.round(walls, 2).tolist()}")
     print(f"real-time factor: {rtf:.2f} (goal >= 1.0); per CPU second of this process {rtf_cpu:.2f}; "
           f"{steps / wall:,.0f} steps/s, "

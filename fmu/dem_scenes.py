@@ -47,7 +47,8 @@ _PARAMS: tuple[Var, ...] = (
     Var("friction_parcel_parcel", "parameter", "Real", None, "COF parcel-parcel (Table 4.2)"),
     Var("rolling_parcel_film", "parameter", "Real", None, "CORF parcel-film (Table 4.2)"),
     Var("rolling_parcel_effector", "parameter", "Real", None, "CORF parcel-effector (Table 4.2)"),
-    Var("friction_film_effector", "parameter", "Real", None, "COF film-effector (free-wheeling wheels)"),
+    Var("friction_film_effector", "parameter", "Real", None,
+        "COF film-effector across the travel direction (the free-wheeling wheels roll along x)"),
     Var("film_particle_diameter", "parameter", "Real", "m", "film sphere diameter (Table 4.3: 5 mm)"),
     Var("film_width", "parameter", "Real", "m", "simulated film section across (y); the film is 2 m wide"),
     Var("film_edge_height", "parameter", "Real", "m", "height of the film's frozen edges above the floor"),
@@ -91,11 +92,11 @@ def default_values() -> dict[str, Any]:
     """Start value of every variable: Table 4.2 frictions, the PSM scene's defaults (PsmParams;
     a test keeps them equal), so an FMU left at its defaults shares the scene's film cache."""
     values: dict[str, Any] = {
-        "scene": "psm", "dem_dt": 0.0, "n_effectors": 1, "effector1_x0": 0.95, "effector2_x0": 3.0,
+        "scene": "psm", "dem_dt": 0.0, "n_effectors": 1, "effector1_x0": 0.15, "effector2_x0": 3.0,
         "parcel_x0": 1.3, "parcel_mass": 0.7, "parcel_length": 0.4, "parcel_width": 0.2, "parcel_height": 0.1,
         "friction_parcel_film": 0.6, "friction_parcel_effector": 0.02, "friction_parcel_parcel": 0.02,
-        "rolling_parcel_film": 0.9, "rolling_parcel_effector": 0.05, "friction_film_effector": 0.05,
-        "film_particle_diameter": 0.04, "film_width": 0.4, "film_edge_height": 2.05, "film_slack": 0.005,
+        "rolling_parcel_film": 0.9, "rolling_parcel_effector": 0.05, "friction_film_effector": 0.5,
+        "film_particle_diameter": 0.05, "film_width": 0.8, "film_edge_height": 1.70, "film_slack": 0.02,
         "cache_dir": "",
         "particles_rate_hz": 0.0, "zenoh_endpoint": "", "run_id": "default",
     }

@@ -20,10 +20,10 @@ participants:
     source: psm_wave.py:wave
     options:
       inputs: {parcel_x: 1.3}                                   # m, from the DEM
-      outputs: {set_slide: 0.95, set_tilt: 0.0, set_stroke: 0.0}  # m, rad, m
+      outputs: {set_slide: 0.15, set_tilt: 0.0, set_stroke: 0.0}  # m, rad, m
       parameters:         # the scripted wave of the PSM scene's transport check (dem/scenes/psm_wave.py)
-        x_start: 0.95     # m, behind the parcel (its rear edge is at 1.1 m)
-        x_end: 2.8        # m, the wave stops and holds here; the parcel rests at ~3.15 m (3.35: it slid over the edge)
+        x_start: 0.15     # m, where the unit parks: the film hangs clear above it (PsmParams.effector_x_m)
+        x_end: 2.8        # m, the wave stops and holds here; the parcel slides on and rests at ~3.3 m
         stroke_up: 0.55   # m, the wave's height: the full stroke of the lift cylinder
         tilt: 0.0         # rad
         t_lift: 2.0       # s, the lift axis' trapezoid to 0.55 m (Table 4.1: 0.5 m/s^2, 0.36 m/s)
@@ -36,7 +36,7 @@ participants:
     parameters:
       unit: 1
       command_mode: 3                       # axis setpoints (slide m, tilt rad, stroke m)
-      initial_slide: 0.95                   # m: under the film at the DEM's effector start
+      initial_slide: 0.15                   # m: under the film at the DEM's effector start
       initial_tilt: 0.0
       initial_stroke: 0.0
   - name: dem
@@ -46,11 +46,10 @@ participants:
     parameters:
       scene: psm
       n_effectors: 1
-      effector1_x0: 0.95                    # m, as the actuator's initial slide
+      effector1_x0: 0.15                    # m, as the actuator's initial slide
       parcel_x0: 1.3                        # m (4.4.2)
       parcel_mass: 0.7                      # kg (4.4.2)
-      film_width: 0.8                       # m: the default 0.4 m section let the parcel roll off sideways
-      film_edge_height: 1.80                # m: at 2.05 m the wave overtook it uphill, at 1.82 m it stalls at 1.9 m
+      # the film: the scene's defaults (PsmParams: 0.8 m section, 50 mm spheres, edges 1.70 m, 2 % slack)
       particles_rate_hz: 0.0                # frames/s on zenoh for a live view (0 = off)
 connections:
   - {from: wave.set_slide, to: actuator.set_slide}

@@ -86,3 +86,39 @@ def handover(t: float, inputs: Mapping[str, float]) -> dict[str, float]:
     """FunctionParticipant entry: axis setpoints of both units (``u1_*``, ``u2_*``)."""
     (s1, t1, l1), (s2, t2, l2) = handover_setpoints(t, inputs)
     return {"u1_slide": s1, "u1_tilt": t1, "u1_stroke": l1, "u2_slide": s2, "u2_tilt": t2, "u2_stroke": l2}
+
+
+# --- two units: unit 1 opens the way, unit 2 carries (4.5.1) ----------------------------------
+
+RELAY = {"x1_start": 0.5, "x2_start": 3.0, "x2_carry": 0.95, "x_end": 2.8, "stroke_up": 0.55,
+         "t_lift": 2.0, "v_back": 1.0, "t_back": 3.2, "v_wave": 0.5}
+"""Defaults of ``relay_setpoints`` (m, s, m/s)."""
+
+
+def relay_setpoints(t: float, p: Mapping[str, float]) -> tuple[tuple[float, float, float], ...]:
+    """Axis setpoints ((slide, tilt, stroke) of unit 1, of unit 2) of a two-unit wave.
+
+    4.5.1: both units start at the ends of the film; the unit that transports must first get
+    behind the parcel, passing under it at its lowest stroke. On this twin's sagging film a low
+    unit would lift the parcel on its way, so unit 1 first lifts the film behind the parcel
+    (``t_lift``), which raises the film under it clear of the low unit 2; unit 2 comes back
+    (``v_back``, ``t_back`` s allowed for the trip) to ``x2_carry`` behind the parcel; then
+    unit 1 lowers while unit 2 lifts, and unit 2 slides forward at ``v_wave`` to ``x_end``.
+    """
+    q = {**RELAY, **{k: float(v) for k, v in p.items() if k in RELAY}}
+    if q["v_wave"] <= 0 or q["v_back"] <= 0:
+        raise ValueError(f"psm_wave: v_wave ({q['v_wave']}) and v_back ({q['v_back']}) must be > 0")
+    t_swap = q["t_lift"] + q["t_back"]  # unit 2 is behind the parcel: the units swap heights
+    t_go = t_swap + q["t_lift"]  # unit 2 is up: the wave moves on
+    slide2 = _ramp(t, q["t_lift"], q["x2_start"], q["x2_carry"], q["v_back"])
+    if t >= t_go:
+        slide2 = _ramp(t, t_go, q["x2_carry"], q["x_end"], q["v_wave"])
+    stroke1 = q["stroke_up"] if t < t_swap else 0.0
+    stroke2 = q["stroke_up"] if t >= t_swap else 0.0
+    return (q["x1_start"], 0.0, stroke1), (slide2, 0.0, stroke2)
+
+
+def relay(t: float, inputs: Mapping[str, float]) -> dict[str, float]:
+    """FunctionParticipant entry: axis setpoints of both units (``u1_*``, ``u2_*``)."""
+    (s1, t1, l1), (s2, t2, l2) = relay_setpoints(t, inputs)
+    return {"u1_slide": s1, "u1_tilt": t1, "u1_stroke": l1, "u2_slide": s2, "u2_tilt": t2, "u2_stroke": l2}

@@ -13,12 +13,18 @@ bond radius stays the reference's 2.5 mm, and the bond moduli are scaled by d / 
 membrane's stretch stiffness per width (Y pi r_b^2 / d) and bending stiffness per width
 (Y pi r_b^4 / (4 d)) are those of the reference's 5 mm film whatever the sphere size d.
 
-Defaults (chosen for RL speed, see benchmarks/psm_rtf.py): the full 3.5 m span, a 0.4 m
-wide section of the film (10 rows) under the parcel, 40 mm spheres (890 film spheres, 1681
-bonds), dt = 1e-4 s. The scripted wave carries the 0.7 kg parcel past 3.0 m at 6.8 s, and at
-6.6 s on a film of 25 mm spheres (2.6x as many; an earlier initialisation gave 6.26 s, 6.24 s
-with 25 mm spheres and 6.32 s with dt = 5e-5 s). The section width is not neutral: the
-section alone carries the parcel (tests/psm/test_transport.py and the issue-4 report).
+Defaults (4.4.4; the margin: ``python -m dem.scenes.psm_margin``): the full 3.5 m span, a
+0.8 m wide section (16 rows: on a 0.4 m section the parcel rolls off sideways), 50 mm spheres,
+edges frozen at 1.70 m, 2 % slack, the effector parked at x = 0.15 m, dt = 1e-4 s. Why these:
+with the bonds of Table 4.3 the film (1571 N/m stretch stiffness per width, 13.7 N/m^2 weight)
+sags ~0.5 m under its own weight whatever the slack, and the parcel only moves where the film's
+slope in front of the wave exceeds the parcel-film friction angle (atan 0.6 = 31 deg; Fig. 4.7).
+That needs slack (a taut, pre-stretched film lifts the parcel onto the crest and the wave slides
+under it) and the crest well above the film ahead at the end of the travel: the effector's top
+reaches 2.116 m (eq 4.18 + 0.1 m semi-axis), so the edges sit ~0.4 m lower. The film then hangs
+below the parked effector's top (1.566 m) in the middle of the span, so the effector parks near
+the front edge, where the film is still above it (the reference parks at 0.6 m on a film that
+"is kept at a distinct height above the actuator-unit": its real PVC film does not stretch).
 
 Scene API for the DEM FMU: ``PsmScene.build(params)``, ``set_effector_pose(i, position,
 velocity)``, ``advance(dt)``, ``parcel_pose()``, ``parcel_velocity()``, ``save_state()`` /
@@ -44,7 +50,7 @@ from dem.kernels.bonds_psm import SKIN_M, place_meshes, psm_forces, psm_run, ref
 from dem.materials import TABLE_4_2, Materials
 from dem.scenes.effector import EffectorShape, load_convex_stl, write_effector_stl
 
-SCENE_VERSION = 3  # bump when the initialisation changes: it keys the cache
+SCENE_VERSION = 6  # bump when the initialisation changes: it keys the cache
 REFERENCE_DIAMETER_M = 5e-3  # Table 4.3
 FILM, PARCEL, EFFECTOR = 0, 1, 2  # material types
 GRAVITY = (0.0, 0.0, -9.81)
@@ -56,15 +62,15 @@ class PsmParams:
 
     film_length_m: float = 3.5
     """Span in X between the frozen edges (4.4.1: 3500 mm)."""
-    film_width_m: float = 0.4
+    film_width_m: float = 0.8
     """Simulated section in Y (the real film is 2.0 m wide; the Y ends are open)."""
-    particle_diameter_m: float = 0.04
+    particle_diameter_m: float = 0.05
     """Film sphere diameter d (the reference: 5 mm); also the lattice spacing."""
     film_areal_density_kg_m2: float = 1.4
     """Mass per film area: 1 mm PVC (4.2.3)."""
-    film_edge_height_m: float = 2.05
+    film_edge_height_m: float = 1.70
     """Z of the frozen edges (m)."""
-    slack_fraction: float = 0.005
+    slack_fraction: float = 0.02
     """How much longer the lattice is than the span before the edges are moved together."""
     bond_youngs_modulus_pa: float = 4e5
     """Table 4.3 (at d = 5 mm; scaled by d / 5 mm)."""
@@ -79,18 +85,22 @@ class PsmParams:
     parcel_mass_kg: float = 0.7
     parcel_x_m: float = 1.3
     """Initial parcel centre in X (m)."""
+    parcel_y_m: float = 0.0
+    """Initial parcel centre in Y (m): off the middle to test that the transport does not rely on symmetry."""
     parcel_rounding_m: float = 0.01
-    effector_x_m: tuple[float, ...] = (0.95,)
-    """Start X of each effector (one or two), under the film at its lowest stroke (the scripted
-    wave's start: just behind the parcel)."""
+    effector_x_m: tuple[float, ...] = (0.15,)
+    """Start X of each effector (one or two), at stroke 0 (the scripted wave's start). Near the
+    front edge the sagging film hangs clear above the effector's top; further in it rests on it."""
     effector_z_m: float = 1.466
     """Start Z of the effectors' reference point: stroke 0, no tilt (eq 4.18: 150 + 966 + 350 mm)."""
     effector: EffectorShape = field(default_factory=EffectorShape)
     """The ellipsoid written as the effector's STL (when ``effector_stl`` is empty)."""
     effector_stl: str = ""
     """An STL file of a convex effector (mm, origin at its reference point) instead of the ellipsoid."""
-    film_effector_cof: float = 0.05
-    """The effector's wheels are free-wheeling: the film slides over them almost freely."""
+    film_effector_cof: float = 0.5
+    """Film-effector COF across the travel direction: the wheels are free-wheeling and auto-aligning
+    (4.1), so along X they roll (no friction, ``wheel_sphere_forces``) and across it their rubber
+    grips the film (without that grip the film strip slides sideways off the effector's crest)."""
     dt_s: float = 1e-4
     """Time step (s); the reference used 5e-5 s with 5 mm spheres."""
     settle_time_s: float = 3.0
@@ -111,10 +121,12 @@ class PsmParams:
                      f"(particle_diameter_m={self.particle_diameter_m})")
         if not 1 <= len(self.effector_x_m) <= 2:
             p.append(f"effector_x_m={self.effector_x_m}: one or two effectors")
-        if not 0 <= self.slack_fraction < 0.2:
-            p.append(f"slack_fraction={self.slack_fraction} must be in [0, 0.2)")
+        if not -0.2 < self.slack_fraction < 0.2:
+            p.append(f"slack_fraction={self.slack_fraction} must be in (-0.2, 0.2) (< 0: pre-stretched)")
         if not 0 < self.parcel_x_m < self.film_length_m:
             p.append(f"parcel_x_m={self.parcel_x_m} must lie on the film (0, {self.film_length_m})")
+        if not abs(self.parcel_y_m) < 0.5 * self.film_width_m:
+            p.append(f"parcel_y_m={self.parcel_y_m} must lie on the film (|y| < {0.5 * self.film_width_m})")
         try:
             RoundedBox(self.parcel_size_m, max(self.parcel_mass_kg, 1e-9), self.parcel_rounding_m).check(
                 "PsmParams.parcel")
@@ -158,7 +170,7 @@ def effector_stl_path(p: PsmParams) -> Path:
     if p.effector_stl:
         return Path(p.effector_stl)
     e = p.effector
-    path = cache_dir() / "effector_{:.0f}x{:.0f}x{:.0f}mm_{}x{}.stl".format(
+    path = cache_dir() / "effector_{:.0f}x{:.0f}x{:.0f}mm_{}x{}_sym.stl".format(
         *(1000 * a for a in e.semi_axes_m), e.n_longitude, e.n_latitude)
     if not path.is_file():
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -177,10 +189,14 @@ class PsmScene:
         self.materials = psm_materials(p)
         self.table = np.ascontiguousarray(self.materials.pair_table())
         d = p.particle_diameter_m
-        nx = int(round(p.film_length_m * (1 + p.slack_fraction) / d)) + 1
+        lattice_m = p.film_length_m * (1 + p.slack_fraction)
+        nx = int(round(lattice_m / d)) + 1
         ny = max(1, int(round(p.film_width_m / d)))
         self.shape = (nx, ny)
-        gx = np.arange(nx) * d
+        # spacing along X within 0.6 % of d, so that the slack (or pre-stretch) is exactly the
+        # parameter's and not rounded to a whole sphere (at d = 40 mm one sphere is 1.1 % of 3.5 m)
+        self.spacing_m = lattice_m / (nx - 1)
+        gx = np.arange(nx) * self.spacing_m
         gx += 0.5 * (p.film_length_m - gx[-1])  # centred; the edges move to 0 and L
         gy = (np.arange(ny) - 0.5 * (ny - 1)) * d
         X, Y = np.meshgrid(gx, gy, indexing="ij")
@@ -191,7 +207,7 @@ class PsmScene:
         bow = np.sin(np.pi * np.clip(self.x[:, 0] / p.film_length_m, 0, 1))
         self.x[:, 2] = p.film_edge_height_m - 1e-3 * bow
         self.radius = np.full(n, 0.5 * d)
-        self.mass = np.full(n, p.film_areal_density_kg_m2 * d * d)
+        self.mass = np.full(n, p.film_areal_density_kg_m2 * self.spacing_m * d)
         self.inertia = 0.4 * self.mass * self.radius**2
         self.mtype = np.full(n, FILM, np.int32)
         self.flags = np.zeros(n, np.uint8)
@@ -258,7 +274,7 @@ class PsmScene:
         self.mpos[:, 2] -= 1.0
         self.damping_per_s = p.init_damping_per_s
         frozen = self.flags == 1
-        shift = 0.5 * ((self.shape[0] - 1) * p.particle_diameter_m - p.film_length_m)
+        shift = 0.5 * ((self.shape[0] - 1) * self.spacing_m - p.film_length_m)
         t_move = 0.5
         left = frozen & (self.x[:, 0] < 0.5 * p.film_length_m)
         self.v[left, 0] = shift / t_move
@@ -270,7 +286,8 @@ class PsmScene:
         self.x[frozen & ~left, 0] = p.film_length_m
         self.gravity = np.array(GRAVITY)
         self._run_chunked(p.settle_time_s, progress, "film settling")
-        self.add_parcel(RoundedBox(p.parcel_size_m, p.parcel_mass_kg, p.parcel_rounding_m), p.parcel_x_m)
+        self.add_parcel(RoundedBox(p.parcel_size_m, p.parcel_mass_kg, p.parcel_rounding_m), p.parcel_x_m,
+                        p.parcel_y_m)
         # the effectors rise to their lowest stroke while the parcel settles: a film that a
         # heavy parcel pulls down then comes to rest on them instead of being placed inside them
         rise_s = 2.0

@@ -18,16 +18,17 @@ from dem.scenes.psm import PsmScene
 
 @dataclass(frozen=True)
 class ScriptedWave:
-    start_x_m: float = 0.95
-    """Effector X while it lifts: just behind the parcel's rear edge."""
+    start_x_m: float = 0.15
+    """Effector X while it lifts: where it parks (PsmParams.effector_x_m), behind the parcel."""
     stroke_m: float = 0.55
     """Transport height: lift stroke above the lowest position (eq 4.16; at most 0.55 m)."""
     lift_m_s: float = 0.36
     """Lift speed (Table 4.1: 360 mm/s)."""
     slide_m_s: float = 0.5
     """Slide speed (Table 4.1: at most 1000 mm/s)."""
-    end_x_m: float = 3.35
-    """Where the slide stops (the film's frozen edge is at 3.5 m)."""
+    end_x_m: float = 2.8
+    """Where the slide stops and holds: the parcel slides on to ~3.3 m and rests there (further on it
+    slides over the frozen edge at 3.5 m and falls off)."""
     follow_gap_m: float = 0.0
     """> 0: never slide past parcel_x - follow_gap_m."""
 

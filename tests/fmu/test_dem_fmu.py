@@ -113,7 +113,7 @@ class Dem:
 
 # --- over the PSM scene ------------------------------------------------------------------------
 
-EFFECTOR_START = (0.95, 0.0, 1.466)  # m: the scene default effector, stroke 0 (eq. 4.18)
+EFFECTOR_START = (0.15, 0.0, 1.466)  # m: the scene default effector, stroke 0 (eq. 4.18)
 
 
 @pytest.fixture(scope="module")
@@ -226,7 +226,7 @@ def test_fmi3_dem_fmu_steps_like_the_fmi2_one(dem_fmu: Path, dem3_fmu: Path) -> 
     code = (
         "import fmpy, json, sys\n"
         "kw = dict(stop_time=0.1, output_interval=0.02, output=['parcel_x', 'parcel_z', 'parcel_vz', "
-        "'dem_substeps'], start_values={'effector1_x': 0.95, 'effector1_z': 1.466, 'effector1_vz': 0.3})\n"
+        "'dem_substeps'], start_values={'effector1_x': 0.15, 'effector1_z': 1.466, 'effector1_vz': 0.3})\n"
         "out = {}\n"
         "for tag, path in (('two', sys.argv[1]), ('three', sys.argv[2])):\n"
         "    r = fmpy.simulate_fmu(path, **kw)\n"
@@ -254,7 +254,7 @@ def test_fmi3_surface_arrays_show_the_sagging_film_and_the_parcel_on_it(dem3_fmu
         "import fmpy, json, sys\n"
         "r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.06, output_interval=0.02,\n"
         "    output=['parcel_x', 'parcel_z', 'surface_x', 'surface_z'],\n"
-        "    start_values={'effector1_x': 0.95, 'effector1_z': 1.466})\n"
+        "    start_values={'effector1_x': 0.15, 'effector1_z': 1.466})\n"
         "print(json.dumps({n: r[n].tolist() for n in r.dtype.names}))\n"
     )
     proc = subprocess.run([sys.executable, "-c", code, str(dem3_fmu)], capture_output=True, text=True,

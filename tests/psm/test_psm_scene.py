@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dem.errors import DemError
-from dem.kernels.rigid import sphere_rounded_box
+from dem.kernels.rigid import sphere_convex_mesh, sphere_rounded_box
 from dem.scenes.psm import PsmParams, PsmScene, cache_dir
 from dem.scenes.psm_view import PsmVtkSeries, plot_png, write_vtk
 from dem.vtk import read_vtp
@@ -46,7 +46,7 @@ def test_build_uses_the_cache_and_state_round_trips_bitwise(scene07):
     again = PsmScene.build(s.params)
     assert np.array_equal(again.x, s.x) and np.array_equal(again.parcels.pos, s.parcels.pos)
     a = PsmScene.build(s.params)
-    a.set_effector_pose(0, (0.95, 0.0, a.params.effector_z_m + 0.01), (0.3, 0.0, 0.36))
+    a.set_effector_pose(0, (a.params.effector_x_m[0], 0.0, a.params.effector_z_m + 0.01), (0.3, 0.0, 0.36))
     a.advance(0.05)
     blob = a.save_state()
     a.advance(0.05)
@@ -103,8 +103,18 @@ def test_vtk_and_png(scene07, tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
 
 
+def test_the_parked_effector_does_not_touch_the_film(scene07):
+    """Stroke 0 at the start x: the film hangs clear above the effector."""
+    for s in (scene07,):
+        s.prime()
+        assert np.all(s.effector_force(0) == 0.0)
+        gap = min(-sphere_convex_mesh(*s.x[a], s.radius[a], s.tri[0], s.fnormal[0])[0]
+                  for a in range(s.n_film))
+        assert gap > 0.005, f"the film is {gap * 1e3:.1f} mm above the parked effector"
+
+
 def test_two_effectors_lift_the_film_where_they_are(scene07):
-    p = replace(scene07.params, effector_x_m=(1.0, 3.0))
+    p = replace(scene07.params, effector_x_m=(scene07.params.effector_x_m[0], 3.0))
     s = PsmScene.build(p)
     assert len(s.mpos) == 2
     before = s.film_height_at(3.0)
@@ -115,3 +125,24 @@ def test_two_effectors_lift_the_film_where_they_are(scene07):
     assert s.film_height_at(3.0) > before + 0.1
     assert s.effector_force(1)[2] < -1.0  # the film presses down on the lifting unit
     assert np.all(s.effector_force(0) == 0.0)  # the parked one does not touch the film
+
+
+def test_fast_mesh_contact_matches_the_full_search():
+    """bonds_psm.convex_mesh_contact (face fast path) against rigid.sphere_convex_mesh (all triangles)."""
+    from dem.kernels.bonds_psm import convex_mesh_contact
+    from dem.scenes.effector import EffectorShape, ellipsoid_triangles, face_normals
+
+    tri = ellipsoid_triangles(EffectorShape())
+    normals = face_normals(tri)
+    normals[np.einsum("ij,ij->i", tri[:, 0] - tri.reshape(-1, 3).mean(0), normals) < 0] *= -1
+    rng = np.random.default_rng(0)
+    touching = 0
+    for _ in range(4000):
+        p = rng.uniform(-0.5, 0.5, 3) * np.array([0.3, 1.0, 0.3])
+        ref = sphere_convex_mesh(*p, 0.025, tri, normals)
+        got = convex_mesh_contact(*p, 0.025, tri, normals)
+        assert got[0] == pytest.approx(ref[0], abs=1e-12)
+        if ref[0] > 0:
+            touching += 1
+            np.testing.assert_allclose(got[1:], ref[1:], atol=1e-9)
+    assert touching > 100

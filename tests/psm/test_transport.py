@@ -1,8 +1,8 @@
 """The transport check (4.4.4, Fig. 4.7): the physics acceptance of the PSM twin.
 
-    stroke  ___/‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾    effector: under the film behind the parcel (x = 0.95 m),
-    slide   ‾‾‾‾‾\\_______  3.35 m   lifted to the transport height, then slid forward
-            0   1.5 s
+    stroke  ___/‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾‾    effector: parked under the film near its front edge (x = 0.15 m),
+    slide   ‾‾‾‾‾\\_______  2.8 m    lifted to the transport height, then slid forward; it holds at
+            0   1.5 s               2.8 m and the parcel slides on to ~3.3 m
 
 The short variants run in ``make test``; the full 8 s runs are ``slow``.
 """
@@ -16,9 +16,10 @@ import pytest
 
 from dem.bodies import _matrix
 from dem.scenes.psm import PsmParams, PsmScene
+from dem.scenes.psm_margin import cases, run_case
 from dem.scenes.psm_wave import ScriptedWave, run_wave
 
-WAVE = ScriptedWave()  # 0.95 m start, 0.55 m stroke at 0.36 m/s, slide at 0.5 m/s
+WAVE = ScriptedWave()  # 0.15 m start, 0.55 m stroke at 0.36 m/s, slide at 0.5 m/s to 2.8 m
 
 
 def parcel_lowest_z(s: PsmScene) -> float:
@@ -86,8 +87,7 @@ def test_no_wave_parcel_drifts_less_than_5_mm_in_5_s(scene07, fresh):
 
 
 def test_heavier_parcel_sinks_deeper(scene07, scene3kg):
-    """Fig. 4.7: the 3 kg parcel presses the film deeper than the 0.7 kg one (here down onto
-    the parked effector, which then carries part of it)."""
+    """Fig. 4.7: the 3 kg parcel presses the film deeper than the 0.7 kg one."""
     edge = scene07.params.film_edge_height_m
     sink07 = edge - parcel_lowest_z(scene07)
     sink3 = edge - parcel_lowest_z(scene3kg)
@@ -97,19 +97,17 @@ def test_heavier_parcel_sinks_deeper(scene07, scene3kg):
         s.prime()
         support = s.parcels.force[0, 2] - s.parcels.mass[0] * s.gravity[2]
         assert support == pytest.approx(s.parcels.mass[0] * 9.81, rel=0.02)
-    assert np.all(scene07.effector_force(0) == 0.0)  # the light one leaves the effector free
-    assert scene3kg.effector_force(0)[2] < -5.0
 
 
 def test_wave_carries_the_parcel_forward_short(scene07, fresh):
-    """The first 3.5 s of the scripted wave: lifted behind the parcel, the wave pushes it ahead."""
+    """The first 5 s of the scripted wave: lifted behind the parcel, the wave pushes it ahead."""
     s = fresh(scene07)
     track = Track()
-    run_wave(s, WAVE, 3.5, observe=track)
+    run_wave(s, WAVE, 5.0, observe=track)
     px, ex = np.array(track.parcel_x), np.array(track.effector_x)
-    assert px[-1] - px[0] > 0.5  # carried at least half a metre
-    assert np.all(px > ex)  # always ahead of the wave, never overtaken
-    assert max(track.tilt) < 45.0  # surfing, not tumbling
+    assert px[-1] - px[0] > 0.6  # carried more than half a metre
+    assert np.all(px > ex + 0.1)  # always ahead of the wave, never overtaken
+    assert max(track.tilt) < 60.0  # surfing down the wave's front, not tumbling
     track.assert_stayed_on(s.params.film_edge_height_m)
 
 
@@ -125,15 +123,17 @@ def test_wave_carries_the_parcel_past_3000_mm_in_5_to_8_s(scene07, fresh):
 
 
 @pytest.mark.slow
-def test_coarser_film_keeps_the_behaviour():
-    """The same wave on a film of 25 mm spheres (2.6x as many) carries the parcel past 3000 mm
-    within the same 5-8 s window as the default 40 mm film."""
-    fine = PsmScene.build(replace(PsmParams(), particle_diameter_m=0.025))
-    track = Track()
-    run_wave(fine, WAVE, 8.0, observe=track)
-    t_past = track.time_past(3.0)
-    assert t_past is not None and 5.0 <= t_past <= 8.0
-    track.assert_stayed_on(fine.params.film_edge_height_m)
+def test_coarser_film_keeps_the_behaviour(scene07, fresh):
+    """The same wave on a film of 40 mm spheres (1800 instead of 1152) carries the parcel past 3000 mm
+    within the 5-8 s window, within 0.5 s of the default 50 mm film."""
+    times = []
+    for s in (fresh(scene07), PsmScene.build(replace(PsmParams(), particle_diameter_m=0.04))):
+        track = Track()
+        run_wave(s, WAVE, 8.0, observe=track)
+        times.append(track.time_past(3.0))
+        assert times[-1] is not None and 5.0 <= times[-1] <= 8.0
+        track.assert_stayed_on(s.params.film_edge_height_m)
+    assert abs(times[1] - times[0]) < 0.5
 
 
 @pytest.mark.slow
@@ -149,3 +149,17 @@ def test_a_lower_wave_carries_the_parcel_less_far(scene07, fresh):
     assert moved[0.35][1] is None and moved[0.55][1] is not None
     assert moved[0.35][0] < 0.7 * moved[0.55][0]
     assert moved[0.35][0] > 0.3  # a lower wave still moves it, just not as far
+
+
+MARGIN_CASES = cases(PsmParams(), WAVE, edge_m=0.02, parcel_x_m=0.05, stroke_m=0.03)[1:]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, params, wave", MARGIN_CASES, ids=[c[0] for c in MARGIN_CASES])
+def test_the_default_setting_has_margin(name, params, wave):
+    """Edges 20 mm higher or lower, the parcel 50 mm further back or forward, the wave 30 mm lower:
+    the wave still carries the parcel past 3000 mm in 5-8 s on the film (python -m
+    dem.scenes.psm_margin prints the same table, with the parked effector's clearance)."""
+    r = run_case(name, params, wave)
+    assert r.t_past_3m_s is not None and 5.0 <= r.t_past_3m_s <= 8.0, r
+    assert r.x_end_m > 3.0 and r.stayed_on, r

@@ -50,8 +50,7 @@ def _run(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     return sim.recorded_names, np.asarray(rec.time), np.column_stack([rec[n] for n in sim.recorded_names])
 
 
-# The scenario simulates a 0.8 m section with edges at 1.80 m (the default 0.4 m section let the
-# parcel roll off sideways); the on-film bounds below use the scenario's own film parameters.
+# The on-film bounds below use the scenario's own film parameters (the scene's defaults unless set).
 def test_single_actuation_carries_the_parcel_past_3000_mm(tmp_path: Path) -> None:
     """`cosim run` as `make demo` runs it: the parcel passes x = 3.0 m within the 10 s, on the film."""
     results = tmp_path / "results"
@@ -124,9 +123,17 @@ def test_virtual_commissioning_plc_drives_the_actuators_and_sees_the_parcel(tmp_
 
 
 @pytest.mark.slow
-def test_multi_actuation_hands_the_parcel_over(tmp_path: Path) -> None:
+def test_multi_actuation_unit_2_carries_the_parcel_past_3000_mm(tmp_path: Path) -> None:
+    """4.5.1 with a scripted two-unit wave: unit 1 lifts the film, unit 2 comes back under it,
+    the units swap heights and unit 2 carries the parcel past 3.0 m, on the film."""
     _, path = _copy("psm_multi_actuation", tmp_path)
     names, t, v = _run(path)
     col = {n: v[:, i] for i, n in enumerate(names)}
-    assert col["dem.parcel_x"].max() > 3.0
-    assert (col["actuator2.P_x"] - col["actuator1.P_x"]).min() > 0.3  # the units never meet
+    x, y = col["dem.parcel_x"], col["dem.parcel_y"]
+    assert x[0] == pytest.approx(1.3, abs=0.05)
+    assert x.max() > 3.0, f"the parcel got only to x = {x.max():.3f} m"
+    assert np.abs(y).max() < SCENE_DEFAULTS["film_width"] / 2  # on the section all the way
+    assert col["dem.parcel_z"].min() > SCENE_DEFAULTS["film_edge_height"] - 0.8
+    back = np.argmax(col["actuator2.P_x"] < 1.0)  # unit 2 got behind the parcel ...
+    assert back > 0 and x[back] > col["actuator2.P_x"][back] + 0.15
+    assert (col["actuator2.P_x"] - col["actuator1.P_x"]).min() > 0.3  # ... and the units never met
