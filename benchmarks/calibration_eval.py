@@ -56,6 +56,7 @@ def main() -> None:
           "reference: 3021/2347 particles, dt 1e-5 s, 30 s/15 s")
     print(f"scenes: {sc}\n        {dc}\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"BENCH eval_s={best:.1f} cpu_s={best_cpu:.1f} particles_static={static.n_particles} "
+          f"heaps={static.cfg.heaps} "
           f"particles_dynamic={drum.n_particles} dt={static.cfg.dt_s} material={args.material}")
 
 

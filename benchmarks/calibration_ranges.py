@@ -68,7 +68,22 @@ def run_material(material: str, out: Path, cache_dir: Path, points: list[dict[st
     return rows
 
 
-def plot(results: dict[str, list[dict]], path: Path) -> None:
+def cached_evaluations(cache_dir: Path, material: str, code: str | None = None) -> list[tuple[float, float]]:
+    """(static, dynamic) of every live evaluation of ``material`` in the disk cache (any run) made
+    with the code version ``code`` (None: any)."""
+    out = []
+    for f in sorted(Path(cache_dir).glob(f"evals_{material}_*.jsonl")):
+        lines = f.read_text().splitlines()
+        if not lines or (code and json.loads(lines[0]).get("header", {}).get("code") != code):
+            continue
+        for line in lines[1:]:
+            row = json.loads(line)
+            if "params" in row:
+                out.append((float(row["static_deg"]), float(row["dynamic_deg"])))
+    return out
+
+
+def plot(results: dict[str, list[dict]], path: Path, extra: dict[str, list] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -81,6 +96,10 @@ def plot(results: dict[str, list[dict]], path: Path) -> None:
         b = table_5_1(mat)
         s = [r["static_deg"] for r in rows]
         d = [r["dynamic_deg"] for r in rows]
+        more = (extra or {}).get(mat, [])
+        if more:
+            ax.scatter([p[0] for p in more], [p[1] for p in more], color=colour, s=6, alpha=0.35,
+                       label=f"{mat}: other live evaluations (calibration runs)")
         ax.scatter(s, d, color=colour, s=18, label=f"{mat}: live corners")
         for r in rows:
             ax.annotate(f"{r['cof']:.1f}/{r['corf']:.1f}/{r['cohesion_j_m3'] / 1e3:.0f}k",
@@ -104,9 +123,24 @@ def main() -> None:
     ap.add_argument("--materials", default="plastic_granulate,wood_pellets,wet_sand")
     ap.add_argument("--out", type=Path, default=Path("results/calibration"))
     ap.add_argument("--cache-dir", type=Path, default=Path("results/calibration_cache"))
+    ap.add_argument("--plot-only", action="store_true", help="replot the CSVs in --out with every cached "
+                    "live evaluation of the materials as small dots")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     results = {}
+    if args.plot_only:
+        for mat in args.materials.split(","):
+            f = args.out / f"ranges_{mat}.csv"
+            if f.exists():
+                with open(f, newline="") as fh:
+                    results[mat] = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+        meta = {m: args.out / f"ranges_{m}.json" for m in results}
+        code = {m: json.loads(p.read_text())["code_version"] if p.exists() else None for m, p in meta.items()}
+        extra = {m: cached_evaluations(args.cache_dir, m, code[m]) for m in results}
+        plot(results, args.out / "ranges.png", extra)
+        print(f"{args.out / 'ranges.png'}: " + ", ".join(f"{m} {len(r)} corners + {len(extra[m])} cached"
+                                                       for m, r in results.items()))
+        return
     for mat in args.materials.split(","):
         results[mat] = run_material(mat, args.out, args.cache_dir, corners())
         plot(results, args.out / "ranges.png")
