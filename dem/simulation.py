@@ -29,7 +29,7 @@ from dem.timestep import check_timestep
 K_START = 12  # neighbour row width (a settled monodisperse bed needs <= 11); grows on overflow
 PARALLEL_MIN = 1000  # below this many particles the serial kernels are faster (thread wake-up)
 PROBE_EVERY_S = 30.0  # wall-clock seconds between serial/parallel timing probes (parallel=None)
-MESH_COMPILED_MIN = 16  # steps worth one compiled call with meshes (packing them costs ~0.7 ms)
+MESH_COMPILED_MIN = 2  # steps worth a compiled call with meshes (one step: the same either way)
 
 
 class _Kernels:
@@ -363,8 +363,6 @@ class Simulation:
     def _mesh_steps(self, n: int) -> None:
         """n steps with triangle meshes: compiled while their velocities are constant, a Python
         step where a motion function or the end of a set_pose move needs one."""
-        from numba.typed import List
-
         from dem.kernels import mesh_driver
 
         meshes = self._compiled_meshes()
@@ -381,7 +379,7 @@ class Simulation:
             steps, status = kern(k, *self._args(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0,
                                  self.ctl, self._wall_table, self._wref, self._wmask, self._hwt, self._hwr,
                                  self._bounds, self.pair_table, self.gravity, self.dt, self.skin,
-                                 self.rolling_on, self.cohesion_on, self._fbuf, self._tbuf, List(packed))
+                                 self.rolling_on, self.cohesion_on, self._fbuf, self._tbuf, tuple(packed))
             for m, pk in zip(meshes, packed, strict=True):
                 m._unpack(pk, steps + status, self.dt, self.n)
             self.steps_done += steps

@@ -5,7 +5,8 @@ The same sequence and arithmetic as ``Simulation._python_step`` with the meshes'
 q <- exp(omega dt / 2) q, normalised) -> rebuild if needed -> pair and wall forces -> mesh forces
 (double-buffered history) -> closing half kick. The results equal the Python loop bitwise.
 
-Each mesh is a tuple (see ``TriangleMesh._pack``): body-frame vertices, faces, edges, normals,
+``meshes`` is a tuple (one numba specialisation per number of meshes) of one tuple per mesh
+(see ``TriangleMesh._pack``): body-frame vertices, faces, edges, normals,
 its triangle grid, pose (origin 3, R 9), motion (v 3, omega 3), quaternion (4), history buffers,
 chunk sums (N and N m on the mesh) and overflow flags, and ``scal`` = [grid cell (m), material
 type, rolling, history parity, particles with an overflow so far].

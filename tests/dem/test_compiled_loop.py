@@ -88,7 +88,7 @@ def test_mesh_overflow_warning_survives_the_compiled_loop():
 
 
 def test_a_few_steps_with_meshes_stay_in_python():
-    """Packing the meshes for a compiled call costs more than a handful of Python steps."""
+    """A single step with meshes is as fast in Python (packing the meshes costs about a step)."""
     sim, floor = _scene(True, False)
     sim.step(1)
     calls = []
