@@ -19,7 +19,11 @@ _NUMERIC = ("Real", "Integer")
 
 
 def value_fits(var: Variable, value: object) -> bool:
-    """Whether a scenario value can be given to a variable of this type (no bool for numbers)."""
+    """Whether a scenario value can be given to a variable of this type (no bool for numbers);
+    an array variable takes a list of exactly its size."""
+    if var.shape:
+        return isinstance(value, list) and len(value) == var.size and all(
+            value_fits(Variable(var.name, var.causality, var.type), v) for v in value)
     if isinstance(value, bool) and var.type != "Boolean":
         return False
     return isinstance(value, _ACCEPTS[var.type])
@@ -75,13 +79,35 @@ class _Checker:
             if src is None or dst is None:
                 continue
             scaled = conn.gain != 1.0 or conn.offset != 0.0
-            if src.type != dst.type and not (src.type == "Integer" and dst.type == "Real"):
+            if src.shape or dst.shape:
+                self._array_connection(i, conn.from_, src, conn.to, dst, scaled)
+            elif src.type != dst.type and not (src.type == "Integer" and dst.type == "Real"):
                 self.add(("connections", i), f"type mismatch: '{conn.from_}' is {src.type} but "
                          f"'{conn.to}' is {dst.type}; connect variables of the same type")
             elif scaled and (src.type not in _NUMERIC or dst.type != "Real"):
                 self.add(("connections", i, "gain"), f"gain/offset need a Real target and a numeric source "
                          f"('{conn.from_}' is {src.type}, '{conn.to}' is {dst.type}); remove them")
         return set(fed)
+
+    def _array_connection(self, i: int, src_name: str, src: Variable, dst_name: str, dst: Variable,
+                          scaled: bool) -> None:
+        """An array connects only to an array of the same size and type, unscaled."""
+        def what(var: Variable) -> str:
+            return f"an array of {var.size} {var.type} (shape {list(var.shape)})" if var.shape else \
+                f"a scalar {var.type}"
+
+        if not (src.shape and dst.shape):
+            self.add(("connections", i), f"'{src_name}' is {what(src)} but '{dst_name}' is {what(dst)}; "
+                     "an array connects only to an array input of the same size")
+        elif src.size != dst.size:
+            self.add(("connections", i), f"size mismatch: '{src_name}' is {what(src)} but '{dst_name}' is "
+                     f"{what(dst)}; connect arrays of the same size")
+        elif src.type != dst.type and not (src.type == "Integer" and dst.type == "Real"):
+            self.add(("connections", i), f"type mismatch: '{src_name}' is {what(src)} but '{dst_name}' "
+                     f"is {what(dst)}; connect arrays of the same type")
+        elif scaled:
+            self.add(("connections", i, "gain"), f"gain/offset are not supported on array connections "
+                     f"('{src_name}' -> '{dst_name}'); remove them")
 
     def start_values(self) -> set[str]:
         given = set()
@@ -98,8 +124,11 @@ class _Checker:
                                  f"no {allowed[0]} '{vname}' on participant '{spec.name}' "
                                  f"({allowed[0]}s: {_names(variables, allowed[0])}){hint}")
                     elif not value_fits(var, value):
+                        what = f"an array of {var.size} {var.type}" if var.shape else var.type
+                        listed = var.shape and isinstance(value, list)
+                        shown = f"{len(value)} values" if listed else repr(value)
                         self.add(("participants", i, field, vname),
-                                 f"'{spec.name}.{vname}' is {var.type}; {value!r} is not")
+                                 f"'{spec.name}.{vname}' is {what}; {shown} is not")
                     else:
                         given.add(f"{spec.name}.{vname}")
         return given
@@ -108,6 +137,10 @@ class _Checker:
         for i, event in enumerate(self.scenario.events):
             var = self.lookup(("events", i, "variable"), event.variable, ("input", "output", "parameter"))
             if var is None:
+                continue
+            if var.shape:
+                self.add(("events", i, "variable"), f"'{event.variable}' is an array (shape "
+                         f"{list(var.shape)}); events act on scalar variables only")
                 continue
             if event.action == "set" and not value_fits(var, event.value):
                 self.add(("events", i, "value"), f"'{event.variable}' is {var.type}; {event.value!r} is not")

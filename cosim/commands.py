@@ -161,8 +161,11 @@ def inspect_fmu(path: Path) -> None:
     for col in ("name", "causality", "type", "unit", "start", "description"):
         table.add_column(col)
     for v in fmu_variables(md):
-        table.add_row(v.name, v.causality, v.type, v.unit or "", "" if v.start is None else repr(v.start),
-                      v.description)
+        kind = f"{v.type}[{', '.join(map(str, v.shape))}]" if v.shape else v.type  # an array: its dimensions
+        start = "" if v.start is None else repr(v.start)
+        if v.shape and isinstance(v.start, list) and len(set(v.start)) == 1:
+            start = f"{v.start[0]!r} (all {v.size})"  # not 64 zeros in a row
+        table.add_row(v.name, v.causality, kind, v.unit or "", start, v.description)
     console = Console(width=max(100, Console().width))
     console.print(table)
     console.print(f"can get/set state: {bool(cs.canGetAndSetFMUstate)}, "

@@ -232,10 +232,11 @@ class Cosimulation:
             slot.dirty.clear()
             self._publish(name, slot.participant.get_outputs())
         self._ready = True
-        types = [self._slots[p].variables[v].type if v in self._slots[p].variables else "Real"
-                 for p, v in self._record_names]
+        known = [self._slots[p].variables.get(v) for p, v in self._record_names]
+        types = [var.type if var is not None else "Real" for var in known]
+        shapes = [var.shape if var is not None else () for var in known]  # arrays: 2-D / name[k]
         for rec in self.recorders:
-            rec.open(self.recorded_names, types)
+            rec.open(self.recorded_names, types, shapes)
         self._record()
         return self.outputs()
 

@@ -7,12 +7,13 @@ See DESIGN.md, "The participant interface".
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
 
-Value = float | int | bool | str
+Value = float | int | bool | str | list[float]  # a list: the values of an array variable, row-major
 Causality = Literal["input", "output", "parameter"]
 VarType = Literal["Real", "Integer", "Boolean", "String"]
 
@@ -29,6 +30,16 @@ class Variable:
     description: str = ""
     required: bool = False
     """An input the participant cannot run without (validation warns when unconnected)."""
+    shape: tuple[int, ...] = ()
+    """Dimensions of an array variable (FMI 3.0), ``()`` for a scalar; its value is a flat list."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "shape", tuple(int(n) for n in self.shape))  # lists arrive over msgpack
+
+    @property
+    def size(self) -> int:
+        """Number of values: the product of the dimensions, 1 for a scalar."""
+        return math.prod(self.shape)
 
 
 class Participant(ABC):

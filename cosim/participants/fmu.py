@@ -12,6 +12,7 @@ import collections
 import contextlib
 import ctypes
 import logging
+import math
 import shutil
 import tempfile
 from collections.abc import Callable, Mapping
@@ -79,20 +80,22 @@ class _FmiAdapter:
 
     # --- per-step closures: each returns the FMI status (and values, for getters) --------------
 
-    def _args(self, kind: str, vrs: list[int]) -> tuple[Any, tuple]:
-        """The value buffer and the argument tuple of a get/set of these value references."""
+    def _args(self, kind: str, vrs: list[int], n_values: int | None) -> tuple[Any, tuple]:
+        """The value buffer and the argument tuple of a get/set of these value references
+        (``n_values``: all their values together, more than ``len(vrs)`` for an array, FMI 3)."""
         n = len(vrs)
-        buf = (self.ctypes[kind] * n)()
+        n_values = n if n_values is None else n_values
+        buf = (self.ctypes[kind] * n_values)()
         args = (self.fmu.component, (ctypes.c_uint * n)(*vrs), n, buf)
-        return buf, args + (n,) if self.counts_values else args
+        return buf, args + (n_values,) if self.counts_values else args
 
     def _fn(self, op: str, kind: str) -> Callable:
         return self.fmu._functions[f"{self.prefix}{op}{self.cname[kind]}"]
 
-    def setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
+    def setter(self, kind: str, vrs: list[int], n_values: int | None = None) -> Callable[[list[Value]], int]:
         if kind not in self.ctypes:
             return self._slow_setter(kind, vrs)
-        f, (buf, args) = self._fn("Set", kind), self._args(kind, vrs)
+        f, (buf, args) = self._fn("Set", kind), self._args(kind, vrs, n_values)
 
         def set_values(values: list[Value]) -> int:
             buf[:] = values
@@ -100,10 +103,11 @@ class _FmiAdapter:
 
         return set_values
 
-    def getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
+    def getter(self, kind: str, vrs: list[int],
+               n_values: int | None = None) -> Callable[[], tuple[int, list[Value]]]:
         if kind not in self.ctypes:
             return self._slow_getter(kind, vrs)
-        f, (buf, args) = self._fn("Get", kind), self._args(kind, vrs)
+        f, (buf, args) = self._fn("Get", kind), self._args(kind, vrs, n_values)
         return lambda: (f(*args), buf[:])
 
     def _slow_setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
@@ -280,20 +284,33 @@ def read_model(path: Path) -> Any:
 
 
 def fmu_variables(md: Any) -> list[Variable]:
-    """Inputs, outputs and parameters of an FMU in the participant vocabulary."""
+    """Inputs, outputs and parameters of an FMU in the participant vocabulary.
+
+    FMI 3.0 arrays of numbers and Booleans are variables with a ``shape`` (their dimensions, as
+    fmpy resolved them from the model description) and a flat row-major list as value; String
+    arrays are left out (no recorder or connection takes them).
+    """
     out = []
     for v in md.modelVariables:
         causality = _CAUSALITY.get(v.causality)
         kind = _TYPE.get(v.type)
-        if causality is None or kind is None or v.shape:
+        shape = tuple(v.shape or ())
+        if causality is None or kind is None or (shape and kind == "String"):
             continue
         start = None
         if v.start is not None:
-            start = _parse_start(kind, v.start)
+            start = _parse_array_start(kind, v.start, shape) if shape else _parse_start(kind, v.start)
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
         out.append(Variable(v.name, causality, kind, unit, start, v.description or "",
-                            required=False))
+                            required=False, shape=shape))
     return out
+
+
+def _parse_array_start(kind: str, text: Any, shape: tuple[int, ...]) -> list[Value]:
+    """An array's start: FMI 3.0 lists its values separated by spaces; one value fills the array."""
+    values = [_parse_start(kind, item) for item in str(text).split()]
+    size = math.prod(shape)
+    return values * size if len(values) == 1 else values
 
 
 def _parse_start(kind: str, text: Any) -> Value:
@@ -318,6 +335,7 @@ class FmuParticipant(Participant):
         self._variables = fmu_variables(self.md)
         self._by_name = {v.name: v for v in self.md.modelVariables}
         self._kind = {v.name: v.type for v in self._variables}
+        self._size = {v.name: v.size for v in self._variables if v.shape}  # array variables only
         self._unzip_dir: str | None = None
         self._api: _FmiAdapter | None = None
         self._time = 0.0
@@ -389,19 +407,25 @@ class FmuParticipant(Participant):
             raise ParticipantError(self.name, "load", f"cannot load the FMU's binary: {exc}") from exc
         self._call("instantiate", self._api.instantiate, self._on_log)
         self._generation += 1
-        self._get_plan = [(kind, self._api.getter(kind, vrs), names)
-                          for kind, vrs, names in self._groups(self._outputs)]
+        self._get_plan = [(kind, self._api.getter(kind, vrs, n_values), names)
+                          for kind, vrs, names, n_values in self._groups(self._outputs)]
         self._set_plans = {}
         # an FMU whose state we may restore must not drop its history (noSetFMUStatePriorToCurrentPoint)
         self._do_step = self._api.stepper(no_set_prior=not self.can_save_state)
 
-    def _groups(self, names: list[str]) -> list[tuple[str, list[int], list[str]]]:
+    def _groups(self, names: list[str]) -> list[tuple[str, list[int], list[str], int | None]]:
+        """One FMI get/set per type for the scalars, and one per array (``n_values``: its size)."""
         groups: dict[str, tuple[list[int], list[str]]] = {}
+        arrays = []
         for name in names:
+            vr = self._by_name[name].valueReference
+            if name in self._size:
+                arrays.append((self._kind[name], [vr], [name], self._size[name]))
+                continue
             vrs, nms = groups.setdefault(self._kind[name], ([], []))
-            vrs.append(self._by_name[name].valueReference)
+            vrs.append(vr)
             nms.append(name)
-        return [(kind, vrs, nms) for kind, (vrs, nms) in groups.items()]
+        return [(kind, vrs, nms, None) for kind, (vrs, nms) in groups.items()] + arrays
 
     def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:
         self._time = start_time
@@ -418,8 +442,8 @@ class FmuParticipant(Participant):
             raise ParticipantError(self.name, "set", f"no variable {', '.join(map(repr, unknown))} "
                                    f"(inputs and parameters: {settable})", self._time)
         position = {name: i for i, name in enumerate(key)}
-        plan = [(kind, self._api.setter(kind, vrs), [position[n] for n in names])
-                for kind, vrs, names in self._groups(list(key))]
+        plan = [(kind, self._api.setter(kind, vrs, n_values), [position[n] for n in names])
+                for kind, vrs, names, n_values in self._groups(list(key))]
         self._set_plans[key] = plan
         return plan
 
@@ -431,6 +455,8 @@ class FmuParticipant(Participant):
         vals = list(values.values())
         for kind, setter, index in plan:
             group = vals if len(plan) == 1 else [vals[i] for i in index]
+            if key[index[0]] in self._size:
+                group = self._array_values(key[index[0]], group[0])
             if kind != "Real":
                 group = [_CAST[kind](v) for v in group]
             try:
@@ -439,6 +465,18 @@ class FmuParticipant(Participant):
                 raise self._failure("set", exc, kind) from exc
             if status and status != 1:
                 raise self._failure("set", status, kind)
+
+    def _array_values(self, name: str, value: Any) -> list[Value]:
+        """The flat values for an array variable; a wrong count is refused, naming the variable."""
+        try:
+            flat = list(value.ravel().tolist() if hasattr(value, "ravel") else value)
+        except TypeError:
+            flat = None
+        if flat is None or len(flat) != self._size[name]:
+            got = f"{len(flat)} values" if flat is not None else f"{type(value).__name__} {value!r}"
+            raise ParticipantError(self.name, "set", f"array '{name}' takes {self._size[name]} values "
+                                   f"(shape {self._by_name[name].shape}); got {got}", self._time)
+        return flat
 
     def step(self, t: float, dt: float) -> None:
         self._time = t
@@ -461,7 +499,10 @@ class FmuParticipant(Participant):
                 raise self._failure("get", status, kind)
             if kind == "Boolean":
                 values = [bool(v) for v in values]
-            out.update(zip(names, values, strict=True))
+            if names[0] in self._size:
+                out[names[0]] = values  # an array: its values are one value
+            else:
+                out.update(zip(names, values, strict=True))
         return out
 
     @property
