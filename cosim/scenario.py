@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from cosim.errors import Problem, ScenarioError
 
 Scalar = float | int | bool | str
+VariableValue = Scalar | list[Scalar]  # a list: the values of an FMI 3.0 array, row-major
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "scenarios" / "schema.json"
 
 
@@ -62,11 +63,13 @@ class ParticipantSpec(_Model):
         ..., description="fmu: path to a .fmu, or to a pythonfmu .py script built into a cache; "
         "python/agent: `package.module:attr` or `path/file.py:attr`; paths are relative to the file."
     )
-    parameters: dict[str, Scalar] = Field(
-        default_factory=dict, description="Values of parameters, set before initialisation."
+    parameters: dict[str, VariableValue] = Field(
+        default_factory=dict,
+        description="Values of parameters, set before initialisation (an array: a list of its values)."
     )
-    start_values: dict[str, Scalar] = Field(
-        default_factory=dict, description="Start values of inputs and states, set before initialisation."
+    start_values: dict[str, VariableValue] = Field(
+        default_factory=dict, description="Start values of inputs and states, set before initialisation "
+        "(an array: a list of all its values)."
     )
     step_multiple: int = Field(
         1, ge=1, description="Step every n communication steps with n times the step (multi-rate)."

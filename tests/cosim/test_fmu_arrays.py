@@ -198,6 +198,28 @@ def test_cosim_run_records_and_connects_surface_z_as_fmpy_reads_it(dem3: Path, a
     assert table.shape == (expected.shape[0], len(columns)) and len(columns) == 1 + 1 + 64 + 1 + 64 + 64 + 1
 
 
+def test_arrays_cross_zenoh_from_a_served_dem_fmu(dem3: Path, by_fmpy: dict, tmp_path: Path,
+                                                  free_tcp_port: int) -> None:
+    """The DEM FMU served by `cosim serve`: its array's shape and values travel over zenoh."""
+    from transport.served import start_server
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port}"
+    served_yaml = tmp_path / "dem.yaml"
+    served_yaml.write_text(yaml.safe_dump({"name": "dem", "kind": "fmu", "source": str(dem3)}))
+    served = start_server(served_yaml, endpoint)
+    try:
+        scenario = _scenario(dem3, CONNECT, "hdf5")
+        scenario["participants"][0]["transport"] = {"kind": "zenoh", "endpoint": endpoint, "timeout_s": 60.0}
+        proc = _cosim("run", scenario, tmp_path, "remote")
+    finally:
+        served.stop()
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (run_dir,) = (tmp_path / "remote" / "dem3_arrays").iterdir()
+    surface = read_column(run_dir / "timeseries.h5", "dem.surface_z")
+    np.testing.assert_allclose(surface, by_fmpy["surface_z"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(read_column(run_dir / "timeseries.h5", "probe.z_seen")[1:], surface[:-1])
+
+
 def test_validate_refuses_array_connections_of_another_size_or_to_a_scalar(dem3: Path,
                                                                            tmp_path: Path) -> None:
     bad = [{"from": "dem.surface_z", "to": "probe.z"},  # 64 -> 32
@@ -212,6 +234,30 @@ def test_validate_refuses_array_connections_of_another_size_or_to_a_scalar(dem3:
     assert "connections[0]" in out and "connections[1]" in out and "connections[2]" not in out
     ok = _cosim("validate", _scenario(dem3, CONNECT), tmp_path, "good")
     assert ok.returncode == 0, ok.stdout + ok.stderr
+
+
+def test_an_array_input_takes_its_start_values_as_a_list(array_fmu: Path, tmp_path: Path) -> None:
+    profile = [0.25 * i for i in range(64)]
+    scenario = {
+        "name": "array_start", "start_time": 0.0, "stop_time": 0.3, "step_size": 0.1,
+        "participants": [{"name": "arr", "kind": "fmu", "source": str(array_fmu),
+                          "start_values": {"profile": profile}}],
+        "recording": {"variables": ["arr.doubled", "arr.total"], "format": "hdf5"},
+    }
+    proc = _cosim("run", scenario, tmp_path, "start")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (run_dir,) = (tmp_path / "start" / "array_start").iterdir()
+    doubled = read_column(run_dir / "timeseries.h5", "arr.doubled")
+    assert doubled.shape == (4, 64)
+    np.testing.assert_array_equal(doubled[0], 0.0)  # before the first doStep
+    np.testing.assert_array_equal(doubled[1:], [[2.0 * v for v in profile]] * 3)
+    assert list(read_column(run_dir / "timeseries.h5", "arr.total")[1:]) == [sum(profile)] * 3
+    scenario["participants"][0]["start_values"] = {"profile": profile[:10], "total": [1.0, 2.0]}
+    bad = _cosim("validate", scenario, tmp_path, "bad_start")
+    out = bad.stdout + bad.stderr
+    assert bad.returncode == 1, out
+    assert "'arr.profile' is an array of 64 Real; 10 values is not" in out
+    assert "'arr.total' is Real; [1.0, 2.0] is not" in out
 
 
 def test_recorders_keep_arrays_and_refuse_a_row_of_the_wrong_size(tmp_path: Path) -> None:
