@@ -3,7 +3,8 @@
 Each step (velocity Verlet, LIGGGHTS order): half kick + drift -> walls move -> neighbour list
 rebuilt if a particle moved more than skin/2 -> pair forces -> built-in walls + gravity ->
 Python geometries' add_forces -> interactions' add_forces -> closing half kick -> interactions'
-integrate. Without Python geometries or interactions the whole loop runs in one compiled call.
+integrate. Without interactions, and with triangle meshes only in constant motion (or none),
+the whole loop of ``step(n)`` runs in one compiled call (kernels/driver.py, kernels/mesh_driver.py).
 """
 
 from __future__ import annotations
