@@ -9,6 +9,8 @@ from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
+
 from cosim.master import RunSummary
 from cosim.recorders import read_series
 
@@ -83,6 +85,18 @@ def _event_times(scenario_yaml: Path) -> list[tuple[float, str]]:
         return []  # a hand-edited scenario.yaml must not stop the plot
 
 
+def plot_panels(columns: list[str]) -> list[tuple[str, list[int]]]:
+    """(label, column indices) per panel: one per scalar, one per array (its ``name[k]`` columns)."""
+    panels: list[tuple[str, list[int]]] = []
+    for j, name in enumerate(columns[1:], start=1):
+        base, bracket, _ = name.partition("[")
+        if bracket and name.endswith("]") and panels and panels[-1][0] == f"{base}[]":
+            panels[-1][1].append(j)
+        else:
+            panels.append((f"{base}[]" if bracket and name.endswith("]") else name, [j]))
+    return panels
+
+
 def plot(series_path: Path, out: Path | None = None, max_panels: int = 8) -> Path:
     """Plot every recorded variable against time into a PNG (one panel per variable)."""
     import matplotlib
@@ -92,13 +106,17 @@ def plot(series_path: Path, out: Path | None = None, max_panels: int = 8) -> Pat
 
     series_path = find_series(series_path)
     columns, data = read_series(series_path)
-    names = columns[1:][:max_panels]
+    names = plot_panels(columns)[:max_panels]
     out = Path(out) if out is not None else series_path.parent / "plot.png"
     fig, axes = plt.subplots(max(1, len(names)), 1, sharex=True, squeeze=False,
                              figsize=(8, 1.8 + 1.6 * max(1, len(names))))
     events = _event_times(series_path.parent / "scenario.yaml")
-    for ax, (j, name) in zip(axes[:, 0], enumerate(names, start=1), strict=False):
-        ax.plot(data[:, 0], data[:, j], lw=1.2)
+    for ax, (name, js) in zip(axes[:, 0], names, strict=False):
+        if len(js) == 1:
+            ax.plot(data[:, 0], data[:, js[0]], lw=1.2)
+        else:  # an array: index over time, coloured by value
+            mesh = ax.pcolormesh(data[:, 0], np.arange(len(js)), data[:, js].T, shading="nearest")
+            fig.colorbar(mesh, ax=ax, pad=0.01)
         for t_s, label in events:
             ax.axvline(t_s, color="0.5", ls="--", lw=0.8)
             if ax is axes[0, 0]:

@@ -24,6 +24,7 @@ import yaml
 
 from cosim.participant import Participant, Value, Variable
 from cosim.recorders import CsvRecorder, Hdf5Recorder, read_column, read_series
+from cosim.results import plot_panels
 
 H = 0.02  # s, communication step (the DEM FMU's default output step)
 STOP = 0.06  # s: three steps of the PSM scene, as tests/fmu/test_dem_fmu.py runs it
@@ -196,6 +197,11 @@ def test_cosim_run_records_and_connects_surface_z_as_fmpy_reads_it(dem3: Path, a
     np.testing.assert_allclose(read_column(series, "arr.total")[1:], surface[:-1].sum(axis=1), rtol=1e-12)
     columns, table = read_series(series)
     assert table.shape == (expected.shape[0], len(columns)) and len(columns) == 1 + 1 + 64 + 1 + 64 + 64 + 1
+    # plot.png: one panel per array (its 64 columns), not one per element
+    panels = plot_panels(columns)
+    assert [label for label, _ in panels] == ["dem.parcel_z", "dem.surface_z[]", "probe.lowest",
+                                              "probe.z_seen[]", "arr.doubled[]", "arr.total"]
+    assert panels[1][1] == list(range(2, 66)) and (run_dir / "plot.png").stat().st_size > 1000
 
 
 def test_arrays_cross_zenoh_from_a_served_dem_fmu(dem3: Path, by_fmpy: dict, tmp_path: Path,
