@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numba as nb
+import numpy as np
 
 from dem.kernels.bonds import bond_forces
 from dem.kernels.bonds_stepper import drift, half_kick
@@ -40,16 +41,16 @@ def place_meshes(body_tri, body_normal, mpos, mangle_x, tri, fnormal):
 
 
 @nb.njit(cache=True, nogil=True)
-def convex_mesh_contact(px, py, pz, rs, tri, fnormal):
+def convex_mesh_contact(px, py, pz, rs, tri, fnormal, offset):
     """``rigid.sphere_convex_mesh`` with a fast path: when the sphere's centre projects inside the
     triangle whose plane is farthest from it, that projection is the closest point of the convex
     mesh (no point of it is farther out than that plane), so the search over all triangles is
-    skipped. Otherwise (edges, vertices) the full search. Returns (delta, nx, ny, nz)."""
+    skipped. Otherwise (edges, vertices) the full search. ``offset[t]`` = n_t . (a vertex of t).
+    Returns (delta, nx, ny, nz)."""
     best = -math.inf
     kb = 0
     for t in range(tri.shape[0]):
-        dpl = ((px - tri[t, 0, 0]) * fnormal[t, 0] + (py - tri[t, 0, 1]) * fnormal[t, 1]
-               + (pz - tri[t, 0, 2]) * fnormal[t, 2])
+        dpl = px * fnormal[t, 0] + py * fnormal[t, 1] + pz * fnormal[t, 2] - offset[t]
         if dpl > best:
             best = dpl
             kb = t
@@ -101,6 +102,10 @@ def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body_tri, tri, fnormal
         X, Y, Z = mcentre[m, 0], mcentre[m, 1], mcentre[m, 2]
         wx, wy, wz = momega[m, 0], momega[m, 1], momega[m, 2]
         c, sn = math.cos(mangle[m]), math.sin(mangle[m])
+        offset = np.empty(tri.shape[1])
+        for t in range(tri.shape[1]):
+            offset[t] = (tri[m, t, 0, 0] * fnormal[m, t, 0] + tri[m, t, 0, 1] * fnormal[m, t, 1]
+                         + tri[m, t, 0, 2] * fnormal[m, t, 2])
         for ci in range(ncand[m]):
             a = cand[m, ci]
             rs = radius[a]
@@ -110,7 +115,7 @@ def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body_tri, tri, fnormal
                 for k in range(6):
                     hist[m, a, k] = 0.0
                 continue
-            delta, nx, ny, nz = convex_mesh_contact(x[a, 0], x[a, 1], x[a, 2], rs, tri[m], fnormal[m])
+            delta, nx, ny, nz = convex_mesh_contact(x[a, 0], x[a, 1], x[a, 2], rs, tri[m], fnormal[m], offset)
             if delta <= 0.0:
                 for k in range(6):
                     hist[m, a, k] = 0.0

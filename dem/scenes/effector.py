@@ -25,9 +25,10 @@ class EffectorShape:
     of action spans the PSM scene's 0.8 m section. A narrower one (0.15 m) lifts a ridge across
     which the parcel, sliding at its friction limit, drifts off sideways: a 2 mm offset reaches the
     section's edge within 4 s; with 0.40 m a 5 mm offset stays within 7 mm."""
-    n_longitude: int = 16
-    """Segments around Z."""
-    n_latitude: int = 8
+    n_longitude: int = 12
+    """Segments around Z (12 x 6: 120 triangles; 16 x 8 gives the same transport at twice the
+    contact cost: 6.8 vs 6.7 s past 3.0 m)."""
+    n_latitude: int = 6
     """Segments pole to pole."""
 
 

@@ -68,8 +68,9 @@ def run_case(name: str, params: PsmParams, wave: ScriptedWave, seconds: float = 
 
 
 def cases(base: PsmParams, wave: ScriptedWave, edge_m: float, parcel_x_m: float,
-          stroke_m: float) -> list[tuple[str, PsmParams, ScriptedWave]]:
-    """The default and its neighbours: edges up and down, parcel start back and forth, wave lower."""
+          stroke_m: float, parcel_y_m: float = 0.0) -> list[tuple[str, PsmParams, ScriptedWave]]:
+    """The default and its neighbours: edges up and down, parcel start back and forth, wave lower,
+    and (parcel_y_m > 0) the parcel off the middle across."""
     out = [("default", base, wave)]
     for sign in (+1, -1):
         out.append((f"edges {sign * edge_m * 1e3:+.0f} mm",
@@ -78,6 +79,8 @@ def cases(base: PsmParams, wave: ScriptedWave, edge_m: float, parcel_x_m: float,
         out.append((f"parcel x {sign * parcel_x_m * 1e3:+.0f} mm",
                     replace(base, parcel_x_m=base.parcel_x_m + sign * parcel_x_m), wave))
     out.append((f"wave {-stroke_m * 1e3:+.0f} mm", base, replace(wave, stroke_m=wave.stroke_m - stroke_m)))
+    if parcel_y_m > 0:
+        out.append((f"parcel y {parcel_y_m * 1e3:+.0f} mm", replace(base, parcel_y_m=parcel_y_m), wave))
     return out
 
 
@@ -86,12 +89,13 @@ def main() -> None:
     ap.add_argument("--edge", type=float, default=0.02, help="edge height change (m)")
     ap.add_argument("--parcel-x", type=float, default=0.05, help="parcel start change (m)")
     ap.add_argument("--stroke", type=float, default=0.03, help="wave height reduction (m)")
+    ap.add_argument("--parcel-y", type=float, default=0.01, help="parcel offset across (m), 0 = no case")
     ap.add_argument("--seconds", type=float, default=8.0, help="simulated seconds per case")
     args = ap.parse_args()
     from tqdm import tqdm
 
     base, wave = PsmParams(), ScriptedWave()
-    todo = cases(base, wave, args.edge, args.parcel_x, args.stroke)
+    todo = cases(base, wave, args.edge, args.parcel_x, args.stroke, args.parcel_y)
     results = []
     t0 = time.perf_counter()
     for name, p, w in tqdm(todo, desc="margin cases", unit="case"):
@@ -107,7 +111,8 @@ def main() -> None:
     print(f"{len(good)} of {len(results)} cases carry the parcel past 3.0 m in 5-8 s on the film and "
           f"leave it there ({time.perf_counter() - t0:.0f} s wall)")
     print(f"MARGIN passed={len(good)}/{len(results)} edge_m={args.edge} parcel_x_m={args.parcel_x} "
-          f"stroke_m={args.stroke} min_clearance_mm={min(r.clearance_m for r in results) * 1e3:.0f}")
+          f"stroke_m={args.stroke} parcel_y_m={args.parcel_y} "
+          f"min_clearance_mm={min(r.clearance_m for r in results) * 1e3:.0f}")
 
 
 if __name__ == "__main__":

@@ -140,7 +140,7 @@ def test_fast_mesh_contact_matches_the_full_search():
     for _ in range(4000):
         p = rng.uniform(-0.5, 0.5, 3) * np.array([0.3, 1.0, 0.3])
         ref = sphere_convex_mesh(*p, 0.025, tri, normals)
-        got = convex_mesh_contact(*p, 0.025, tri, normals)
+        got = convex_mesh_contact(*p, 0.025, tri, normals, np.einsum("ij,ij->i", tri[:, 0], normals))
         assert got[0] == pytest.approx(ref[0], abs=1e-12)
         if ref[0] > 0:
             touching += 1

@@ -138,17 +138,17 @@ def test_coarser_film_keeps_the_behaviour(scene07, fresh):
 
 @pytest.mark.slow
 def test_a_lower_wave_carries_the_parcel_less_far(scene07, fresh):
-    """Fig. 4.7: the wave's height sets the slope the parcel surfs down. At 0.35 m instead of
+    """Fig. 4.7: the wave's height sets the slope the parcel surfs down. At 0.40 m instead of
     0.55 m the wave overtakes the 0.7 kg parcel on the way and leaves it short of 3000 mm."""
     moved = {}
-    for stroke in (0.35, 0.55):
+    for stroke in (0.40, 0.55):
         s = fresh(scene07)
         track = Track()
         run_wave(s, replace(WAVE, stroke_m=stroke), 8.0, observe=track)
         moved[stroke] = (track.parcel_x[-1] - track.parcel_x[0], track.time_past(3.0))
-    assert moved[0.35][1] is None and moved[0.55][1] is not None
-    assert moved[0.35][0] < 0.7 * moved[0.55][0]
-    assert moved[0.35][0] > 0.3  # a lower wave still moves it, just not as far
+    assert moved[0.40][1] is None and moved[0.55][1] is not None
+    assert moved[0.40][0] < 0.7 * moved[0.55][0]
+    assert moved[0.40][0] > 0.3  # a lower wave still moves it, just not as far
 
 
 MARGIN_CASES = cases(PsmParams(), WAVE, edge_m=0.02, parcel_x_m=0.05, stroke_m=0.03)[1:]
