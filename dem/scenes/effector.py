@@ -25,10 +25,11 @@ class EffectorShape:
     of action spans the PSM scene's 0.8 m section. A narrower one (0.15 m) lifts a ridge across
     which the parcel, sliding at its friction limit, drifts off sideways: a 2 mm offset reaches the
     section's edge within 4 s; with 0.40 m a 5 mm offset stays within 7 mm."""
-    n_longitude: int = 12
-    """Segments around Z (12 x 6: 120 triangles; 16 x 8 gives the same transport at twice the
-    contact cost: 6.8 vs 6.7 s past 3.0 m)."""
-    n_latitude: int = 6
+    n_longitude: int = 16
+    """Segments around Z (16 x 8: 224 triangles). The faceting matters near the transport
+    threshold: with 12 x 6 (120) a 0.30 m wave still carries the 0.7 kg parcel past 3.0 m, with
+    16 x 8 a 0.40 m wave stalls it at 2.58 m; at the full 0.55 m both pass at 6.7-6.8 s."""
+    n_latitude: int = 8
     """Segments pole to pole."""
 
 

@@ -151,13 +151,14 @@ def test_a_lower_wave_carries_the_parcel_less_far(scene07, fresh):
     assert moved[0.40][0] > 0.3  # a lower wave still moves it, just not as far
 
 
-MARGIN_CASES = cases(PsmParams(), WAVE, edge_m=0.02, parcel_x_m=0.05, stroke_m=0.03)[1:]
+MARGIN_CASES = cases(PsmParams(), WAVE, edge_m=0.02, parcel_x_m=0.05, stroke_m=0.03, parcel_y_m=0.01)[1:]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, params, wave", MARGIN_CASES, ids=[c[0] for c in MARGIN_CASES])
 def test_the_default_setting_has_margin(name, params, wave):
-    """Edges 20 mm higher or lower, the parcel 50 mm further back or forward, the wave 30 mm lower:
+    """Edges 20 mm higher or lower, the parcel 50 mm further back or forward or 10 mm off the middle
+    across, the wave 30 mm lower:
     the wave still carries the parcel past 3000 mm in 5-8 s on the film (python -m
     dem.scenes.psm_margin prints the same table, with the parked effector's clearance)."""
     r = run_case(name, params, wave)
