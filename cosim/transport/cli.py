@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import sys
 from pathlib import Path
@@ -32,6 +33,21 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Serve one participant to a master in another process or on another host."""
         serve_file(participant_yaml, endpoint=endpoint, run=run, once=once)
+        _exit_without_finalising()
+
+
+def _exit_without_finalising() -> None:
+    """Exit 0 now that the participant is terminated and the zenoh sessions are closed.
+
+    pythonfmu binaries run inside this interpreter next to zenoh's native runtime; the
+    interpreter's own finalisation then sometimes corrupts the heap ("free(): corrupted unsorted
+    chunks", exit -6: seen in a fresh-clone fast suite and under load). Nothing is left to flush
+    but our own streams.
+    """
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def serve_file(path: Path, *, endpoint: str | None = None, run: str | None = None,
