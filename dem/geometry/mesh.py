@@ -371,7 +371,7 @@ class TriangleMesh(Geometry):
 
     def add_forces(self, sim: Simulation) -> None:
         """Add the contact forces of this mesh to the particles; sets ``force`` and ``torque``."""
-        from dem.kernels.mesh_contact import CHUNK, MAX_CANDIDATES, mesh_forces, mesh_forces_serial
+        from dem.kernels.mesh_contact import CHUNK, mesh_forces, mesh_forces_serial
         from dem.simulation import PARALLEL_MIN
 
         st = sim.state
@@ -404,13 +404,7 @@ class TriangleMesh(Geometry):
         self._parity = q
         total = sums.sum(axis=0)
         self.force, self.torque = total[:3], total[3:6]
-        bad = int(total[6])
-        if bad:
-            self.overflow_count += bad
-            warnings.warn(f"mesh '{self.name}': {bad} particle(s) touch more triangles than the kernel "
-                          f"keeps ({MAX_CANDIDATES} candidates, {SLOTS} contacts with history); some "
-                          "contacts were left out: coarsen the mesh (triangles not much smaller than "
-                          "the particles)", DemWarning, stacklevel=2)
+        self._count_overflow(int(total[6]), "particle(s) touch", stacklevel=3)
 
     # --- the compiled step loop (dem/kernels/mesh_driver.py) ---------------------------------
     def compiled_steps(self, dt_s: float, limit: int) -> int:
@@ -425,6 +419,18 @@ class TriangleMesh(Geometry):
             remaining -= dt_s
             k += 1
         return k
+
+    def _count_overflow(self, bad: int, what: str, stacklevel: int) -> None:
+        """Count contacts the kernel had no room for and warn the user (never silently dropped)."""
+        from dem.kernels.mesh_contact import MAX_CANDIDATES
+
+        if not bad:
+            return
+        self.overflow_count += bad
+        warnings.warn(f"mesh '{self.name}': {bad} {what} more triangles than the kernel keeps "
+                      f"({MAX_CANDIDATES} candidates, {SLOTS} contacts with history); some contacts "
+                      "were left out: coarsen the mesh (triangles not much smaller than the particles)",
+                      DemWarning, stacklevel=stacklevel)
 
     def _pack(self, sim: Simulation) -> tuple:
         """The arrays the compiled loop advances in place (layout: dem/kernels/mesh_driver.py)."""
@@ -445,7 +451,7 @@ class TriangleMesh(Geometry):
 
     def _unpack(self, packed: tuple, steps: int, dt_s: float, n: int) -> None:
         """Take back the pose, history parity and loads after ``steps`` compiled steps."""
-        from dem.kernels.mesh_contact import CHUNK, MAX_CANDIDATES
+        from dem.kernels.mesh_contact import CHUNK
 
         if steps == 0:
             return
@@ -459,13 +465,8 @@ class TriangleMesh(Geometry):
             self._segment = (self._segment[0], self._segment[1], remaining)
         total = self._sums[:(n + CHUNK - 1) // CHUNK].sum(axis=0)
         self.force, self.torque = total[:3], total[3:6]
-        bad = int(scal[4])
-        if bad:
-            self.overflow_count += bad
-            warnings.warn(f"mesh '{self.name}': {bad} particle contact(s) over {steps} steps touched more "
-                          f"triangles than the kernel keeps ({MAX_CANDIDATES} candidates, {SLOTS} contacts "
-                          "with history); some contacts were left out: coarsen the mesh (triangles not "
-                          "much smaller than the particles)", DemWarning, stacklevel=3)
+        self._count_overflow(int(scal[4]), f"particle contact(s) over {steps} steps touched",
+                             stacklevel=4)
 
     def kept_contacts(self, x: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """(particle, triangle, region) of the contacts spheres (x, radius) would have now.
