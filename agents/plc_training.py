@@ -280,22 +280,6 @@ def train_stage(
     log.wall_s = time.perf_counter() - t0
 
 
-def eval_stage(
-    env: Any,
-    agent: GridAgent,
-    log: StageLog,
-    episodes: int,
-    on_episode: Callable[[StageLog], None],
-    seed: int,
-) -> None:
-    """Greedy episodes with a fixed policy."""
-    t0 = time.perf_counter() - log.wall_s
-    while len(log.returns) < episodes:
-        log.add(run_episode(env, agent, greedy=True, seed=seed + len(log.returns)))
-        on_episode(log)
-    log.stopped, log.wall_s = f"{episodes} episodes", time.perf_counter() - t0
-
-
 # ---------------------------------------------------------------------------------------------
 # The pipeline: config, stages with resume, plots and table
 
