@@ -16,7 +16,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import subprocess
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -24,34 +23,25 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CODE_FILES = ("dem/scenes/lifting_cylinder.py", "dem/scenes/rotating_drum.py", "dem/measure.py",
               "dem/calibration_materials.py", "dem/bodies_clumps.py")
-"""The calibration's own sources: their working-tree contents go into the code version."""
+"""The calibration's own sources."""
 ENGINE = ("dem/simulation.py", "dem/state.py", "dem/io.py", "dem/materials.py", "dem/geometry", "dem/contact",
           "dem/kernels")
-"""The DEM engine: its last COMMITTED version goes into the code version (git object ids). Other
-engineers edit it in the shared tree all the time; hashing their work in progress would give
-every run its own cache."""
-
-
-def _git_object(path: str) -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", f"HEAD:{path}"], capture_output=True, text=True, cwd=ROOT,
-                             check=False, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        out = ""
-    return out or "uncommitted"
+"""The DEM engine the evaluations ran on."""
 
 
 def code_version(files: tuple[str, ...] = CODE_FILES, engine: tuple[str, ...] = ENGINE) -> str:
-    """Hash of the calibration sources' contents and of the committed DEM engine's git objects."""
+    """Hash of the contents of the calibration sources and of the DEM engine, as they run.
+
+    Contents, not git objects: an edited engine (committed or not, in a checkout or an installed
+    copy) must never be answered from evaluations made by another one.
+    """
     h = hashlib.sha1()
-    for name in files:
+    for name in files + engine:
         p = ROOT / name
         for f in sorted(p.rglob("*.py")) if p.is_dir() else [p]:
             if f.exists():
                 h.update(f.relative_to(ROOT).as_posix().encode())
                 h.update(f.read_bytes())
-    for name in engine:
-        h.update(f"{name}={_git_object(name)}".encode())
     return h.hexdigest()[:12]
 
 

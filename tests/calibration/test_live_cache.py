@@ -65,6 +65,22 @@ def test_another_scene_config_or_material_density_is_another_cache(tmp_path):
     assert len(code_version()) == 12 and code_version() == code_version()
 
 
+
+def test_the_code_version_follows_an_uncommitted_engine_edit(tmp_path, monkeypatch):
+    """An edited engine file (committed or not) gives another code version, so no stale cache hit."""
+    import agents.calibration_live as live
+
+    (tmp_path / "kernels").mkdir()
+    kernel = tmp_path / "kernels" / "law.py"
+    kernel.write_text("K = 1\n")
+    (tmp_path / "scene.py").write_text("S = 1\n")
+    monkeypatch.setattr(live, "ROOT", tmp_path)
+    before = live.code_version(("scene.py",), ("kernels",))
+    kernel.write_text("K = 2\n")
+    assert live.code_version(("scene.py",), ("kernels",)) != before
+    kernel.write_text("K = 1\n")
+    assert live.code_version(("scene.py",), ("kernels",)) == before
+
 @pytest.mark.parametrize("angle", [25.7, 36.6, 60.7])
 def test_static_angle_on_sixteen_sides_of_a_synthetic_cone(angle):
     x = cone_heap(angle, center=(0.0, 0.0))
