@@ -49,6 +49,16 @@ def _key(params: dict[str, float]) -> str:
     return json.dumps({k: round(float(v), 9) for k, v in sorted(params.items())})
 
 
+def _detail(scene, params: dict[str, float]) -> tuple[dict, float]:
+    """(every reading, the config's reading) of one scene run; a scene without
+    ``evaluate_detail`` gives its one angle."""
+    if not hasattr(scene, "evaluate_detail"):
+        a = float(scene.evaluate(params))
+        return {}, a
+    det = scene.evaluate_detail(params)
+    return det, float(det[scene.cfg.measure])
+
+
 class LiveEvaluator:
     """The two live scenes of one material as an ``Evaluate``, cached on disk (see the module doc)."""
 
@@ -90,15 +100,18 @@ class LiveEvaluator:
             self.from_disk += 1
             return self._known[k]
         t0 = time.perf_counter()
-        s = float(self.static.evaluate(params))
-        d = float(self.drum.evaluate(params))
+        sd, s = _detail(self.static, params)
+        dd, d = _detail(self.drum, params)
         dt = time.perf_counter() - t0
         self.simulated += 1
         self.wall_s += dt
         self._known[k] = (s, d)
         if self.use_cache:
+            # every reading of both scenes (the other definitions cost nothing more), for comparisons
+            other = {f"static_{k}": v for k, v in sd.items() if k != "n_particles"}
+            other.update({f"dynamic_{k}": v for k, v in dd.items() if k != "n_particles"})
             row = {"params": params, "static_deg": s, "dynamic_deg": d, "wall_s": round(dt, 2),
-                   "run": self.run_id}
+                   "run": self.run_id, "readings": other}
             with open(self.path, "a") as fh:  # one short line per append: safe between processes
                 fh.write(json.dumps(row) + "\n")
         return s, d

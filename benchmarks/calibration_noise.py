@@ -46,7 +46,7 @@ def main() -> None:
             t0 = time.perf_counter()
             s = st.evaluate_detail(params)
             row.update(static_s=time.perf_counter() - t0, n_static=st.n_particles, s_sides=s["sides"],
-                       s_surface=s["surface"])
+                       s_surface=s["surface"], s_surface_heaps=s["surface_heaps"])
             if args.save_heaps:
                 np.savez(f"{args.save_heaps}_{seed}.npz", x=st.last_heap[0], r=st.last_heap[1])
         if args.skip != "dynamic":
@@ -57,8 +57,14 @@ def main() -> None:
             row.update(dynamic_s=time.perf_counter() - t0, n_dynamic=dr.n_particles, d_faces=d["faces"],
                        d_surface=d["surface"], d_surface_sd=float(np.std(d["surface_snapshots"])))
         rows.append(row)
-        print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in row.items()}), flush=True)
+        rounded = {k: round(v, 3) if isinstance(v, float) else v for k, v in row.items()}
+        print(json.dumps(rounded, default=float), flush=True)
     out = {}
+    heaps = [h for r in rows for h in r.get("s_surface_heaps", [])]
+    if len(heaps) > 1:
+        sd1 = float(np.std(heaps, ddof=1))
+        print(f"single heaps (surface): {len(heaps)}, mean {np.mean(heaps):.2f} deg, sd {sd1:.2f} deg; "
+              f"the mean of {sc.heaps} heaps: expected sd {sd1 / np.sqrt(sc.heaps):.2f} deg")
     for key in ("s_sides", "s_surface", "d_faces", "d_surface"):
         v = [r[key] for r in rows if key in r]
         if v:

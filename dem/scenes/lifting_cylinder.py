@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dem.bodies_clumps import checkpoint_interactions, fill_with_pellets, keep_whole_clumps
 from dem.calibration_materials import BulkMaterial, apply, materials
 from dem.errors import DemError
 from dem.insertion import random_in_box
@@ -113,6 +114,11 @@ class LiftingCylinder:
         c, b = self.cfg, self.bulk
         rad = 0.5 * c.diameter_m
         sim = self._walls()
+        if b.shape == "multi-sphere":  # wood pellets: four-sphere clumps, inserted loosely (a taller column)
+            top = 2.5 * c.fill_height_m
+            fill_with_pellets(sim, b.radius_max_m, b.density, (-rad, -rad, 0.0), (rad, rad, top), c.seed,
+                              inside=lambda xm, r: np.hypot(xm[:, 0], xm[:, 1]) < rad - r)
+            return sim
         rng = np.random.default_rng(c.seed)
         n_try = int(3 * math.pi * rad**2 * 1.6 * c.fill_height_m / (4 / 3 * math.pi * b.radius_max_m**3))
         radii = rng.uniform(b.radius_min_m, b.radius_max_m, n_try)
@@ -126,7 +132,7 @@ class LiftingCylinder:
     def fill(self) -> Simulation:
         """Fill and settle once (or load the cached checkpoint); trims the bed to the fill height."""
         if self.path.exists():
-            sim = Simulation.load(self.path)
+            sim = Simulation.load(self.path, interactions=checkpoint_interactions(self.path))
         else:
             sim = self._build()
             settle(sim, self.cfg.fill_settle_s)
@@ -135,7 +141,8 @@ class LiftingCylinder:
             settle(sim, 0.3)
             self.path.parent.mkdir(parents=True, exist_ok=True)
             sim.save(self.path)
-            sim = Simulation.load(self.path)  # every evaluation starts from the same restored state
+            sim = Simulation.load(self.path, interactions=checkpoint_interactions(self.path))  # every
+            # evaluation starts from the same restored state
         st = sim.state
         self.n_particles = st.n
         top = bed_top(st.x, st.radius, 0.5 * self.cfg.diameter_m - 2 * self.bulk.radius_max_m,
@@ -205,6 +212,9 @@ def _rebuilt_with(sim: Simulation, keep: np.ndarray, scene: LiftingCylinder) -> 
     """A fresh simulation with the same walls and only the kept particles (at rest)."""
     out = scene._walls()
     st = sim.state
+    if sim.interactions:  # clumps: those with every member kept
+        keep_whole_clumps(sim, out, keep)
+        return out
     out.add_particles(st.x[keep], st.radius[keep], "particle")
     return out
 
@@ -232,11 +242,12 @@ LIVE_DT_S = {"plastic_granulate": 5e-5, "wood_pellets": 5e-5, "wet_sand": 3.6e-5
 
 def live_config(material: str) -> LiftingCylinderConfig:
     """The static scene of the live calibration of ``material`` (Table 5.1 name): the reference's
-    100 mm cylinder and lift speed, a 60 mm bed, the whole heap surface measured, the mean of two
-    heaps (two fills), no cohesion with the walls; wet sand (particles down to 1 mm, 4x as many
-    per volume) in a 60 mm cylinder with a 40 mm bed so that an evaluation stays near a minute."""
+    100 mm cylinder and lift speed, a 60 mm bed, the whole heap surface measured, the mean of three
+    heaps (three fills: one heap scatters by ~1.4 deg sd, three by ~0.8), no cohesion with the
+    walls; wet sand (particles down to 1 mm, 4x as many per volume) in a 60 mm cylinder with a
+    40 mm bed and two heaps so that an evaluation stays near a minute."""
     dt = LIVE_DT_S.get(material, 5e-5)
     if material == "wet_sand":
         return LiftingCylinderConfig(diameter_m=0.06, fill_height_m=0.04, dt_s=dt, measure="surface",
                                      heaps=2, wall_cohesion=False)
-    return LiftingCylinderConfig(dt_s=dt, measure="surface", heaps=2, wall_cohesion=False)
+    return LiftingCylinderConfig(dt_s=dt, measure="surface", heaps=3, wall_cohesion=False)

@@ -5,9 +5,11 @@ once and the settled bed cached as a checkpoint. Each evaluation restores it, se
 calibration parameters, turns the drum until the flow is steady and measures the surface angle
 at both end faces (dem.measure.dynamic_angle), averaged over a few snapshots.
 
-For speed the drum is shorter than the reference's 275 mm (``length_m``, default 60 mm, about
-six particle diameters): the end faces, where the angle is read, are kept; what is lost is the
-bulk in the middle. SI units.
+The config's default drum is shorter than the reference's 275 mm (``length_m`` 60 mm, about six
+particle diameters, the DEM FMU's default); the live calibration uses the full length
+(``live_config``): in a short drum the end plates' friction holds up the whole bed. The end plates
+have their own material type ('end_plate', painted unless ``face_cof``/``face_corf`` say otherwise).
+SI units.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dem.calibration_materials import BulkMaterial, apply, materials
+from dem.calibration_materials import POISSON, YOUNGS_PA, BulkMaterial, apply, materials
 from dem.errors import DemError
 from dem.insertion import random_in_box
 from dem.measure import dynamic_angle, dynamic_angle_surface
@@ -44,9 +46,12 @@ class RotatingDrumConfig:
     seed: int = 0
     measure: str = "faces"
     """'faces': Fig. 5.13's surface line at each end face (dem.measure.dynamic_angle); 'surface':
-    one line through the whole free surface (dynamic_angle_surface, less scatter)."""
-
-
+    one line through the whole free surface (dynamic_angle_surface, less scatter); 'middle': the
+    end-face reading applied to a slab in the middle of the drum (the bulk, away from the faces)."""
+    face_cof: float = -1.0
+    """COF between particles and the end plates; negative: the painted drum's (Table 5.1)."""
+    face_corf: float = -1.0
+    """CORF between particles and the end plates; negative: the calibrated one (as every wall)."""
     bed_only: bool = False
     """Read the surface as the top of the contiguous bed (not the highest particle): a cohesive bed
     coats the drum's upper wall (dem.measure.dynamic_angle's ``bed_only``)."""
@@ -55,7 +60,7 @@ class RotatingDrumConfig:
     dem.calibration_materials.apply)."""
 
 
-EVAL_ONLY = ("measure", "bed_only", "wall_cohesion")
+EVAL_ONLY = ("measure", "bed_only", "wall_cohesion", "face_cof", "face_corf")
 """Config fields that do not change the filled state (left out of the fill's cache key)."""
 
 
@@ -82,18 +87,31 @@ class RotatingDrum:
     def _walls(self) -> Simulation:
         c = self.cfg
         rad, half = 0.5 * c.diameter_m, 0.5 * c.length_m
-        sim = Simulation(c.dt_s, materials(self.bulk, FILL_PARAMS), parallel=False)
+        m = materials(self.bulk, FILL_PARAMS)
+        m.add_type("end_plate", YOUNGS_PA, POISSON, 7800.0)  # painted until evaluate sets its pair
+        m.set_pair("particle", "end_plate", *m.pair(m.index("particle"), m.index("painted")))
+        sim = Simulation(c.dt_s, m, parallel=False)
         sim.add_cylinder((0, 0, 0), (0, 1, 0), rad, "painted", inside=True, axial_range_m=(-half, half),
                          name="drum")
-        sim.add_plane((0, -half, 0), (0, 1, 0), "painted", name="face_lo")
-        sim.add_plane((0, half, 0), (0, -1, 0), "painted", name="face_hi")
+        sim.add_plane((0, -half, 0), (0, 1, 0), "end_plate", name="face_lo")
+        sim.add_plane((0, half, 0), (0, -1, 0), "end_plate", name="face_hi")
         return sim
+
+    def _apply(self, sim: Simulation, params: dict[str, float]) -> None:
+        """The calibration state on the bed and the walls; the end plates per the config."""
+        c, m = self.cfg, sim.materials
+        apply(sim, self.bulk, params, c.wall_cohesion)
+        cof = self.bulk.cof_painted if c.face_cof < 0 else c.face_cof
+        corf = float(params["corf"]) if c.face_corf < 0 else c.face_corf
+        coh = float(params["cohesion_j_m3"]) if c.wall_cohesion else 0.0
+        m.set_pair("particle", "end_plate", cof, float(params["cor"]), corf, coh)
 
     def fill(self) -> Simulation:
         """Fill and settle once (or load the cached checkpoint)."""
-        if self.path.exists():
-            sim = Simulation.load(self.path)
-        else:
+        sim = Simulation.load(self.path) if self.path.exists() else None
+        if sim is not None and "end_plate" not in [t.name for t in sim.materials.types]:
+            sim = None  # filled before the end plates had their own type: fill again (same physics)
+        if sim is None:
             c, b = self.cfg, self.bulk
             sim = self._walls()
             rad, half = 0.5 * c.diameter_m, 0.5 * c.length_m
@@ -123,37 +141,44 @@ class RotatingDrum:
         """Both measurements, each the mean over the snapshots (0.0 if none), and the per-snapshot
         values: {'faces': deg, 'surface': deg, 'faces_snapshots': [...], 'surface_snapshots': [...]}."""
         c = self.cfg
-        if c.measure not in ("faces", "surface"):
-            raise DemError(f"RotatingDrumConfig.measure='{c.measure}': use 'faces' or 'surface'")
+        if c.measure not in ("faces", "surface", "middle"):
+            raise DemError(f"RotatingDrumConfig.measure='{c.measure}': use 'faces', 'surface' or 'middle'")
         sim = self.fill()
-        apply(sim, self.bulk, params, self.cfg.wall_cohesion)
+        self._apply(sim, params)
         om = c.rpm * 2 * math.pi / 60.0
         walls = {g.name: g for g in sim.geometries}
         walls["drum"].omega = om
         walls["face_lo"].omega = om  # the face's normal is +y: the same sense as the drum
         walls["face_hi"].omega = -om  # normal -y
         sim.run(c.spin_up_s)
-        snaps: dict[str, list[float]] = {"faces": [], "surface": []}
-        fits = {"faces": dynamic_angle, "surface": dynamic_angle_surface}
+        snaps: dict[str, list[float]] = {"faces": [], "surface": [], "middle": []}
+        fits = {"faces": (dynamic_angle, c.length_m), "surface": (dynamic_angle_surface, c.length_m),
+                "middle": (dynamic_angle, 0.0)}  # length 0: both 'faces' at the drum's middle
         for _ in range(c.snapshots):
             sim.run(c.snapshot_every_s)
-            for name, fit in fits.items():
+            for name, (fit, length) in fits.items():
                 with contextlib.suppress(DemError):  # a snapshot without a readable surface is skipped
                     snaps[name].append(fit(sim.state.x, sim.state.radius, (0.0, 0.0, 0.0),
-                                           0.5 * c.diameter_m, c.length_m, bed_only=c.bed_only).angle_deg)
+                                           0.5 * c.diameter_m, length, bed_only=c.bed_only).angle_deg)
         out: dict = {k: (float(np.mean(v)) if v else 0.0) for k, v in snaps.items()}
         return {**out, **{f"{k}_snapshots": v for k, v in snaps.items()}, "n_particles": float(sim.state.n)}
 
 
 def live_config(material: str) -> RotatingDrumConfig:
     """The drum of the live calibration of ``material``: ten snapshots 0.1 s apart after the
-    spin-up (more snapshots than the default's five, same cost), the surface read as the top of
-    the contiguous bed, no cohesion with the walls (cohesive beds coat them); wet sand in a 150 mm
-    drum 30 mm long (its particles go down to 1 mm)."""
+    spin-up (more snapshots than the default's five, same cost), the surface read at both end faces
+    as the top of the contiguous bed, no cohesion with the walls (cohesive beds coat them).
+
+    Plastic granulate and wood pellets: the reference's drum (5.4.1: 210 mm, 275 mm long) with
+    the reference's particle count (Table 5.3: 2347; fill fraction 0.157 gives 2349) and end
+    plates of the drum's painted surface (Table 5.1 measures no other drum material): a 60 mm drum
+    read its end faces' friction all over (docs/calibration.md, section 2b). Wet sand (particles
+    down to 1 mm) in a 150 mm drum 30 mm long, as before (a full drum is ~20x its particles)."""
     from dem.scenes.lifting_cylinder import LIVE_DT_S
 
     dt = LIVE_DT_S.get(material, 5e-5)
     if material == "wet_sand":
         return RotatingDrumConfig(diameter_m=0.15, length_m=0.03, dt_s=dt, snapshots=10, snapshot_every_s=0.1,
                                   bed_only=True, wall_cohesion=False)
-    return RotatingDrumConfig(dt_s=dt, snapshots=10, snapshot_every_s=0.1, bed_only=True, wall_cohesion=False)
+    return RotatingDrumConfig(length_m=0.275, fill_fraction=0.157, dt_s=dt, snapshots=10,
+                              snapshot_every_s=0.1, bed_only=True, wall_cohesion=False)
