@@ -50,6 +50,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))  # the test FMUs live in tests/resources/
 
+import zenoh_step_trace  # noqa: E402
 from resources.lag_fmu import build_lag_fmu  # noqa: E402
 
 from cosim.transport.cli import READY_PREFIX  # noqa: E402
@@ -57,6 +58,7 @@ from cosim.transport.cli import READY_PREFIX  # noqa: E402
 DT = 1e-3  # s, communication step
 CACHE = REPO / ".cache" / "bench-fmus"
 BARE_KEY = "bench/roundtrip"
+BARE_IN, BARE_OUT = "bench/step/in", "bench/step/out"
 SLOW_STEP_S = 1e-3  # s, the step of each participant in case (v)
 
 
@@ -181,14 +183,21 @@ def stop(procs: list[subprocess.Popen]) -> None:
 
 
 def bare_server(endpoint: str) -> None:
-    """A queryable answering with a reply of a step reply's size: zenoh and nothing else (on the
-    low-latency transport our servers use, so that the reference is as fast as zenoh gets)."""
+    """Answers a get and a publication with a reply of a step reply's size: zenoh and nothing else,
+    on the low-latency transport our servers use and in zenoh's network thread (no hop to a Python
+    thread), so that the reference is as fast as zenoh gets here."""
+    import zenoh
+
     from cosim.transport import protocol
     from cosim.transport.session import open_session
 
-    reply = protocol.pack({"y": 0.123456789, "n_steps": 12345})
+    reply = protocol.pack([1, True, {"y": 0.123456789, "n_steps": 12345}])
     session = open_session(listen=[endpoint], low_latency=True)
-    session.declare_queryable(BARE_KEY, lambda q: q.reply(q.key_expr, reply))
+    session.declare_queryable(BARE_KEY, zenoh.handlers.Callback(lambda q: q.reply(q.key_expr, reply),
+                                                                 indirect=False))
+    publisher = session.declare_publisher(BARE_OUT)
+    session.declare_subscriber(BARE_IN, zenoh.handlers.Callback(lambda _s: publisher.put(reply),
+                                                                 indirect=False))
     stopped = []
     signal.signal(signal.SIGTERM, lambda *_: stopped.append(1))
     print("bare: ready", flush=True)
@@ -197,28 +206,52 @@ def bare_server(endpoint: str) -> None:
     session.close()
 
 
-def bare_loop(endpoints: list[str]) -> tuple[Callable[[int], float], Callable[[], None]]:
-    """(iv) get round trips to bare servers, one session each (as one RemoteParticipant each):
-    with two, both queries go out before either reply is awaited, as the master does."""
+def bare_loop(endpoints: list[str], kind: str = "get") -> tuple[Callable[[int], float], Callable[[], None]]:
+    """(iv) bare round trips to bare servers, one session each (as one RemoteParticipant each):
+    with two, both requests go out before either reply is awaited, as the master does.
+
+    ``kind``: ``get``, a querier's get and the reply from its channel (the issue's reference);
+    ``pubsub``, a publication and the reply publication from a subscriber's channel (what our
+    steps take)."""
     import zenoh
 
     from cosim.transport import protocol
     from cosim.transport.session import open_session
 
     sessions = [open_session(connect=[endpoint], low_latency=True) for endpoint in endpoints]
-    queriers = [s.declare_querier(BARE_KEY, consolidation=zenoh.ConsolidationMode.NONE, timeout=30.0)
-                for s in sessions]
-    for querier in queriers:
-        while not querier.matching_status.matching:
-            time.sleep(0.01)
-    payload = protocol.pack([0.001, DT, {"u": 0.5}])
+    payload = protocol.pack([1, 0.001, DT, {"u": 0.5}])
+    if kind == "get":
+        queriers = [s.declare_querier(BARE_KEY, consolidation=zenoh.ConsolidationMode.NONE, timeout=30.0)
+                    for s in sessions]
+        _wait_matching(queriers)
+
+        def one() -> None:
+            pending = [querier.get(payload=payload) for querier in queriers]
+            for replies in pending:
+                protocol.unpack(replies.recv().ok.payload.to_bytes())
+    else:
+        subscribers = [s.declare_subscriber(BARE_OUT) for s in sessions]
+        publishers = [s.declare_publisher(BARE_IN) for s in sessions]
+        _wait_matching(publishers)
+        for subscriber in subscribers:  # the server's publisher may match ours a moment later
+            while True:
+                publishers[subscribers.index(subscriber)].put(payload)
+                time.sleep(0.05)
+                if subscriber.try_recv() is not None:
+                    break
+            while subscriber.try_recv() is not None:
+                pass
+
+        def one() -> None:
+            for publisher in publishers:
+                publisher.put(payload)
+            for subscriber in subscribers:
+                protocol.unpack(subscriber.recv().payload.to_bytes())
 
     def run(n: int) -> float:
         start = time.perf_counter()
         for _ in range(n):
-            pending = [querier.get(payload=payload) for querier in queriers]
-            for replies in pending:
-                protocol.unpack(replies.recv().ok.payload.to_bytes())
+            one()
         return time.perf_counter() - start
 
     def close() -> None:
@@ -226,6 +259,12 @@ def bare_loop(endpoints: list[str]) -> tuple[Callable[[int], float], Callable[[]
             session.close()
 
     return run, close
+
+
+def _wait_matching(declared: list) -> None:
+    for item in declared:
+        while not item.matching_status.matching:
+            time.sleep(0.01)
 
 
 # -- the whole benchmark --------------------------------------------------------------------
@@ -294,7 +333,7 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
                             4 * args.repeats, f"{label}, in-process")
         remote = interleaved({"zenoh1": (remote_runs["zenoh1"], args.remote_steps),
                               "zenoh2": (remote_runs["zenoh2"], args.remote_steps),
-                              "rt": (bare["rt"], args.remote_steps), "rt2": (bare["rt2"], args.remote_steps)},
+                              **{case: (run, args.remote_steps) for case, run in bare.items()}},
                              args.repeats, f"{label}, over zenoh",
                              per_step=True)
         return {**local, **remote}
@@ -370,18 +409,22 @@ def main() -> None:
                  for endpoint in endpoints]
         stack.callback(stop, procs)
         bare = {}
-        for case, eps in (("rt", endpoints[:1]), ("rt2", endpoints)):
-            bare[case], close = bare_loop(eps)
+        for case, eps, kind in (("rt", endpoints[:1], "get"), ("rt2", endpoints, "get"),
+                                ("ps", endpoints[:1], "pubsub"), ("ps2", endpoints, "pubsub")):
+            bare[case], close = bare_loop(eps, kind)
             stack.callback(close)
         for kind, fmu in fmus.items():
             results[kind] = measure_fmu(fmu, Path(tmp), args, kind, bare)
         slow = slow_pair(Path(tmp), args)
         profile = profile_master(fmus["compiled"], Path(tmp), args.steps) if args.profile else ""
-    report(results, slow, args, (load_before, os.getloadavg()[0]), profile)
+        load_after = os.getloadavg()[0]
+        # last: it wraps functions of the master for good
+        trace = zenoh_step_trace.run_trace(sys.modules[__name__], fmus["compiled"], Path(tmp))
+    report(results, slow, args, (load_before, load_after), profile, trace)
 
 
 def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args: argparse.Namespace,
-           load: tuple[float, float], profile: str) -> None:
+           load: tuple[float, float], profile: str, trace: str) -> None:
     """Print the table, the ratios against the goals, and the BENCH line."""
     kinds = list(results)
     print(f"\nmicroseconds per communication step: best / median run ({4 * args.repeats} runs of "
@@ -390,7 +433,8 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
     print(f"{'case':<34}{'compiled':>28}{'pythonfmu':>28}")
     labels = {"fmpy": "(i) fmpy loop set/doStep/get", "inproc": "(ii) master, in-process",
               "zenoh1": "(iii) master, 1 FMU over zenoh", "zenoh2": "(iii) master, 2 FMUs over zenoh",
-              "rt": "(iv) bare zenoh get round trip", "rt2": "(iv) 2 bare round trips at once"}
+              "rt": "(iv) bare zenoh get round trip", "rt2": "(iv) 2 bare round trips at once",
+              "ps": "(iv) bare put/put round trip", "ps2": "(iv) 2 bare put/put at once"}
     for case, label in labels.items():
         cells = ""
         for kind in kinds:

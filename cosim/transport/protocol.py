@@ -15,6 +15,14 @@ Requests (query payloads) and replies, by op, the last chunk of ``cosim/<run>/<p
 - ``load_state``: state bytes -> outputs
 - ``terminate``: nothing -> None
 
+Steps do not take a query: the master PUBLISHES ``[seq, t_s, dt_s, inputs]`` on
+``cosim/<run>/<participant>/step/in`` and the server publishes ``[seq, True, outputs]`` (or
+``[seq, False, error]``, :func:`error_fields`) on ``cosim/<run>/<participant>/step/out``. A zenoh
+get costs a timeout task on zenoh's timer thread and a second (final) message per query; a pair
+of publications does neither, and the round trip costs about half (DESIGN.md, the transport
+departures). ``seq`` counts the steps of a master, so a late reply to a step that timed out is
+recognised and dropped.
+
 A failed call replies with ``reply_err`` carrying :func:`error_payload`; outputs are
 also published on ``cosim/<run>/<participant>/outputs`` as ``[t_s, outputs]``. A master
 holds the liveliness token ``cosim/<run>/<participant>/master`` while it uses a participant:
@@ -36,6 +44,9 @@ BULK_OPS = ("describe", "save_state", "load_state")
 """Ops a master sends over a normal zenoh session, as their payloads (variable lists, a DEM
 checkpoint) may exceed what one low-latency message carries; the others take its low-latency
 session (:mod:`cosim.transport.session`) and must fit LOW_LATENCY_MAX_BYTES."""
+STEP_IN = "step/in"
+STEP_OUT = "step/out"
+"""The last chunks of the keys of a step's request and reply publications."""
 OUTPUTS_OP = "outputs"
 MASTER_TOKEN = "master"
 """Liveliness token ``cosim/<run>/<participant>/master`` a master holds from setup to terminate."""
@@ -64,13 +75,18 @@ def variable_from_wire(data: dict[str, Any]) -> Variable:
     return Variable(**fields)
 
 
-def error_payload(exc: BaseException, call: str, time: float | None) -> bytes:
-    """The reply to a failed call: the error's kind, the call, the detail and the time."""
+def error_fields(exc: BaseException, call: str, time: float | None) -> dict[str, Any]:
+    """A failed call: the error's kind, the call, the detail and the time."""
     detail = exc.detail if isinstance(exc, ParticipantError) else f"{type(exc).__name__}: {exc}"
     remote_call = exc.call if isinstance(exc, ParticipantError) else call
     if isinstance(exc, ParticipantError) and exc.time is not None:
         time = exc.time
-    return pack({"type": type(exc).__name__, "call": remote_call, "detail": detail, "time": time})
+    return {"type": type(exc).__name__, "call": remote_call, "detail": detail, "time": time}
+
+
+def error_payload(exc: BaseException, call: str, time: float | None) -> bytes:
+    """The reply to a failed query: :func:`error_fields`, packed."""
+    return pack(error_fields(exc, call, time))
 
 
 def error_from_payload(data: bytes) -> dict[str, Any]:

@@ -2,23 +2,37 @@
 
 :class:`RemoteParticipant` implements the participant contract with zenoh queries on
 ``cosim/<run>/<participant>/<op>`` (ops and payloads: :mod:`cosim.transport.protocol`).
-``set_inputs`` only buffers; ``start_step`` sends ONE query carrying the buffered inputs
-and the step and returns at once; ``finish_step`` waits for the reply, which carries the
-outputs, cached for ``get_outputs``. The master starts the steps of every participant
-of a Jacobi group before it finishes any, so remote round trips overlap.
+``set_inputs`` only buffers; ``start_step`` publishes ONE request carrying the buffered
+inputs and the step (``.../step/in``) and returns at once; ``finish_step`` waits for the
+reply on ``.../step/out``, which carries the outputs, cached for ``get_outputs``. The master
+starts the steps of every participant of a Jacobi group before it finishes any, so remote
+round trips overlap. The other ops are zenoh queries.
+
+A step is a pair of publications, not a query, because a query costs more than the round trip
+itself: zenoh starts a timeout task on its timer thread for every query and answers it with
+two messages (the reply, then a final), which wake about five threads more per round trip;
+a publication pair is about half the round trip (the figures: README, transport). The reply
+is read from the subscriber's channel by the master's own thread (no callback, no hop to a
+Python thread). The timeout of a step is kept by a watchdog thread that looks twice a second
+at most (``transport.timeout_s`` / 4) and, past the deadline, publishes a "timeout" marker to
+the master's own subscriber; a server that vanishes (its subscriber undeclared, its link
+closed) makes a matching listener publish a "gone" marker the same way.
 
 Two zenoh sessions reach the server: a low-latency one (``cosim.transport.session``) for
 setup, set, step and terminate, whose messages must fit 64 KiB, and a normal one, opened at
 the first ``describe`` / ``save_state`` / ``load_state``, for payloads of any size.
 
-A server that has died makes zenoh close the reply channel without a reply; a silent one
-(hung, stopped, or slower than ``transport.timeout_s``) makes the query time out. Both
-become a ParticipantError naming the participant, the call and the endpoint.
+A server that has died makes zenoh close a query's reply channel without a reply (and a
+step's publisher stop matching); a silent one (hung, stopped, or slower than
+``transport.timeout_s``) makes the query or step time out. Both become a ParticipantError
+naming the participant, the call and the endpoint.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import threading
 import time as _time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -44,7 +58,8 @@ log = logging.getLogger(__name__)
 
 DEFAULT_TIMEOUT_S = 10.0
 _MATCH_POLL_S = 0.005
-
+_WATCH_MAX_S = 0.5  # s, the longest a watchdog sleeps between looks at a pending step
+_TIMEOUT, _GONE = "timeout", "gone"  # markers the master publishes to its own step subscriber
 
 
 class _TransportLike(Protocol):
@@ -93,6 +108,13 @@ class RemoteParticipant(Participant):
         self._session: zenoh.Session | None = None  # low latency: setup, set, step, terminate
         self._bulk: zenoh.Session | None = None  # normal: protocol.BULK_OPS, opened at their first use
         self._queriers: dict[str, zenoh.Querier] = {}
+        self._step_pub: zenoh.Publisher | None = None
+        self._step_sub: Any = None  # the channel of the step replies
+        self._step_matching: Any = None
+        self._served = False  # the step publisher matches the server's subscriber
+        self._seq = 0
+        self._deadline: tuple[int, float] | None = None  # step waited for, when it times out (monotonic s)
+        self._watchdog: _Watchdog | None = None
         self._connected = False
         self._description: dict[str, Any] | None = None
         self._inputs: dict[str, Value] = {}
@@ -138,18 +160,48 @@ class RemoteParticipant(Participant):
             raise ParticipantError(self.name, "start_step",
                                    "a step is already under way: call finish_step first", t)
         self._time = t
-        payload = protocol.pack([t, dt, self._inputs])
+        self._connect()
+        self._seq += 1
+        payload = protocol.pack([self._seq, t, dt, self._inputs])
+        if len(payload) > LOW_LATENCY_MAX_BYTES:
+            raise self._too_big("step", payload)
+        if not self._served:
+            raise self._gone("step")
         self._inputs = {}  # the server's participant holds them from now on
-        self._pending = (self._send("step", payload), t + dt)
+        publisher = self._step_pub
+        zenoh_call(lambda: publisher.put(payload), what="publishing a step", participant=self.name,
+                   call="step", time=t)
+        self._deadline = (self._seq, _time.monotonic() + self.timeout_s)
+        self._pending = (self._seq, t + dt)
 
     def finish_step(self) -> None:
         if self._pending is None:
             raise ParticipantError(self.name, "finish_step",
                                    "no step under way: call start_step first", self._time)
-        replies, t_end = self._pending
+        seq, t_end = self._pending
         self._pending = None
-        self._outputs = self._collect("step", replies)
+        try:
+            self._outputs = self._receive_step(seq)
+        finally:
+            self._deadline = None
         self._time = t_end
+
+    def _receive_step(self, seq: int) -> dict[str, Value]:
+        """Wait for the reply to step ``seq``; older replies (of steps that timed out) are dropped."""
+        channel = self._step_sub
+        self._silent = True  # until a reply proves otherwise
+        while True:
+            got, ok, result = protocol.unpack(channel.recv().payload.to_bytes())
+            if ok is None:  # a marker of our own
+                if result == _GONE and not self._served:
+                    raise self._gone("step")
+                if result == _TIMEOUT and got == seq:
+                    raise self._timed_out("step")
+            elif got == seq:
+                self._silent = False
+                if ok:
+                    return result
+                raise self._remote_error("step", result)
 
     def step(self, t: float, dt: float) -> None:
         self.start_step(t, dt)
@@ -194,10 +246,15 @@ class RemoteParticipant(Participant):
 
     def close(self) -> None:
         """Close the zenoh sessions (idempotent)."""
+        if self._watchdog is not None:
+            self._watchdog.stop()
+            self._watchdog = None
         sessions = [self._session, self._bulk]
         self._session = self._bulk = None
         self._token = None  # closing the session withdraws it
         self._queriers.clear()
+        self._step_pub = self._step_sub = self._step_matching = None
+        self._served = False
         self._connected = False
         for session in sessions:
             if session is not None:
@@ -247,7 +304,35 @@ class RemoteParticipant(Participant):
         if self._session is None:
             self._session = self._open(low_latency=True)
         self._declare(self._session, tuple(op for op in protocol.OPS if op not in protocol.BULK_OPS))
+        self._declare_steps(self._session)
         self._connected = True
+
+    def _declare_steps(self, session: zenoh.Session) -> None:
+        """The step publisher and reply subscriber, the server watch and the timeout watchdog."""
+        in_key, out_key = (key(self.run_id, self.name, k) for k in (protocol.STEP_IN, protocol.STEP_OUT))
+        self._step_sub = zenoh_call(lambda: session.declare_subscriber(out_key), what="subscribing to "
+                                    "step replies", participant=self.name, call="connect")
+        self._step_pub = publisher = zenoh_call(lambda: session.declare_publisher(in_key),
+                                                what="declaring the step publisher", participant=self.name,
+                                                call="connect")
+
+        def on_matching(status: zenoh.MatchingStatus) -> None:
+            self._served = status.matching
+            if not status.matching:  # wake a step waiting for a server that is gone
+                with contextlib.suppress(zenoh.ZError):  # our own session closing: no one waits
+                    session.put(out_key, protocol.pack([-1, None, _GONE]))
+
+        self._step_matching = zenoh_call(lambda: publisher.declare_matching_listener(on_matching),
+                                         what="watching the server's step subscriber", participant=self.name,
+                                         call="connect")
+        deadline = _time.monotonic() + self.connect_timeout_s
+        while not publisher.matching_status.matching:
+            if _time.monotonic() > deadline:
+                raise ParticipantError(self.name, "connect", f"the server at {self.endpoint} answers queries "
+                                       f"but does not subscribe to {in_key}: is it an older `cosim serve`?")
+            _time.sleep(_MATCH_POLL_S)
+        self._served = True
+        self._watchdog = _Watchdog(self, session, out_key)
 
     def _connect_bulk(self) -> None:
         """The normal session of the ops whose payloads may not fit a low-latency batch."""
@@ -261,10 +346,7 @@ class RemoteParticipant(Participant):
         else:
             self._connect()
             if payload is not None and len(payload) > LOW_LATENCY_MAX_BYTES:
-                raise ParticipantError(
-                    self.name, op, f"its inputs take {len(payload)} bytes, more than the "
-                    f"{LOW_LATENCY_MAX_BYTES} a step's message may carry over zenoh's low-latency link; "
-                    "pass big data another way (a file, a zenoh topic of its own)", self._time)
+                raise self._too_big(op, payload)
         querier = self._queriers[op]
         return zenoh_call(lambda: querier.get(payload=payload), what=f"query {op}",
                           participant=self.name, call=op, time=self._time)
@@ -282,19 +364,68 @@ class RemoteParticipant(Participant):
         err = protocol.error_from_payload(reply.err.payload.to_bytes())
         self._silent = err["type"] == "zenoh" and err["detail"].lower() == "timeout"
         if self._silent:
-            raise ParticipantError(
-                self.name, op,
-                f"no reply from the server at {self.endpoint} within timeout_s={self.timeout_s:g} s: "
-                f"it is hung or stopped, or the call needs longer (raise transport.timeout_s)", self._time,
-            )
+            raise self._timed_out(op)
+        raise self._remote_error(op, err)
+
+    def _timed_out(self, op: str) -> ParticipantError:
+        return ParticipantError(
+            self.name, op,
+            f"no reply from the server at {self.endpoint} within timeout_s={self.timeout_s:g} s: "
+            f"it is hung or stopped, or the call needs longer (raise transport.timeout_s)", self._time,
+        )
+
+    def _gone(self, op: str) -> ParticipantError:
+        self._silent = True
+        return ParticipantError(self.name, op, f"no reply from the server at {self.endpoint}: it "
+                                "stopped or died (is `cosim serve` still running there?)", self._time)
+
+    def _remote_error(self, op: str, err: dict[str, Any]) -> ParticipantError:
         remote_time = err.get("time")
-        raise ParticipantError(
+        return ParticipantError(
             self.name, err.get("call") or op, f"{err['detail']} (served at {self.endpoint})",
             self._time if remote_time is None else remote_time,
         )
 
+    def _too_big(self, op: str, payload: bytes) -> ParticipantError:
+        return ParticipantError(
+            self.name, op, f"its inputs take {len(payload)} bytes, more than the "
+            f"{LOW_LATENCY_MAX_BYTES} a step's message may carry over zenoh's low-latency link; "
+            "pass big data another way (a file, a zenoh topic of its own)", self._time)
+
     def _query(self, op: str, payload: bytes | None = None) -> Any:
         return self._collect(op, self._send(op, payload))
+
+
+class _Watchdog:
+    """Times out the pending step of a RemoteParticipant: past its deadline, a "timeout" marker
+    goes to the participant's own reply subscriber, which wakes the waiting ``finish_step``.
+
+    One daemon thread per remote participant; it sleeps up to timeout_s / 4 (at most 0.5 s)
+    between looks, so a step times out between timeout_s and 1.25 timeout_s after it started.
+    """
+
+    def __init__(self, owner: RemoteParticipant, session: zenoh.Session, out_key: str):
+        self._owner, self._session, self._key = owner, session, out_key
+        self._period_s = min(_WATCH_MAX_S, owner.timeout_s / 4)
+        self._stopped = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name=f"cosim-watchdog-{owner.name}", daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        marked = None
+        while not self._stopped.wait(self._period_s):
+            waited = self._owner._deadline
+            if waited is None or waited[0] == marked:
+                continue
+            if _time.monotonic() > waited[1]:
+                marked = waited[0]
+                try:
+                    self._session.put(self._key, protocol.pack([marked, None, _TIMEOUT]))
+                except zenoh.ZError:  # the session is closing: no one waits any more
+                    return
+
+    def stop(self) -> None:
+        self._stopped.set()
 
 
 class OutputsWatcher:

@@ -3,7 +3,10 @@
 One queryable on ``cosim/<run>/<participant>/*`` (``<run>`` is ``*`` unless a run id
 is given, so one server can be reached by any run of a master) answers the ops of
 :mod:`cosim.transport.protocol`. Calls reach the participant one at a time, under a
-lock, in zenoh's callback thread. After each step the outputs are also published on
+lock, in zenoh's callback thread. Steps arrive as publications on ``.../step/in`` and are
+answered on ``.../step/out`` (:mod:`cosim.transport.protocol`), in zenoh's own network thread:
+no hand-off to a Python thread of zenoh's, which costs a thread wake-up per step (see
+``callback_thread``). After each step the outputs are also published on
 ``cosim/<run>/<participant>/outputs`` (after the reply, so subscribers cost the master
 nothing; and only while a subscriber listens, so that no one listening costs nothing).
 
@@ -51,6 +54,11 @@ class ParticipantServer:
     ``once``: stop by itself after the first run ends (terminated, or its master died).
     ``defaults``: parameters and start values of the served participant's own file; the
     master's values at ``setup`` override them.
+    ``callback_thread``: ``"network"`` steps the participant in zenoh's network thread (the
+    fastest: no thread hop); ``"python"`` hands each step to zenoh's Python callback thread,
+    one thread wake-up more per step (zenoh's default, kept for comparison). A long step in
+    the network thread does not break the link: a 25 s step was answered (the keep-alives
+    wait in the socket, and the other side's lease is fed by this side's keep-alive task).
     """
 
     def __init__(
@@ -62,7 +70,11 @@ class ParticipantServer:
         run: str | None = None,
         once: bool = False,
         defaults: Mapping[str, Value] | None = None,
+        callback_thread: str = "network",
     ):
+        if callback_thread not in ("network", "python"):
+            raise TransportError(f"callback_thread must be 'network' or 'python', not {callback_thread!r}")
+        self.callback_thread = callback_thread
         self.name = check_key_chunk(name, "participant name")
         self.run = "*" if run is None else check_key_chunk(run, "run id")
         self.endpoint = endpoint
@@ -81,6 +93,8 @@ class ParticipantServer:
         self._queryable: Any = None
         self._masters: Any = None
         self._publisher: zenoh.Publisher | None = None
+        self._step_out: zenoh.Publisher | None = None  # replies to steps, of the run set up
+        self._step_in: Any = None
         self._watched = False  # a subscriber matches the publisher: only then are outputs packed and sent
         self._watch: Any = None
         self._handlers: dict[str, Callable[[str, bytes], Any]] = {
@@ -108,6 +122,10 @@ class ParticipantServer:
             lambda: session.declare_queryable(self.key_expr, self._on_query),
             what=f"declaring the queryable {self.key_expr}",
         )
+        step_key = key(self.run, self.name, protocol.STEP_IN)
+        handler = zenoh.handlers.Callback(self._on_step, indirect=self.callback_thread == "python")
+        self._step_in = zenoh_call(lambda: session.declare_subscriber(step_key, handler),
+                                   what=f"subscribing to the steps on {step_key}")
         token_key = key(self.run, self.name, protocol.MASTER_TOKEN)
         self._masters = zenoh_call(
             lambda: session.liveliness().declare_subscriber(token_key, self._on_master_token),
@@ -168,12 +186,52 @@ class ParticipantServer:
         self._reply(query, reply, error=False)
         if self.once and self._finished:
             self._stopped.set()
-        if published is not None and self._publisher is not None:
-            publisher = self._publisher
+        if published is not None:
+            self._publish_outputs(published)
+
+    def _on_step(self, sample: zenoh.Sample) -> None:
+        """A step's request ``[seq, t_s, dt_s, inputs]``: step, then publish ``[seq, ok, result]``."""
+        run = str(sample.key_expr).split("/")[1]
+        seq, published = -1, None
+        with self._lock:
             try:
-                zenoh_call(lambda: publisher.put(protocol.pack(list(published))), what="publishing outputs")
-            except TransportError as exc:  # watchers are optional: the run goes on without them
-                log.warning("participant '%s': %s", self.name, exc)
+                seq, t, dt, inputs = protocol.unpack(sample.payload.to_bytes())
+                outputs = self._step_values(run, t, dt, inputs)
+                reply = protocol.pack([seq, True, outputs])
+                if len(reply) > LOW_LATENCY_MAX_BYTES:
+                    raise ParticipantError(
+                        self.name, "step", f"its reply takes {len(reply)} bytes, more than the "
+                        f"{LOW_LATENCY_MAX_BYTES} a step's message may carry over zenoh's low-latency "
+                        "link; give big data another way (a file, a zenoh topic of its own)", self._time)
+                if self._watched:
+                    published = (self._time, outputs)
+            except Exception as exc:  # noqa: BLE001 - a server outlives its participant's failures
+                log.warning("participant '%s': step failed: %s", self.name, exc)
+                reply = protocol.pack([seq, False, protocol.error_fields(exc, "step", self._time)])
+            out = self._step_out if run == self._run_id else None
+        self._publish_reply(run, out, reply)
+        if published is not None:
+            self._publish_outputs(published)
+
+    def _publish_reply(self, run: str, out: zenoh.Publisher | None, reply: bytes) -> None:
+        session = self._session
+        try:
+            if out is not None:
+                zenoh_call(lambda: out.put(reply), what="replying to a step")
+            elif session is not None:  # a run not (or no longer) set up here: tell it on its own key
+                zenoh_call(lambda: session.put(key(run, self.name, protocol.STEP_OUT), reply),
+                           what="replying to a step")
+        except TransportError as exc:  # the master is gone: nothing to tell
+            log.warning("participant '%s': %s", self.name, exc)
+
+    def _publish_outputs(self, published: tuple[float | None, dict[str, Any]]) -> None:
+        publisher = self._publisher
+        if publisher is None:
+            return
+        try:
+            zenoh_call(lambda: publisher.put(protocol.pack(list(published))), what="publishing outputs")
+        except TransportError as exc:  # watchers are optional: the run goes on without them
+            log.warning("participant '%s': %s", self.name, exc)
 
     def _on_master_token(self, sample: zenoh.Sample) -> None:
         """A master's token is gone: if it had not terminated its participant, do it for it."""
@@ -253,8 +311,14 @@ class ParticipantServer:
             zenoh_call(self._publisher.undeclare, what="undeclaring the outputs publisher")
             self._publisher = self._watch = None
             self._watched = False
+        if self._step_out is not None:
+            zenoh_call(self._step_out.undeclare, what="undeclaring the step replies' publisher")
+            self._step_out = None
         session = self._session
         if session is not None:
+            step_key = key(run, self.name, protocol.STEP_OUT)
+            self._step_out = zenoh_call(lambda: session.declare_publisher(step_key),
+                                        what=f"declaring the publisher {step_key}")
             out_key = key(run, self.name, protocol.OUTPUTS_OP)
             self._publisher = publisher = zenoh_call(
                 lambda: session.declare_publisher(out_key), what=f"declaring the publisher {out_key}"
@@ -273,8 +337,11 @@ class ParticipantServer:
         return participant.get_outputs()
 
     def _step(self, run: str, payload: bytes) -> dict[str, Any]:
-        participant = self._require_setup("step", run)
         t, dt, inputs = protocol.unpack(payload)
+        return self._step_values(run, t, dt, inputs)
+
+    def _step_values(self, run: str, t: float, dt: float, inputs: dict[str, Value]) -> dict[str, Any]:
+        participant = self._require_setup("step", run)
         self._time = t
         if inputs:
             participant.set_inputs(inputs)

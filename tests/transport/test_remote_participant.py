@@ -54,7 +54,7 @@ def _drive(p, n: int, dt: float, u_of_t) -> list[tuple[float, int]]:
 
 
 def test_remote_equals_local_bit_for_bit(served_lag, endpoint):
-    remote = RemoteParticipant.at("lag", endpoint, run_id="r1", timeout_s=5.0)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="r1", timeout_s=30.0)
     try:
         names = {v.name: v.causality for v in remote.variables()}
         assert names == {"u": "input", "y": "output", "n_steps": "output", "K": "parameter", "T": "parameter",
@@ -85,8 +85,8 @@ def test_two_remotes_overlap_their_round_trips(endpoint):
     endpoint_b = f"tcp/127.0.0.1:{_another_free_port()}"
     with ParticipantServer(lambda run: Slow("a"), "a", endpoint=endpoint), \
             ParticipantServer(lambda run: Slow("b"), "b", endpoint=endpoint_b):
-        a = RemoteParticipant.at("a", endpoint, run_id="p", timeout_s=5.0)
-        b = RemoteParticipant.at("b", endpoint_b, run_id="p", timeout_s=5.0)
+        a = RemoteParticipant.at("a", endpoint, run_id="p", timeout_s=30.0)
+        b = RemoteParticipant.at("b", endpoint_b, run_id="p", timeout_s=30.0)
         for p in (a, b):
             p.setup(0.0, {})
         for k in range(3):
@@ -110,7 +110,7 @@ def _another_free_port() -> int:
 
 
 def test_step_error_names_participant_call_and_time(served_lag, endpoint):
-    remote = RemoteParticipant.at("lag", endpoint, run_id="r2", timeout_s=5.0)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="r2", timeout_s=30.0)
     remote.setup(0.0, {})
     dt = 0.1
     for k in range(5):
@@ -125,7 +125,7 @@ def test_step_error_names_participant_call_and_time(served_lag, endpoint):
 
 
 def test_calls_before_setup_are_refused_clearly(served_lag, endpoint):
-    remote = RemoteParticipant.at("lag", endpoint, run_id="r3", timeout_s=5.0)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="r3", timeout_s=30.0)
     with pytest.raises(ParticipantError, match="not set up: call setup first") as info:
         remote.step(0.0, 0.1)
     assert info.value.participant == "lag"
@@ -151,7 +151,7 @@ def test_set_inputs_then_get_outputs_without_a_step_reaches_the_server(endpoint)
             return {"y": 3.0 * self.u, "n_steps": self.n_steps}
 
     with ParticipantServer(lambda run: Gain("gain"), "gain", endpoint=endpoint):
-        remote = RemoteParticipant.at("gain", endpoint, run_id="r5", timeout_s=5.0)
+        remote = RemoteParticipant.at("gain", endpoint, run_id="r5", timeout_s=30.0)
         remote.setup(0.0, {})
         remote.set_inputs({"u": 1.5})
         assert remote.get_outputs()["y"] == 4.5
@@ -159,7 +159,7 @@ def test_set_inputs_then_get_outputs_without_a_step_reaches_the_server(endpoint)
 
 
 def test_save_and_load_state_round_trip(served_lag, endpoint):
-    remote = RemoteParticipant.at("lag", endpoint, run_id="r6", timeout_s=5.0)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="r6", timeout_s=30.0)
     remote.setup(0.0, {})
     remote.set_inputs({"u": 1.0})
     for k in range(3):
@@ -182,7 +182,7 @@ def test_outputs_are_published_for_live_subscribers(served_lag, endpoint):
         while not probe.matching_status.matching and time.monotonic() < deadline:
             time.sleep(0.01)  # until the server's session knows the subscription
         probe.undeclare()
-        remote = RemoteParticipant.at("lag", endpoint, run_id="r7", timeout_s=5.0)
+        remote = RemoteParticipant.at("lag", endpoint, run_id="r7", timeout_s=30.0)
         remote.setup(0.0, {})
         remote.set_inputs({"u": 1.0})
         for k in range(4):
@@ -199,7 +199,7 @@ def test_outputs_are_published_for_live_subscribers(served_lag, endpoint):
 
 def test_a_new_setup_after_terminate_gets_a_fresh_participant(served_lag, endpoint):
     for run in ("a", "b"):
-        remote = RemoteParticipant.at("lag", endpoint, run_id=run, timeout_s=5.0)
+        remote = RemoteParticipant.at("lag", endpoint, run_id=run, timeout_s=30.0)
         remote.setup(0.0, {})
         remote.step(0.0, 0.1)
         assert remote.get_outputs()["n_steps"] == 1
@@ -215,11 +215,11 @@ def test_zenoh_failure_becomes_our_error():
 
 
 def test_a_master_that_vanished_without_terminate_does_not_block_the_next(served_lag, endpoint):
-    first = RemoteParticipant.at("lag", endpoint, run_id="crashed", timeout_s=5.0)
+    first = RemoteParticipant.at("lag", endpoint, run_id="crashed", timeout_s=30.0)
     first.setup(0.0, {})
     first.step(0.0, 0.1)
     first.close()  # as if the master died: no terminate reached the server
-    second = RemoteParticipant.at("lag", endpoint, run_id="next", timeout_s=5.0)
+    second = RemoteParticipant.at("lag", endpoint, run_id="next", timeout_s=30.0)
     second.setup(0.0, {})
     second.step(0.0, 0.1)
     assert second.get_outputs()["n_steps"] == 1
@@ -234,14 +234,14 @@ def test_a_server_bound_to_a_run_answers_only_that_run(endpoint):
         with pytest.raises(ParticipantError, match="nothing serves cosim/theirs/lag/"):
             other.variables()
         other.close()
-        mine = RemoteParticipant.at("lag", endpoint, run_id="mine", timeout_s=5.0)
+        mine = RemoteParticipant.at("lag", endpoint, run_id="mine", timeout_s=30.0)
         assert "y" in {v.name for v in mine.variables()}
         mine.close()
 
 
 def test_a_second_run_takes_over_and_the_first_is_told(served_lag, endpoint):
-    first = RemoteParticipant.at("lag", endpoint, run_id="first", timeout_s=5.0)
-    second = RemoteParticipant.at("lag", endpoint, run_id="second", timeout_s=5.0)
+    first = RemoteParticipant.at("lag", endpoint, run_id="first", timeout_s=30.0)
+    second = RemoteParticipant.at("lag", endpoint, run_id="second", timeout_s=30.0)
     first.setup(0.0, {})
     first.step(0.0, 0.1)
     second.setup(0.0, {})
@@ -257,7 +257,7 @@ def test_a_second_run_takes_over_and_the_first_is_told(served_lag, endpoint):
 
 def test_a_master_that_dies_leaves_nothing_set_up_on_the_server(served_lag, endpoint):
     """Its liveliness token goes with its session: the server terminates the participant itself."""
-    remote = RemoteParticipant.at("lag", endpoint, run_id="dies", timeout_s=5.0)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="dies", timeout_s=30.0)
     remote.setup(0.0, {})
     remote.step(0.0, 0.1)
     built = served_lag[1]

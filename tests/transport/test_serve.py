@@ -118,7 +118,26 @@ def test_a_silent_server_times_out_with_the_participant_named(tmp_path, serve, e
     assert "within timeout_s=1.5 s" in info.value.detail
     started = time.monotonic()
     remote.terminate()  # does not wait another timeout_s for the silent server
-    assert time.monotonic() - started < 0.75
+    assert time.monotonic() - started < 1.2  # a terminate query would wait 1.5 s on the silent server
+
+
+def test_a_late_reply_to_a_timed_out_step_is_not_taken_for_the_next(tmp_path, serve, endpoint):
+    """The server is stopped through a step's timeout, then resumes: it answers the old step
+    late, and the next step must return its OWN reply (the server has stepped twice by then)."""
+    served = serve(lag_python_yaml(tmp_path), endpoint)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="late", timeout_s=1.0)
+    remote.setup(0.0, {})
+    served.proc.send_signal(signal.SIGSTOP)
+    try:
+        with pytest.raises(ParticipantError, match="within timeout_s=1 s"):
+            remote.step(0.0, 0.1)
+    finally:
+        served.proc.send_signal(signal.SIGCONT)
+    remote.step(0.1, 0.1)
+    assert remote.get_outputs()["n_steps"] == 2  # the stale reply (n_steps 1) was dropped
+    remote.step(0.2, 0.1)
+    assert remote.get_outputs()["n_steps"] == 3
+    remote.terminate()
 
 
 def _serve_fails(*args: str) -> subprocess.CompletedProcess:

@@ -1,0 +1,318 @@
+"""One remote communication step traced end to end, master and server side (issue 2, item 7).
+
+Stamps are ``time.perf_counter_ns()``, i.e. CLOCK_MONOTONIC, one clock for every process of
+the machine, so a server's stamps line up with the master's. The stamps are taken by
+wrapping the functions a step passes through (no code of the transport changes for it):
+
+master:  step() entered -> request packed -> request published (put returned)
+         -> reply received (recv returned) -> reply decoded -> step() returned
+server:  step callback entered -> request decoded -> FMU set/doStep/get done -> reply packed
+         -> reply sent (put returned) -> callback returned
+
+The bare round trip (case iv of cosim_overhead.py) is stamped the same way at the points it
+has: query issued, callback entered, reply sent, callback returned, reply received.
+
+Used by ``cosim_overhead.py --trace``; the traced server runs as
+``python benchmarks/zenoh_step_trace.py SERVE.yaml ENDPOINT OUT.json`` (or ``--bare``).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import statistics
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+BARE_KEY = "bench/roundtrip"  # the keys of cosim_overhead.py's bare server
+BARE_IN, BARE_OUT = "bench/step/in", "bench/step/out"
+STAMPS: list[tuple[str, int]] = []
+THREADS: dict[str, set[int]] = {}
+
+
+def stamp(label: str) -> None:
+    STAMPS.append((label, time.perf_counter_ns()))
+
+
+def _thread(label: str) -> None:
+    THREADS.setdefault(label, set()).add(threading.get_native_id())
+
+
+def _wrap(owner: Any, name: str, before: str | None, after: str | None) -> None:
+    original = getattr(owner, name)
+
+    @functools.wraps(original)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        if before:
+            stamp(before)
+        result = original(*args, **kwargs)
+        if after:
+            stamp(after)
+        return result
+
+    setattr(owner, name, wrapper)
+
+
+def patch_server() -> None:
+    """Stamp the server side of a step (ParticipantServer, protocol, FmuParticipant)."""
+    from cosim.participants.fmu import FmuParticipant
+    from cosim.transport import protocol, zenoh_server
+
+    original_on_step = zenoh_server.ParticipantServer._on_step
+
+    def on_step(self: Any, sample: Any) -> None:
+        stamp("srv_enter")
+        _thread("server callback")
+        original_on_step(self, sample)
+        stamp("srv_return")
+
+    zenoh_server.ParticipantServer._on_step = on_step
+    _wrap(protocol, "unpack", None, "srv_decoded")
+    _wrap(protocol, "pack", None, "srv_packed")
+    _wrap(FmuParticipant, "get_outputs", None, "srv_fmu_done")
+    original_call = zenoh_server.zenoh_call
+
+    def call(fn: Callable[[], Any], *, what: str, **kwargs: Any) -> Any:
+        result = original_call(fn, what=what, **kwargs)
+        if what.startswith("replying"):
+            stamp("srv_reply_sent")
+        return result
+
+    zenoh_server.zenoh_call = call
+
+
+def patch_master() -> None:
+    """Stamp the master side of a step (Cosimulation.step, RemoteParticipant, protocol)."""
+    from cosim.master import Cosimulation
+    from cosim.transport import protocol, zenoh_client
+
+    _wrap(Cosimulation, "step", "m_enter", "m_return")
+    _wrap(protocol, "pack", None, "m_packed")
+    _wrap(protocol, "unpack", "m_received", "m_decoded")  # the reply's bytes are in hand
+    original_call = zenoh_client.zenoh_call
+
+    def call(fn: Callable[[], Any], *, what: str, **kwargs: Any) -> Any:
+        result = original_call(fn, what=what, **kwargs)
+        if what.startswith("publishing a step"):
+            stamp("m_issued")
+        return result
+
+    zenoh_client.zenoh_call = call
+
+
+def bare_server(endpoint: str, out: Path) -> None:
+    """The bare server of cosim_overhead.py (a get and a publication answered in zenoh's network
+    thread) with stamps."""
+    import signal
+
+    import zenoh
+
+    from cosim.transport import protocol
+    from cosim.transport.session import open_session
+
+    reply = protocol.pack([1, True, {"y": 0.123456789, "n_steps": 12345}])
+
+    def on_query(query: Any) -> None:
+        stamp("srv_enter")
+        query.reply(query.key_expr, reply)
+        stamp("srv_reply_sent")
+        query.drop()
+        stamp("srv_final_sent")
+
+    def on_sample(_sample: Any) -> None:
+        stamp("srv_enter")
+        publisher.put(reply)
+        stamp("srv_reply_sent")
+
+    session = open_session(listen=[endpoint], low_latency=True)
+    session.declare_queryable(BARE_KEY, zenoh.handlers.Callback(on_query, indirect=False))
+    publisher = session.declare_publisher(BARE_OUT)
+    session.declare_subscriber(BARE_IN, zenoh.handlers.Callback(on_sample, indirect=False))
+    stopped: list[int] = []
+    signal.signal(signal.SIGTERM, lambda *_: stopped.append(1))
+    print("bare: ready", flush=True)
+    while not stopped:
+        time.sleep(0.1)
+    session.close()
+    dump(out)
+
+
+def bare_client(endpoint: str, kind: str) -> tuple[Callable[[], None], Callable[[], None]]:
+    """One stamped bare round trip (``get`` or ``pubsub``) as cosim_overhead.bare_loop does it."""
+    import zenoh
+
+    from cosim.transport import protocol
+    from cosim.transport.session import open_session
+
+    session = open_session(connect=[endpoint], low_latency=True)
+    payload = protocol.pack([1, 0.001, 1e-3, {"u": 0.5}])
+    if kind == "get":
+        querier = session.declare_querier(BARE_KEY, consolidation=zenoh.ConsolidationMode.NONE, timeout=30.0)
+        while not querier.matching_status.matching:
+            time.sleep(0.01)
+
+        def one() -> None:
+            stamp("m_enter")
+            replies = querier.get(payload=payload)
+            stamp("m_issued")
+            data = replies.recv().ok.payload.to_bytes()
+            stamp("m_received")
+            protocol.unpack(data)
+            stamp("m_decoded")
+            stamp("m_return")
+    else:
+        subscriber = session.declare_subscriber(BARE_OUT)
+        publisher = session.declare_publisher(BARE_IN)
+        while True:  # until the server's reply publisher matches our subscriber too
+            publisher.put(payload)
+            time.sleep(0.05)
+            if subscriber.try_recv() is not None:
+                break
+        while subscriber.try_recv() is not None:
+            pass
+
+        def one() -> None:
+            stamp("m_enter")
+            publisher.put(payload)
+            stamp("m_issued")
+            data = subscriber.recv().payload.to_bytes()
+            stamp("m_received")
+            protocol.unpack(data)
+            stamp("m_decoded")
+            stamp("m_return")
+
+    return one, session.close
+
+
+def run_trace(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
+    """The traced timelines of one step of ours and of the two bare round trips, as text.
+
+    ``bench``: the cosim_overhead module (its server and scenario helpers).
+    """
+    import subprocess
+
+    import yaml
+
+    spec = folder / "trace_serve.yaml"
+    spec.write_text(yaml.safe_dump({"name": "a", "kind": "fmu", "source": str(fmu)}))
+    ep, out = bench.free_endpoint(), folder / "trace_server.json"
+    proc = bench._wait_ready(subprocess.Popen([sys.executable, __file__, str(spec), ep, str(out)],
+                                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True),
+                             bench.READY_PREFIX)
+    patch_master()
+    run, close = bench.master_loop(bench.scenario_file(folder, fmu, {"a": ep}, 1, 2 * steps + 200))
+    run(100)
+    STAMPS.clear()
+    for _ in range(steps):
+        run(1)
+    master = list(STAMPS)
+    close()
+    bench.stop([proc])
+    columns = {"ours": timeline(master, load(out)[0], MASTER_ORDER)}
+    ep, out = bench.free_endpoint(), folder / "trace_bare.json"
+    proc = bench._wait_ready(subprocess.Popen([sys.executable, __file__, "--bare", ep, str(out)],
+                                              stdout=subprocess.PIPE, text=True), "bare: ready")
+    bare_master: dict[str, list[tuple[str, int]]] = {}
+    for kind in ("pubsub", "get"):
+        one, close = bare_client(ep, kind)
+        for _ in range(100):
+            one()
+        STAMPS.clear()
+        for _ in range(steps):
+            one()
+        bare_master[kind] = list(STAMPS)
+        close()
+    bench.stop([proc])
+    server = load(out)[0]
+    for kind, label in (("pubsub", "bare put"), ("get", "bare get")):
+        first, last = bare_master[kind][0][1], bare_master[kind][-1][1]
+        window = [s for s in server if first <= s[1] <= last + 10**9]
+        order = [label for label in BARE_ORDER if kind == "get" or label != "srv_final_sent"]
+        columns[label] = timeline(bare_master[kind], window, order)
+    return format_timeline(columns)
+
+
+def dump(out: Path) -> None:
+    out.write_text(json.dumps({"stamps": STAMPS, "threads": {k: sorted(v) for k, v in THREADS.items()}}))
+
+
+def load(out: Path) -> tuple[list[tuple[str, int]], dict[str, list[int]]]:
+    data = json.loads(out.read_text())
+    return [tuple(s) for s in data["stamps"]], data["threads"]
+
+
+def _groups(stamps: list[tuple[str, int]], first: str) -> list[dict[str, int]]:
+    """Stamps cut into groups, each opened by ``first``; a label keeps its first stamp in a group."""
+    groups: list[dict[str, int]] = []
+    for label, ns in stamps:
+        if label == first:
+            groups.append({})
+        if groups and label not in groups[-1]:
+            groups[-1][label] = ns
+    return groups
+
+
+def timeline(master: list[tuple[str, int]], server: list[tuple[str, int]], order: list[str]
+             ) -> dict[str, float]:
+    """Median offset (us) of every stamp from its step's ``m_enter``, over the traced steps.
+
+    The k-th traced step of the master is paired with the k-th query callback of the server
+    from the first step on (the server's stamps of a step can come AFTER the master has its
+    reply: a thread that sent the reply is not always the next to run).
+    """
+    steps = _groups(master, "m_enter")
+    callbacks = [g for g in _groups(server, "srv_enter") if g["srv_enter"] >= steps[0]["m_enter"]]
+    offsets: dict[str, list[float]] = {label: [] for label in order}
+    for step, callback in zip(steps, callbacks, strict=False):
+        both = {**step, **callback}
+        if all(label in both for label in order):
+            for label in order:
+                offsets[label].append((both[label] - step["m_enter"]) / 1e3)
+    return {label: statistics.median(v) if v else float("nan") for label, v in offsets.items()}
+
+
+MASTER_ORDER = ["m_enter", "m_packed", "m_issued", "srv_enter", "srv_decoded", "srv_fmu_done", "srv_packed",
+                "srv_reply_sent", "srv_return", "m_received", "m_decoded", "m_return"]
+BARE_ORDER = ["m_enter", "m_issued", "srv_enter", "srv_reply_sent", "srv_final_sent", "m_received",
+              "m_decoded", "m_return"]
+LABELS = {"m_enter": "master: step() entered", "m_packed": "master: request packed",
+          "m_issued": "master: request sent (put / get returned)", "srv_enter": "server: callback entered",
+          "srv_decoded": "server: request decoded", "srv_fmu_done": "server: FMU set, doStep, get done",
+          "srv_packed": "server: reply packed", "srv_reply_sent": "server: reply sent",
+          "srv_final_sent": "server: final sent (query dropped)", "srv_return": "server: callback returned",
+          "m_received": "master: reply received (recv returned)", "m_decoded": "master: reply decoded",
+          "m_return": "master: step() returned"}
+
+
+def format_timeline(columns: dict[str, dict[str, float]]) -> str:
+    """Timelines side by side: each stamp's median offset from the step start, and the segment
+    it closes (the time since the stamp before it in that column)."""
+    order = [*MASTER_ORDER[:8], "srv_final_sent", *MASTER_ORDER[8:]]
+    head = "".join(f"{name:>10}{'(+seg)':>8}" for name in columns)
+    lines = [f"{'median offset from the step start, us':<44}{head}"]
+    previous = dict.fromkeys(columns, 0.0)
+    for label in order:
+        cells = ""
+        for name, values in columns.items():
+            if label in values and values[label] == values[label]:  # present, not NaN
+                cells += f"{values[label]:10.1f}{values[label] - previous[name]:8.1f}"
+                previous[name] = values[label]
+            else:
+                cells += f"{'-':>10}{'':>8}"
+        lines.append(f"{LABELS[label]:<44}{cells}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "--bare":
+        bare_server(sys.argv[2], Path(sys.argv[3]))
+    else:
+        from cosim.transport.cli import serve_file
+
+        patch_server()
+        serve_file(Path(sys.argv[1]), endpoint=sys.argv[2])
+        dump(Path(sys.argv[3]))
