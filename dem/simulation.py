@@ -336,7 +336,9 @@ class Simulation:
         if n <= 0:
             return
         self._prepare()
-        if not self._has_python_hooks:
+        if self._compiled_clumps() is not None:
+            advance = self._clump_steps
+        elif not self._has_python_hooks:
             advance = self._advance
         else:
             compiled = n >= MESH_COMPILED_MIN and self._compiled_meshes()
@@ -350,6 +352,37 @@ class Simulation:
     def _python_steps(self, n: int) -> None:
         for _ in range(n):
             self._python_step()
+
+    def _compiled_clumps(self):
+        """The ClumpSet if it is the only Python-side part and compiled (then the compiled loop of
+        dem/kernels/clumps.py runs it), else None."""
+        from dem.bodies_clumps import ClumpSet
+
+        its = self.interactions
+        if len(its) != 1 or not isinstance(its[0], ClumpSet) or not its[0].compiled:
+            return None
+        return None if any(g.wall_row() is None for g in self.geometries) else its[0]
+
+    def _clump_steps(self, n: int) -> None:
+        """n steps of the compiled loop with the clumps' update (kernels/clumps.py, the clump engineer's)."""
+        from dem.kernels import clumps
+
+        cs = self.interactions[0]
+        kern = clumps.advance_clumps if self._kern.parallel else clumps.advance_clumps_serial
+        done = 0
+        while done < n:
+            k, status = kern(n - done, *self._args(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0,
+                             self.ctl, self._wall_table, self._wref, self._wmask, self._hwt, self._hwr,
+                             self._bounds, self.pair_table, self.gravity, self.dt, self.skin, self.rolling_on,
+                             self.cohesion_on, self._fbuf, self._tbuf, cs.pack())
+            self.steps_done += k
+            done += k
+            if status == 1:  # a row overflowed after the drift: grow, rebuild, finish this step
+                self._rebuild()
+                self._forces(self.dt, kick=True)
+                cs.integrate(self, self.dt)
+                self.steps_done += 1
+                done += 1
 
     def _compiled_meshes(self) -> list:
         """The Python-side geometries if they are all plain triangle meshes and there are no
