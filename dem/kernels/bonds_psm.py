@@ -16,7 +16,7 @@ import numpy as np
 from dem.kernels.bonds import bond_forces
 from dem.kernels.bonds_stepper import drift, half_kick
 from dem.kernels.contact_law import contact_law_pre
-from dem.kernels.rigid import bodies_drift, bodies_kick, body_omega, q_rot, sphere_convex_mesh
+from dem.kernels.rigid import _closest_on_triangle, bodies_drift, bodies_kick, body_omega, q_rot
 from dem.kernels.rigid_contact import box_sphere_forces, near_candidates
 from dem.materials import P_BETA, P_ESTAR, P_GSTAR, P_MU, P_SQRT_2E, P_SQRT_8G
 
@@ -40,86 +40,208 @@ def place_meshes(body_tri, body_normal, mpos, mangle_x, tri, fnormal):
                 c, s, 0.0, 0.0, body_normal[t, 0], body_normal[t, 1], body_normal[t, 2])
 
 
-@nb.njit(cache=True, nogil=True)
-def convex_mesh_contact(px, py, pz, rs, tri, fnormal, offset):
-    """``rigid.sphere_convex_mesh`` with a fast path: when the sphere's centre projects inside the
-    triangle whose plane is farthest from it, that projection is the closest point of the convex
-    mesh (no point of it is farther out than that plane), so the search over all triangles is
-    skipped. Otherwise (edges, vertices) the full search. ``offset[t]`` = n_t . (a vertex of t).
-    Returns (delta, nx, ny, nz)."""
-    best = -math.inf
-    kb = 0
-    for t in range(tri.shape[0]):
-        dpl = px * fnormal[t, 0] + py * fnormal[t, 1] + pz * fnormal[t, 2] - offset[t]
-        if dpl > best:
-            best = dpl
-            kb = t
-    nx, ny, nz = fnormal[kb, 0], fnormal[kb, 1], fnormal[kb, 2]
-    if best >= rs:
-        return rs - best, 0.0, 0.0, 1.0
-    if best <= 0.0:
-        return rs - best, nx, ny, nz
-    qx, qy, qz = px - best * nx, py - best * ny, pz - best * nz
+def mesh_planes(tri: np.ndarray, normals: np.ndarray, rs_max_m: float, cell_m: float = 0.025,
+                tol_m: float = 1e-6) -> tuple:
+    """Look-up tables of a convex triangle mesh for ``convex_mesh_contact`` with spheres of radius
+    at most ``rs_max_m``: its face planes (coplanar triangles, such as the two halves of a quad of a
+    latitude-longitude ellipsoid, share one; ``tol_m`` allows for an STL file's float32 vertices)
+    and a grid of cells of ``cell_m`` listing the triangles a sphere centred in the cell can touch.
+
+    Returns (normal (P, 3), offset (P,) = n . vertex, start (P + 1,), tris (T,) int32: the
+    triangles of plane p are ``tris[start[p]:start[p + 1]]``; grid_lo (3,), grid_dims (3,),
+    cell_start (C + 1,), cell_tris int32: the triangles of cell c; cell_m; each triangle's vertex
+    mean (T, 3) and the radius (T,) about it that holds the triangle)."""
+    offset = np.einsum("ij,ij->i", tri[:, 0], normals)
+    group = np.full(len(tri), -1)
+    planes: list[int] = []
+    for t in range(len(tri)):
+        for p, t0 in enumerate(planes):
+            if np.abs(normals[t] - normals[t0]).max() < tol_m and abs(offset[t] - offset[t0]) < tol_m:
+                group[t] = p
+                break
+        else:
+            group[t] = len(planes)
+            planes.append(t)
+    order = np.argsort(group, kind="stable").astype(np.int32)
+    start = np.searchsorted(group[order], np.arange(len(planes) + 1)).astype(np.int64)
+    first = np.array(planes)
+    # the grid: a triangle is listed in a cell when its bounding sphere comes within rs_max of the
+    # cell (a superset of the triangles a sphere centred in the cell can touch)
+    centre = tri.mean(axis=1)
+    reach = np.linalg.norm(tri - centre[:, None, :], axis=2).max(axis=1)
+    lo = tri.reshape(-1, 3).min(0) - rs_max_m
+    dims = np.ceil((tri.reshape(-1, 3).max(0) + rs_max_m - lo) / cell_m).astype(np.int64)
+    idx = np.stack(np.meshgrid(*(np.arange(k) for k in dims), indexing="ij"), -1).reshape(-1, 3)
+    cc = lo + (idx + 0.5) * cell_m
+    gap = np.linalg.norm(cc[:, None, :] - centre[None, :, :], axis=2) - reach[None, :]
+    near = gap < rs_max_m + 0.5 * np.sqrt(3.0) * cell_m
+    cell_start = np.concatenate([[0], np.cumsum(near.sum(1))]).astype(np.int64)
+    cell_tris = np.nonzero(near)[1].astype(np.int32)
+    return (np.ascontiguousarray(normals[first]), np.ascontiguousarray(offset[first]), start, order,
+            lo.astype(np.float64), dims, cell_start, cell_tris, float(cell_m), np.ascontiguousarray(centre),
+            reach)
+
+
+@nb.njit(inline="always", cache=True, nogil=True)
+def _projects_inside(qx, qy, qz, nx, ny, nz, tri, t):
+    """Whether the point q on triangle t's plane lies inside the triangle (edges included)."""
     sgn = 0.0
-    inside = True
     for e in range(3):
-        ax, ay, az = tri[kb, e, 0], tri[kb, e, 1], tri[kb, e, 2]
+        ax, ay, az = tri[t, e, 0], tri[t, e, 1], tri[t, e, 2]
         f = (e + 1) % 3
-        ex, ey, ez = tri[kb, f, 0] - ax, tri[kb, f, 1] - ay, tri[kb, f, 2] - az
+        ex, ey, ez = tri[t, f, 0] - ax, tri[t, f, 1] - ay, tri[t, f, 2] - az
         wx, wy, wz = qx - ax, qy - ay, qz - az
         side = (ey * wz - ez * wy) * nx + (ez * wx - ex * wz) * ny + (ex * wy - ey * wx) * nz
         if sgn == 0.0:
             sgn = side
         elif side * sgn < 0.0:
-            inside = False
-            break
-    if inside:
-        return rs - best, nx, ny, nz
-    return sphere_convex_mesh(px, py, pz, rs, tri, fnormal)
+            return False
+    return True
 
 
 @nb.njit(cache=True, nogil=True)
-def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body_tri, tri, fnormal, mcentre, mangle, mvel,
-                        momega, mbound, mmtype, table, hist, cand, ncand, dt, force, torque, mforce):
+def convex_mesh_contact(px, py, pz, rs, tri, fnormal, planes):
+    """``rigid.sphere_convex_mesh`` for a touching sphere, faster: when the sphere's centre projects
+    inside the face (one plane: one or more coplanar triangles) whose plane is farthest from it,
+    that projection is the closest point of the convex mesh (no point of it is farther out than
+    that plane), so the search over all triangles is skipped. Otherwise (edges, vertices) the
+    search runs over the triangles within reach only. ``planes`` from ``mesh_planes``. Returns
+    (delta, nx, ny, nz); delta <= 0 when apart (then not the distance)."""
+    best, kb, _ = farthest_plane(px, py, pz, planes)
+    return contact_from_plane(px, py, pz, rs, best, kb, tri, fnormal, planes)
+
+
+@nb.njit(inline="always", cache=True, nogil=True)
+def farthest_plane(px, py, pz, planes):
+    """(signed distance, index) of the face plane farthest from p, and the lead of that distance
+    over the next plane's (m): p may move by less than half the lead before another plane is
+    the farthest."""
+    pnormal, poff = planes[0], planes[1]
+    best = second = -math.inf
+    kb = 0
+    for q in range(pnormal.shape[0]):
+        dpl = px * pnormal[q, 0] + py * pnormal[q, 1] + pz * pnormal[q, 2] - poff[q]
+        if dpl > best:
+            second = best
+            best = dpl
+            kb = q
+        elif dpl > second:
+            second = dpl
+    return best, kb, best - second
+
+
+@nb.njit(inline="always", cache=True, nogil=True)
+def contact_from_plane(px, py, pz, rs, best, kb, tri, fnormal, planes):
+    """The contact of a sphere (centre p, radius rs) with the convex mesh, given the farthest face
+    plane kb at signed distance ``best``. Returns (delta, nx, ny, nz); delta <= 0: apart."""
+    pnormal, pstart, ptris = planes[0], planes[2], planes[3]
+    nx, ny, nz = pnormal[kb, 0], pnormal[kb, 1], pnormal[kb, 2]
+    if best >= rs:
+        return rs - best, 0.0, 0.0, 1.0
+    if best <= 0.0:
+        return rs - best, nx, ny, nz
+    qx, qy, qz = px - best * nx, py - best * ny, pz - best * nz
+    for k in range(pstart[kb], pstart[kb + 1]):
+        if _projects_inside(qx, qy, qz, nx, ny, nz, tri, ptris[k]):
+            return rs - best, nx, ny, nz
+    # an edge or a vertex: the nearest point over the triangles listed in the centre's grid cell
+    # (those a sphere there can touch; none: apart)
+    glo, gdims, gstart, gtris, cell_m = planes[4], planes[5], planes[6], planes[7], planes[8]
+    i0 = int(math.floor((px - glo[0]) / cell_m))
+    i1 = int(math.floor((py - glo[1]) / cell_m))
+    i2 = int(math.floor((pz - glo[2]) / cell_m))
+    if i0 < 0 or i1 < 0 or i2 < 0 or i0 >= gdims[0] or i1 >= gdims[1] or i2 >= gdims[2]:
+        return -1.0, 0.0, 0.0, 1.0
+    cell = (i0 * gdims[1] + i1) * gdims[2] + i2
+    dmin = math.inf
+    cx = cy = cz = 0.0
+    tcentre, treach = planes[9], planes[10]
+    for k in range(gstart[cell], gstart[cell + 1]):
+        t = gtris[k]
+        ox, oy, oz = px - tcentre[t, 0], py - tcentre[t, 1], pz - tcentre[t, 2]
+        lim = rs + treach[t]
+        if ox * ox + oy * oy + oz * oz >= lim * lim:
+            continue  # farther than rs: cannot hold the contact
+        if (px - tri[t, 0, 0]) * fnormal[t, 0] + (py - tri[t, 0, 1]) * fnormal[t, 1] \
+                + (pz - tri[t, 0, 2]) * fnormal[t, 2] <= 0.0:
+            continue  # the closest point of a convex body lies on a face that sees the centre
+        qx, qy, qz = _closest_on_triangle(px, py, pz, tri[t, 0, 0], tri[t, 0, 1], tri[t, 0, 2],
+                                          tri[t, 1, 0], tri[t, 1, 1], tri[t, 1, 2],
+                                          tri[t, 2, 0], tri[t, 2, 1], tri[t, 2, 2])
+        d2 = (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
+        if d2 < dmin:
+            dmin = d2
+            cx, cy, cz = qx, qy, qz
+    if dmin >= rs * rs:
+        return -1.0, 0.0, 0.0, 1.0
+    d = math.sqrt(dmin)
+    return rs - d, (px - cx) / d, (py - cy) / d, (pz - cz) / d
+
+
+@nb.njit(cache=True, nogil=True)
+def mesh_half_extents(body_tri):
+    """Half-extents (3,) of the body-frame mesh's bounding box about its reference point (m)."""
+    h = np.zeros(3)
+    for t in range(body_tri.shape[0]):
+        for v in range(3):
+            for k in range(3):
+                h[k] = max(h[k], abs(body_tri[t, v, k]))
+    return h
+
+
+@nb.njit(cache=True, nogil=True)
+def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body, mcentre, mangle, mvel, momega, mmtype,
+                        table, hist, cand, ncand, dt, force, torque, mforce):
     """The end-effectors (kinematic convex meshes) against their candidate film spheres, as
     free-wheeling, auto-aligning wheels (4.1): along the travel direction X the wheels roll, so
     the film feels no tangential force that way; across it they grip with the pair's COF.
 
     Done by removing, at each contact, the component of the sliding velocity (and of the
     tangential spring) along X projected onto the tangent plane before the Hertz-Mindlin law.
-    Arguments as for ``rigid_contact.mesh_sphere_forces``, plus the body-frame mesh ``body_tri``
-    (its bounding box is a cheap first test: a wide, flat effector has many spheres inside its
-    bounding sphere) and the tilt angles ``mangle`` (rad about X); no rolling friction (CORF 0).
+    The geometry is done in the body frame (the mesh only translates and tilts about X):
+    ``body`` = (body_tri (T, 3, 3), body_normal (T, 3), planes (``mesh_planes``), half-extents
+    (3,), face (M, N) int32 and seen (M, N, 4): per sphere the farthest plane of the last full
+    search, the body-frame centre then and that plane's lead over the next). A sphere that the
+    cached plane still separates from the convex mesh is apart (one plane test instead of all:
+    most candidates never touch); one that moved less than half the lead since has the same
+    farthest plane. The caches change no result, only how soon it is found. No rolling friction
+    (CORF 0).
     """
+    body_tri, body_normal, planes, half, face, seen = body
+    pnormal, poff = planes[0], planes[1]
+    hx, hy, hz = half[0], half[1], half[2]
     ncontact = 0
-    hx = hy = hz = 0.0
-    for t in range(body_tri.shape[0]):
-        for k in range(3):
-            hx = max(hx, abs(body_tri[t, k, 0]))
-            hy = max(hy, abs(body_tri[t, k, 1]))
-            hz = max(hz, abs(body_tri[t, k, 2]))
-    for m in range(tri.shape[0]):
+    for m in range(mcentre.shape[0]):
         X, Y, Z = mcentre[m, 0], mcentre[m, 1], mcentre[m, 2]
         wx, wy, wz = momega[m, 0], momega[m, 1], momega[m, 2]
         c, sn = math.cos(mangle[m]), math.sin(mangle[m])
-        offset = np.empty(tri.shape[1])
-        for t in range(tri.shape[1]):
-            offset[t] = (tri[m, t, 0, 0] * fnormal[m, t, 0] + tri[m, t, 0, 1] * fnormal[m, t, 1]
-                         + tri[m, t, 0, 2] * fnormal[m, t, 2])
         for ci in range(ncand[m]):
             a = cand[m, ci]
             rs = radius[a]
             dx, dy, dz = x[a, 0] - X, x[a, 1] - Y, x[a, 2] - Z
             ly, lz = c * dy + sn * dz, -sn * dy + c * dz  # body frame: undo the tilt about X
-            if abs(dx) >= hx + rs or abs(ly) >= hy + rs or abs(lz) >= hz + rs:
+            t0 = face[m, a]
+            delta, bnx, bny, bnz = 0.0, 0.0, 0.0, 1.0
+            apart = abs(dx) >= hx + rs or abs(ly) >= hy + rs or abs(lz) >= hz + rs
+            if not apart:
+                apart = (dx * pnormal[t0, 0] + ly * pnormal[t0, 1] + lz * pnormal[t0, 2] - poff[t0]) >= rs
+            if not apart:
+                ox, oy, oz = dx - seen[m, a, 0], ly - seen[m, a, 1], lz - seen[m, a, 2]
+                lead = 0.5 * seen[m, a, 3] - 1e-12
+                if lead > 0.0 and ox * ox + oy * oy + oz * oz < lead * lead:
+                    best = dx * pnormal[t0, 0] + ly * pnormal[t0, 1] + lz * pnormal[t0, 2] - poff[t0]
+                else:
+                    best, t0, lead = farthest_plane(dx, ly, lz, planes)
+                    face[m, a] = t0
+                    seen[m, a, 0], seen[m, a, 1], seen[m, a, 2], seen[m, a, 3] = dx, ly, lz, lead
+                delta, bnx, bny, bnz = contact_from_plane(dx, ly, lz, rs, best, t0, body_tri, body_normal,
+                                                          planes)
+                apart = delta <= 0.0
+            if apart:
                 for k in range(6):
                     hist[m, a, k] = 0.0
                 continue
-            delta, nx, ny, nz = convex_mesh_contact(x[a, 0], x[a, 1], x[a, 2], rs, tri[m], fnormal[m], offset)
-            if delta <= 0.0:
-                for k in range(6):
-                    hist[m, a, k] = 0.0
-                continue
+            nx, ny, nz = bnx, c * bny - sn * bnz, sn * bny + c * bnz  # back to the space frame
             ncontact += 1
             tab = table[mtype[a], mmtype[m]]
             lever = rs - 0.5 * delta
@@ -166,8 +288,7 @@ def psm_forces(f, b, p, e, table, g, damping_per_s, dt, counts):
     pairs, rest, coef, hist, broken, bp = b
     ppos, pquat, pvel, pang, pomega, pmass, pinertia, pcore, pround, pbound, pmtype, pfixed, \
         pforce, ptorque, phist, pcand, pncand = p
-    body_tri, body_normal, mpos, mvel, mangle, mspin, mbound, mmtype, tri, fnormal, mforce, mhist, \
-        mcand, mncand = e
+    body, mpos, mvel, mangle, mspin, mbound, mmtype, tri, fnormal, mforce, mhist, mcand, mncand = e
     n = x.shape[0]
     for a in range(n):
         for k in range(3):
@@ -184,9 +305,8 @@ def psm_forces(f, b, p, e, table, g, damping_per_s, dt, counts):
     counts[1] = box_sphere_forces(x, v, omega, radius, mass, mtype, flags, ppos, pquat, pvel, pomega, pmass,
                                   pcore, pround, pbound, pmtype, table, phist, pcand, pncand, dt, force,
                                   torque, pforce, ptorque)
-    counts[2] = wheel_sphere_forces(x, v, omega, radius, mass, mtype, body_tri, tri, fnormal, mpos,
-                                    mangle, mvel, mspin, mbound, mmtype, table, mhist, mcand, mncand, dt,
-                                    force, torque, mforce)
+    counts[2] = wheel_sphere_forces(x, v, omega, radius, mass, mtype, body, mpos, mangle, mvel, mspin,
+                                    mmtype, table, mhist, mcand, mncand, dt, force, torque, mforce)
     for a in range(n):
         m_a = mass[a]
         for k in range(3):
@@ -215,7 +335,7 @@ def refresh_candidates(f, p, e, skin):
     """Rebuild the spheres-near-a-body lists of the parcels and the effectors."""
     x, radius = f[0], f[3]
     near_candidates(x, radius, p[0], p[9], skin, p[15], p[16], p[14])
-    near_candidates(x, radius, e[2], e[6], skin, e[12], e[13], e[11])
+    near_candidates(x, radius, e[1], e[5], skin, e[11], e[12], e[10])
 
 
 @nb.njit(cache=True, nogil=True)
@@ -225,8 +345,7 @@ def psm_run(nsteps, f, b, p, e, table, g, damping_per_s, dt, counts):
     x, v, omega, radius, mass, inertia, mtype, flags, force, torque = f
     ppos, pquat, pvel, pang, pomega, pmass, pinertia, pcore, pround, pbound, pmtype, pfixed, \
         pforce, ptorque, phist, pcand, pncand = p
-    body_tri, body_normal, mpos, mvel, mangle, mspin, mbound, mmtype, tri, fnormal, mforce, mhist, \
-        mcand, mncand = e
+    body, mpos, mvel, mangle, mspin, mbound, mmtype, tri, fnormal, mforce, mhist, mcand, mncand = e
     travel = 0.0  # bound on how much closer a sphere and a body got since the last rebuild (m)
     for step in range(nsteps):
         half_kick(v, omega, mass, inertia, flags, force, torque, dt)
@@ -237,7 +356,6 @@ def psm_run(nsteps, f, b, p, e, table, g, damping_per_s, dt, counts):
             for k in range(3):
                 mpos[m, k] += mvel[m, k] * dt
             mangle[m] += mspin[m, 0] * dt
-        place_meshes(body_tri, body_normal, mpos, mangle, tri, fnormal)
         travel += _max_speed(v, pvel, pomega, pbound, mvel, mspin, mbound) * dt
         if step == 0 or travel > SKIN_M:
             refresh_candidates(f, p, e, SKIN_M)
@@ -246,3 +364,5 @@ def psm_run(nsteps, f, b, p, e, table, g, damping_per_s, dt, counts):
         half_kick(v, omega, mass, inertia, flags, force, torque, dt)
         bodies_kick(pvel, pang, pmass, pforce, ptorque, pfixed, 0.5 * dt)
         body_omega(pquat, pang, pinertia, pomega)
+    # the contacts are computed in the body frame; the space-frame mesh is for observers
+    place_meshes(body[0], body[1], mpos, mangle, tri, fnormal)

@@ -46,7 +46,15 @@ import numpy as np
 from dem.bodies import RigidBodies, RoundedBox
 from dem.contact.bonds import BondModel, BondSet
 from dem.errors import DemError
-from dem.kernels.bonds_psm import SKIN_M, place_meshes, psm_forces, psm_run, refresh_candidates
+from dem.kernels.bonds_psm import (
+    SKIN_M,
+    mesh_half_extents,
+    mesh_planes,
+    place_meshes,
+    psm_forces,
+    psm_run,
+    refresh_candidates,
+)
 from dem.materials import TABLE_4_2, Materials
 from dem.scenes.effector import EffectorShape, load_convex_stl, write_effector_stl
 
@@ -230,6 +238,12 @@ class PsmScene:
         self.mspin = np.zeros((m, 3))
         self.mbound = np.full(m, float(np.abs(self.body_tri).max()))
         self.mmtype = np.full(m, EFFECTOR, np.int32)
+        # body-frame geometry for the contact kernel, and per sphere the plane that last separated
+        # it from each effector or was farthest (caches: they change no result)
+        self.body_planes = mesh_planes(self.body_tri, self.body_normal, float(self.radius.max()))
+        self.body_half = mesh_half_extents(self.body_tri)
+        self.mface = np.zeros((m, n), np.int32)
+        self.mseen = np.zeros((m, n, 4))  # centre at the last full search, and the plane's lead
         self.tri = np.zeros((m, *self.body_tri.shape))
         self.fnormal = np.zeros((m, *self.body_normal.shape))
         self.mforce = np.zeros((m, 3))
@@ -352,8 +366,12 @@ class PsmScene:
             self.mncand = np.zeros(len(self.mpos), np.int64)
         p = (pb.pos, pb.quat, pb.vel, pb.ang_mom, pb.omega, pb.mass, pb.inertia, pb.core, pb.rounding,
              pb.bound, pb.mtype, pb.fixed, pb.force, pb.torque, self.phist, self.pcand, self.pncand)
-        e = (self.body_tri, self.body_normal, self.mpos, self.mvel, self.mangle, self.mspin, self.mbound,
-             self.mmtype, self.tri, self.fnormal, self.mforce, self.mhist, self.mcand, self.mncand)
+        if self.mface.shape != (len(self.mpos), n):
+            self.mface = np.zeros((len(self.mpos), n), np.int32)
+            self.mseen = np.zeros((len(self.mpos), n, 4))
+        body = (self.body_tri, self.body_normal, self.body_planes, self.body_half, self.mface, self.mseen)
+        e = (body, self.mpos, self.mvel, self.mangle, self.mspin, self.mbound, self.mmtype, self.tri,
+             self.fnormal, self.mforce, self.mhist, self.mcand, self.mncand)
         return f, b, p, e, self.table, self.gravity, self.damping_per_s, self.params.dt_s, self.counts
 
     def prime(self) -> None:

@@ -129,20 +129,26 @@ def test_two_effectors_lift_the_film_where_they_are(scene07):
 
 def test_fast_mesh_contact_matches_the_full_search():
     """bonds_psm.convex_mesh_contact (face fast path) against rigid.sphere_convex_mesh (all triangles)."""
-    from dem.kernels.bonds_psm import convex_mesh_contact
+    from dem.kernels.bonds_psm import convex_mesh_contact, mesh_planes
     from dem.scenes.effector import EffectorShape, ellipsoid_triangles, face_normals
 
     tri = ellipsoid_triangles(EffectorShape())
     normals = face_normals(tri)
     normals[np.einsum("ij,ij->i", tri[:, 0] - tri.reshape(-1, 3).mean(0), normals) < 0] *= -1
+    planes = mesh_planes(tri, normals, 0.025)
+    assert len(planes[0]) == 16 * 2 + 16 * 6  # the two caps' triangles, one plane per quad
     rng = np.random.default_rng(0)
     touching = 0
-    for _ in range(4000):
-        p = rng.uniform(-0.5, 0.5, 3) * np.array([0.3, 1.0, 0.3])
+    # uniform in a box round the mesh, and just off its surface (spheres over edges and vertices)
+    u = rng.normal(size=(4000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    near = u * np.array(EffectorShape().semi_axes_m) + u * rng.uniform(-0.01, 0.03, (4000, 1))
+    for p in np.vstack([rng.uniform(-0.5, 0.5, (4000, 3)) * np.array([0.3, 1.0, 0.3]), near]):
         ref = sphere_convex_mesh(*p, 0.025, tri, normals)
-        got = convex_mesh_contact(*p, 0.025, tri, normals, np.einsum("ij,ij->i", tri[:, 0], normals))
-        assert got[0] == pytest.approx(ref[0], abs=1e-12)
+        got = convex_mesh_contact(*p, 0.025, tri, normals, planes)
+        assert (got[0] > 0) == (ref[0] > 0)
         if ref[0] > 0:
+            assert got[0] == pytest.approx(ref[0], abs=1e-12)
             touching += 1
             np.testing.assert_allclose(got[1:], ref[1:], atol=1e-9)
-    assert touching > 100
+    assert touching > 2000
