@@ -135,6 +135,7 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
     """The whole procedure; returns (and writes) the summary."""
     import numpy as np
 
+    import agents.calibration_live  # noqa: F401  (first: its code version is that of the engine we import)
     from agents.calibration import CalibConfig, MorlA2C, Target, calibrate, pretrain
     from agents.calibration_plots import plot_calibration, plot_pretraining
     from dem.calibration_materials import table_5_1

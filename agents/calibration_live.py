@@ -45,6 +45,11 @@ def code_version(files: tuple[str, ...] = CODE_FILES, engine: tuple[str, ...] = 
     return h.hexdigest()[:12]
 
 
+STARTUP_VERSION = code_version()
+"""The code version when this module was imported (import it before the DEM runs: the engine in a
+shared tree may be edited while a long run goes on; what runs is what was imported then)."""
+
+
 def _key(params: dict[str, float]) -> str:
     return json.dumps({k: round(float(v), 9) for k, v in sorted(params.items())})
 
@@ -66,7 +71,7 @@ class LiveEvaluator:
                  run_id: str = "", use_cache: bool = True):
         self.static, self.drum = static, drum
         self.run_id = run_id or f"{os.getpid()}-{time.time():.0f}"
-        self.version = code_version()
+        self.version = STARTUP_VERSION
         blob = json.dumps({"material": static.bulk.provenance(), "static": asdict(static.cfg),
                            "dynamic": asdict(drum.cfg), "code": self.version}, sort_keys=True, default=str)
         self.key = hashlib.sha1(blob.encode()).hexdigest()[:12]

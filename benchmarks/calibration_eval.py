@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from dataclasses import replace
 
 from dem.calibration_materials import table_5_1
 from dem.scenes import lifting_cylinder as lc
@@ -38,7 +39,7 @@ def main() -> None:
     static, drum = LiftingCylinder(bulk, sc), RotatingDrum(bulk, dc)
     static.fill()
     drum.fill()
-    static.evaluate(PARAMS)  # compiles the kernels
+    LiftingCylinder(bulk, replace(sc, heaps=1)).evaluate(PARAMS)  # loads (or compiles) the kernels
     best, best_cpu = float("inf"), float("inf")
     for k in range(args.repeat):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -54,10 +55,12 @@ def main() -> None:
     print(f"static: {static.n_particles} particles, ~{simulated_s:.1f} s simulated + settling; dynamic: "
           f"{drum.n_particles} particles, {drum_s:.1f} s simulated; dt {static.cfg.dt_s} s; "
           "reference: 3021/2347 particles, dt 1e-5 s, 30 s/15 s")
-    print(f"scenes: {sc}\n        {dc}\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"scenes: {sc}\n        {dc}\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
+          f"(wall time under load is CPU time / share of a core; cpu_s is the process's own)")
     print(f"BENCH eval_s={best:.1f} cpu_s={best_cpu:.1f} particles_static={static.n_particles} "
           f"heaps={static.cfg.heaps} "
-          f"particles_dynamic={drum.n_particles} dt={static.cfg.dt_s} material={args.material}")
+          f"particles_dynamic={drum.n_particles} dt={static.cfg.dt_s} material={args.material} "
+          f"load={os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+import agents.calibration_live  # noqa: F401  (first: its code version is that of the engine imported here)
+
 COF = (0.1, 1.0)
 CORF = (0.0, 1.0)
 COH = (0.0, 1e5)
@@ -61,10 +63,11 @@ def run_material(material: str, out: Path, cache_dir: Path, points: list[dict[st
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
-    meta = {"material": static.bulk.provenance(), "static_scene": static.cfg.__dict__,
-            "dynamic_scene": drum.cfg.__dict__, "particles": [static.n_particles, drum.n_particles],
-            "code_version": ev.version, "simulated": ev.simulated, "from_disk_cache": ev.from_disk}
-    (out / f"ranges_{material}.json").write_text(json.dumps(meta, indent=1, default=str))
+        meta = {"material": static.bulk.provenance(), "static_scene": static.cfg.__dict__,
+                "dynamic_scene": drum.cfg.__dict__, "particles": [static.n_particles, drum.n_particles],
+                "code_version": ev.version, "cache": str(ev.path), "simulated": ev.simulated,
+                "from_disk_cache": ev.from_disk}
+        (out / f"ranges_{material}.json").write_text(json.dumps(meta, indent=1, default=str))
     return rows
 
 
@@ -123,6 +126,8 @@ def main() -> None:
     ap.add_argument("--materials", default="plastic_granulate,wood_pellets,wet_sand")
     ap.add_argument("--out", type=Path, default=Path("results/calibration"))
     ap.add_argument("--cache-dir", type=Path, default=Path("results/calibration_cache"))
+    ap.add_argument("--points", default="", help="JSON list of parameter sets to evaluate instead of the "
+                    'corners, e.g. \'[{"cof": 0.5, "cor": 0.5, "corf": 1.0, "cohesion_j_m3": 1e5}]\'')
     ap.add_argument("--plot-only", action="store_true", help="replot the CSVs in --out with every cached "
                     "live evaluation of the materials as small dots")
     args = ap.parse_args()
@@ -142,7 +147,8 @@ def main() -> None:
                                                        for m, r in results.items()))
         return
     for mat in args.materials.split(","):
-        results[mat] = run_material(mat, args.out, args.cache_dir, corners())
+        results[mat] = run_material(mat, args.out, args.cache_dir, json.loads(args.points) if args.points
+                                    else corners())
         plot(results, args.out / "ranges.png")
     for mat, rows in results.items():
         s = np.array([r["static_deg"] for r in rows])

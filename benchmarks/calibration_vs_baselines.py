@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+import agents.calibration_live  # noqa: F401  (first: its code version is that of the engine imported here)
 from agents.calibration import GRID, CachedEvaluator, CalibConfig, MorlA2C, Target, calibrate, pretrain
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
@@ -167,9 +168,10 @@ def main() -> None:
                 done = {}
         print(f"live: {material.static.n_particles if material.static.n_particles else ''} cache "
               f"{material.path} ({len(material)} states there already)", flush=True)
-    agent = MorlA2C(CalibConfig(seed=0))
-    pretrain(agent, proxy, target, args.pretrain_episodes, target_jitter_deg=args.jitter)
     methods = args.methods.split(",")
+    agent = MorlA2C(CalibConfig(seed=0))
+    if "morl" in methods:  # the baselines start cold: no pre-training for them
+        pretrain(agent, proxy, target, args.pretrain_episodes, target_jitter_deg=args.jitter)
     counts: dict[str, list[int]] = {m: list(done.get("counts", {}).get(m, [])) for m in methods}
     runners = {"morl": lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(
                    calibrate(copy.deepcopy(agent), material, target, args.budget, seed=1000 + k,

@@ -63,6 +63,10 @@ def test_another_scene_config_or_material_density_is_another_cache(tmp_path):
     a(GRID.params((0, 0, 0, 0)))
     assert b(GRID.params((0, 0, 0, 0))) and b.simulated == 1 and b.from_disk == 0
     assert len(code_version()) == 12 and code_version() == code_version()
+    # the version of the engine as this process imported it, not as the shared tree has it later
+    import agents.calibration_live as live
+
+    assert a.version == b.version == live.STARTUP_VERSION
 
 
 
