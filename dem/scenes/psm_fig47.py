@@ -320,7 +320,17 @@ def _short(r: dict) -> str:
 
 def write_table(rows: list[dict], variants: list[Variant], path: Path) -> str:
     why = {v.name: v.why for v in variants}
-    lines = ["| variant | mass (kg) | sinks below edges (m) | pocket (m) "
+    lines = ["# Fig. 4.7 study (`python -m dem.scenes.psm_fig47`)", "",
+             "Setting: `STUDY_BASE` (session 2's default: 3.5 m span, 0.8 m section of 50 mm spheres, edges "
+             "1.70 m, 2 % slack, Table 4.3 bonds, 0.4 x 0.2 x 0.1 m parcel at x = 1.3 m, effector ellipsoid "
+             "0.10 x 0.40 x 0.10 m parked at x = 0.15 m, dt 1e-4 s) changed as each variant says. Wave: lift "
+             "at 0.36 m/s to the stroke, slide at 0.5 m/s to 2.8 m and hold, 9 s. Carried = the parcel's "
+             "centre passed 3.0 m on the film and is still beyond it, upright (tilt < 90 deg), at 9 s; "
+             "'lowest' = the lowest stroke above which every run carried. Outcomes: over = the crest passed "
+             "under the parcel (left behind), roll = tilted past 90 deg (rolled over), stal = short of "
+             "3.0 m at 9 s, off = left the section. Pocket = the film's outer rows at the parcel's x above "
+             "its lowest corner, at rest.", "",
+             "| variant | mass (kg) | sinks below edges (m) | pocket (m) "
              "| lowest wave carrying past 3.0 m (m) | past 3.0 m at 0.55 m (s) "
              "| runs (stroke: time past 3.0 m, or outcome @ farthest x) |",
              "|---|---|---|---|---|---|---|"]
@@ -352,16 +362,21 @@ def frames(variant: Variant, stroke_m: float, masses: tuple[float, ...] = MASSES
                 "corners": parcel_corners(s).round(4).tolist(), "effector": s.mpos[0].round(4).tolist(),
                 "pitch_deg": pitch_deg(s), "tilt_deg": tilt_deg(s)}
 
+    out["series"] = {}
     for m in masses:
         scene = PsmScene.build(replace(variant.params, parcel_mass_kg=m))
         got = [frame(0.0, scene)]
+        series: list[list[float]] = []
 
-        def observe(t: float, s: PsmScene, got: list = got) -> None:
+        def observe(t: float, s: PsmScene, got: list = got, series: list = series) -> None:
+            series.append([round(t, 4), round(float(s.parcels.pos[0, 0]), 4), round(float(s.mpos[0, 0]), 4),
+                           round(pitch_deg(s), 2), round(tilt_deg(s), 2)])
             if any(abs(t - ts) < 1e-6 for ts in times_s):
                 got.append(frame(t, s))
 
         run_wave(scene, wave, max(times_s) + 1e-3, observe=observe)
         out["masses"][str(m)] = got
+        out["series"][str(m)] = series  # t (s), parcel x, effector x (m), pitch, tilt (deg)
     return out
 
 
@@ -375,7 +390,10 @@ def plot_frames(fr: dict, path: Path, semi_z_m: float = 0.10) -> Path:
 
     masses = list(fr["masses"])
     n = len(fr["masses"][masses[0]])
-    fig, axes = plt.subplots(n, 1, figsize=(10, 2.4 * n), layout="constrained", sharex=True, squeeze=False)
+    series = fr.get("series", {})
+    rows = n + (1 if series else 0)
+    fig, axes = plt.subplots(rows, 1, figsize=(10, 2.4 * rows), layout="constrained", sharex=True,
+                             squeeze=False)
     colours = ("tab:blue", "tab:red", "tab:green", "tab:purple")
     for i in range(n):
         ax = axes[i, 0]
@@ -394,7 +412,19 @@ def plot_frames(fr: dict, path: Path, semi_z_m: float = 0.10) -> Path:
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower left")
-    axes[-1, 0].set_xlabel("x (m), film middle row")
+    if series:
+        ax = axes[n, 0]
+        for m, c in zip(masses, colours, strict=False):
+            a = np.array(series[m])
+            sliding = a[:, 2] > a[0, 2]
+            ax.plot(a[sliding, 1], a[sliding, 3], "-", color=c, lw=1, label=f"{m} kg")
+        ax.axhline(np.degrees(np.arctan(0.6)), color="k", ls="--", lw=0.8, label="friction angle atan 0.6")
+        ax.axhline(90.0, color="grey", ls=":", lw=0.8, label="on its nose")
+        ax.set_ylabel("pitch alpha (deg)")
+        ax.set_title("the angle alpha the parcel rides at, over its x, while the effector slides", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    axes[-1, 0].set_xlabel("x (m): film middle row; parcel centre in the last panel")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 import dem.scenes.psm_fig47 as f47
@@ -61,17 +62,29 @@ def test_the_3kg_parcel_sinks_deeper_into_a_local_pocket(scene07, scene3kg):
     assert abs(heavy["rest_pitch_deg"] - light["rest_pitch_deg"]) < 5.0  # both rest on the same slope
 
 
-def test_run_one_and_frames_observe_the_wave(scene07, tmp_path):
-    """A short start of the wave: still lifting, the parcel has not moved; the frames and the PNG."""
+def test_run_one_stops_nothing_while_the_wave_lifts(scene07):
+    """A short start of the wave: still lifting, the parcel has not moved and nothing is decided."""
     v = replace(f47.VARIANTS[0], params=scene07.params)
     r = f47.run_one(v, scene07.params.parcel_mass_kg, 0.45, t_max_s=0.6)
     assert r.outcome == "stalled" and r.t_past_s is None
     assert r.x_end_m == pytest.approx(scene07.params.parcel_x_m, abs=0.05)
     assert r.tilt_max_deg < 25.0 and r.gap_min_m is None  # the slide starts after the lift (1.25 s)
-    fr = f47.frames(v, 0.45, masses=(scene07.params.parcel_mass_kg,), times_s=(0.2,))
-    got = fr["masses"][str(scene07.params.parcel_mass_kg)]
-    assert [f["t_s"] for f in got] == [0.0, 0.2]
-    assert got[1]["effector"][2] == pytest.approx(scene07.params.effector_z_m + 0.36 * 0.2, abs=1e-6)
+
+
+def test_the_heavier_parcel_rides_the_wave_at_a_steeper_angle(tmp_path):
+    """4.2.2: "heavier parcels are pushed deeper into the transport film, the resulting angle
+    changes". Over the first 4.5 s of the 0.45 m wave the 3 kg parcel's pitch alpha, while the
+    effector slides, is clearly steeper than the 0.7 kg one's (measured medians 33 and 25 deg)."""
+    fr = f47.frames(f47.VARIANTS[0], 0.45, masses=(0.7, 3.0), times_s=(4.5,))
+    median = {}
+    for m in ("0.7", "3.0"):
+        assert [f["t_s"] for f in fr["masses"][m]] == [0.0, 4.5]
+        a = np.array(fr["series"][m])  # t, parcel x, effector x, pitch, tilt
+        sliding = a[:, 2] > a[0, 2]
+        median[m] = float(np.median(a[sliding, 3]))
+        assert a[-1, 1] > 1.8 and np.all(a[:, 1] > a[:, 2])  # carried forward, ahead of the crest
+        assert a[:, 4].max() < 90.0  # neither has rolled over yet
+    assert median["3.0"] > median["0.7"] + 4.0, median
     png = f47.plot_frames(fr, tmp_path / "fig47.png")
     assert png.stat().st_size > 10_000
 
@@ -79,8 +92,8 @@ def test_run_one_and_frames_observe_the_wave(scene07, tmp_path):
 @pytest.mark.slow
 def test_a_3kg_parcel_needs_a_higher_wave_than_a_07kg_one():
     """At 0.45 m the 0.7 kg parcel is delivered past 3.0 m while the 3 kg one rolls over; the full
-    0.55 m wave delivers the 3 kg parcel upright (the study: lowest carrying wave 0.425 m for
-    0.7 kg, 0.4875 m for 3 kg on session 2's setting)."""
+    0.55 m wave delivers the 3 kg parcel upright (the study, docs/figures/fig47.md: the lowest
+    delivering wave is 0.41 m for 0.7 kg and 0.48 m for 3 kg on session 2's setting)."""
     v = f47.VARIANTS[0]
     assert v.params == f47.STUDY_BASE
     light = f47.run_one(v, 0.7, 0.45)
