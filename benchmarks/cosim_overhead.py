@@ -9,9 +9,11 @@ communication step for:
   (ii)  our master in-process, one FMU whose output feeds its input (one set, doStep, get);
   (iii) our master with that FMU served by `cosim serve` in another process (zenoh1), and
         with two such FMUs in two processes, coupled both ways under Jacobi (zenoh2);
-  (iv)  a bare zenoh get round trip to another process, with payloads of a step's size, on
-        the low-latency transport our steps take; and two at once to two processes (rt2, both
-        queries out before either reply is awaited, as the master does): the floor of zenoh2,
+  (iv)  bare zenoh round trips to another process, with payloads of a step's size, on the
+        low-latency transport our steps take, answered in zenoh's network thread: a querier's
+        get (rt, the issue's reference) and a publication answered by a publication (ps, what
+        our steps take since session 3); and two at once to two processes (rt2, ps2: both
+        requests out before either reply is awaited, as the master does): the floor of zenoh2,
         as on 2 cores the master and both servers burn CPU on every round trip;
   (v)   two served Python participants whose steps sleep 1 ms each, coupled both ways: under
         Jacobi the master overlaps their steps (~1 ms + a round trip), under Gauss-Seidel it
@@ -23,8 +25,11 @@ taking turns within each repeat
 (2 shared cores: many short runs give the best figure a chance of a quiet moment; medians and
 the load average are printed too). Ends with
 ``BENCH fmpy_us=... inproc_us=... inproc_ratio=... zenoh1_us=... zenoh2_us=... zenoh_rt_us=...
-zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the round trip),
-then zenoh_rt2_us, zenoh1_ratio and zenoh2_over_rt2 (two remotes over their floor) and the rest.
+zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the bare get, of best
+runs; _p10 and _med of 10th percentiles and medians), then zenoh_rt2_us, zenoh1_ratio,
+zenoh2_over_rt2, the put/put references (zenoh_ps_us, zenoh_ps2_us, zenoh1_over_ps,
+zenoh2_over_ps2) and the rest. Before it: one step traced end to end on both sides
+(benchmarks/zenoh_step_trace.py), next to the two bare round trips.
 
     .venv/bin/python benchmarks/cosim_overhead.py [--steps 2000] [--remote-steps 200] [--repeats 25]
 """
@@ -44,6 +49,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -58,7 +64,11 @@ from cosim.transport.cli import READY_PREFIX  # noqa: E402
 DT = 1e-3  # s, communication step
 CACHE = REPO / ".cache" / "bench-fmus"
 BARE_KEY = "bench/roundtrip"
-BARE_IN, BARE_OUT = "bench/step/in", "bench/step/out"
+
+
+def bare_keys(client: str) -> tuple[str, str]:
+    """The request and reply keys of one client of the bare put/put round trip."""
+    return f"bench/step/{client}/in", f"bench/step/{client}/out"
 SLOW_STEP_S = 1e-3  # s, the step of each participant in case (v)
 
 
@@ -195,9 +205,16 @@ def bare_server(endpoint: str) -> None:
     session = open_session(listen=[endpoint], low_latency=True)
     session.declare_queryable(BARE_KEY, zenoh.handlers.Callback(lambda q: q.reply(q.key_expr, reply),
                                                                  indirect=False))
-    publisher = session.declare_publisher(BARE_OUT)
-    session.declare_subscriber(BARE_IN, zenoh.handlers.Callback(lambda _s: publisher.put(reply),
-                                                                 indirect=False))
+    publishers: dict[str, zenoh.Publisher] = {}  # one per client, as our server has one per run
+
+    def on_request(sample: zenoh.Sample) -> None:
+        client = str(sample.key_expr).split("/")[2]
+        publisher = publishers.get(client)
+        if publisher is None:
+            publisher = publishers[client] = session.declare_publisher(bare_keys(client)[1])
+        publisher.put(reply)
+
+    session.declare_subscriber(bare_keys("*")[0], zenoh.handlers.Callback(on_request, indirect=False))
     stopped = []
     signal.signal(signal.SIGTERM, lambda *_: stopped.append(1))
     print("bare: ready", flush=True)
@@ -230,17 +247,12 @@ def bare_loop(endpoints: list[str], kind: str = "get") -> tuple[Callable[[int], 
             for replies in pending:
                 protocol.unpack(replies.recv().ok.payload.to_bytes())
     else:
-        subscribers = [s.declare_subscriber(BARE_OUT) for s in sessions]
-        publishers = [s.declare_publisher(BARE_IN) for s in sessions]
+        keys = [bare_keys(f"{os.getpid()}-{id(s)}") for s in sessions]
+        subscribers = [s.declare_subscriber(out_key) for s, (_, out_key) in zip(sessions, keys, strict=True)]
+        publishers = [s.declare_publisher(in_key) for s, (in_key, _) in zip(sessions, keys, strict=True)]
         _wait_matching(publishers)
-        for subscriber in subscribers:  # the server's publisher may match ours a moment later
-            while True:
-                publishers[subscribers.index(subscriber)].put(payload)
-                time.sleep(0.05)
-                if subscriber.try_recv() is not None:
-                    break
-            while subscriber.try_recv() is not None:
-                pass
+        for publisher, subscriber in zip(publishers, subscribers, strict=True):
+            _first_reply(publisher, subscriber, payload)
 
         def one() -> None:
             for publisher in publishers:
@@ -259,6 +271,22 @@ def bare_loop(endpoints: list[str], kind: str = "get") -> tuple[Callable[[int], 
             session.close()
 
     return run, close
+
+
+def _first_reply(publisher: Any, subscriber: Any, payload: bytes, timeout_s: float = 30.0) -> None:
+    """Publish until a reply comes (the server declares its reply publisher at the first request,
+    and it matches our subscriber a moment later), then drop what else came."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        publisher.put(payload)
+        time.sleep(0.05)
+        if subscriber.try_recv() is not None:
+            break
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"no reply from the bare server within {timeout_s:g} s")
+    time.sleep(0.1)
+    while subscriber.try_recv() is not None:
+        pass
 
 
 def _wait_matching(declared: list) -> None:
@@ -444,32 +472,42 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
         print(f"{label:<34}{cells}")
     print(f"load average (1 min) before/after: {load[0]:.1f} / {load[1]:.1f} on {os.cpu_count()} cores")
     c = {case: v[0] for case, v in results["compiled"].items()}
+    m = {case: v[1] for case, v in results["compiled"].items()}
     q = {case: v[2] for case, v in results["compiled"].items()}
     p = {case: v[0] for case, v in results["pythonfmu"].items()}
     inproc_ratio = c["inproc"] / c["fmpy"]
     zenoh_ratio = max(c["zenoh1"], c["zenoh2"]) / c["rt"]
     zenoh_ratio_p10 = max(q["zenoh1"], q["zenoh2"]) / q["rt"]
+    zenoh_ratio_med = max(m["zenoh1"], m["zenoh2"]) / m["rt"]
     print(f"\nin-process / fmpy loop: compiled {inproc_ratio:.2f}x, pythonfmu {p['inproc'] / p['fmpy']:.2f}x "
           f"(goal <= 1.5x); master overhead {c['inproc'] - c['fmpy']:.2f} us/step")
-    print(f"over zenoh / bare round trip (compiled): 1 remote {c['zenoh1'] / c['rt']:.2f}x, 2 remote "
-          f"{c['zenoh2'] / c['rt']:.2f}x; by 10th percentiles {q['zenoh1'] / q['rt']:.2f}x and "
-          f"{q['zenoh2'] / q['rt']:.2f}x (goal <= 1.3x)")
-    print(f"the floor of 2 remotes: two bare round trips at once cost {c['rt2']:.1f} us "
-          f"({c['rt2'] / c['rt']:.2f}x one) on {os.cpu_count()} cores, where 3 processes (master and 2 "
-          f"servers) each burn CPU on every round trip; 2 remotes over that floor: "
-          f"{c['zenoh2'] / c['rt2']:.2f}x (10th percentiles {q['zenoh2'] / q['rt2']:.2f}x)")
+    print("over zenoh (compiled), best run / median run / 10th percentiles:")
+    for case, ref, what in (("zenoh1", "rt", "1 remote over the bare get (the goal, <= 1.3x)"),
+                            ("zenoh2", "rt", "2 remotes over the bare get (the goal, <= 1.3x)"),
+                            ("zenoh1", "ps", "1 remote over the bare put/put (what a step takes)"),
+                            ("zenoh2", "rt2", "2 remotes over 2 bare gets at once"),
+                            ("zenoh2", "ps2", "2 remotes over 2 bare put/put at once (their floor)")):
+        print(f"  {what:<54}{c[case] / c[ref]:6.2f}x {m[case] / m[ref]:6.2f}x {q[case] / q[ref]:6.2f}x")
+    print(f"  two bare put/put at once cost {m['ps2'] / m['ps']:.2f}x one (medians) on {os.cpu_count()} "
+          f"cores, where 3 processes (master and 2 servers) each burn CPU on every round trip")
     print(f"(v) two remote participants stepping {SLOW_STEP_S * 1e3:g} ms each: Jacobi (pipelined) "
           f"{slow['jacobi'][0]:.0f} us, Gauss-Seidel (one after the other) {slow['gauss-seidel'][0]:.0f} us "
           f"per step")
+    print("\none step over zenoh traced (compiled FMU, medians of 400 steps, perf_counter_ns on one clock "
+          "for all processes):\n" + trace)
     if profile:
         print("\nprofile of the in-process master (compiled FMU):\n" + profile)
     print(f"BENCH fmpy_us={c['fmpy']:.2f} inproc_us={c['inproc']:.2f} inproc_ratio={inproc_ratio:.2f} "
           f"zenoh1_us={c['zenoh1']:.1f} zenoh2_us={c['zenoh2']:.1f} zenoh_rt_us={c['rt']:.1f} "
-          f"zenoh_ratio={zenoh_ratio:.2f} zenoh_ratio_p10={zenoh_ratio_p10:.2f} zenoh_rt2_us={c['rt2']:.1f} "
+          f"zenoh_ratio={zenoh_ratio:.2f} zenoh_ratio_p10={zenoh_ratio_p10:.2f} "
+          f"zenoh_ratio_med={zenoh_ratio_med:.2f} zenoh_rt2_us={c['rt2']:.1f} "
           f"zenoh1_ratio={c['zenoh1'] / c['rt']:.2f} zenoh2_over_rt2={c['zenoh2'] / c['rt2']:.2f} "
+          f"zenoh_ps_us={c['ps']:.1f} zenoh_ps2_us={c['ps2']:.1f} zenoh1_over_ps={c['zenoh1'] / c['ps']:.2f} "
+          f"zenoh2_over_ps2={c['zenoh2'] / c['ps2']:.2f} "
           f"py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} py_zenoh1_us={p['zenoh1']:.1f} "
           f"py_zenoh2_us={p['zenoh2']:.1f} slow2_jacobi_us={slow['jacobi'][0]:.0f} "
-          f"slow2_gs_us={slow['gauss-seidel'][0]:.0f}")
+          f"slow2_gs_us={slow['gauss-seidel'][0]:.0f} load={max(load):.1f}")
+
 
 if __name__ == "__main__":
     main()

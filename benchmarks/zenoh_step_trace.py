@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 BARE_KEY = "bench/roundtrip"  # the keys of cosim_overhead.py's bare server
-BARE_IN, BARE_OUT = "bench/step/in", "bench/step/out"
+BARE_IN, BARE_OUT = "bench/step/trace/in", "bench/step/trace/out"
 STAMPS: list[tuple[str, int]] = []
 THREADS: dict[str, set[int]] = {}
 
@@ -128,6 +128,8 @@ def bare_server(endpoint: str, out: Path) -> None:
         publisher.put(reply)
         stamp("srv_reply_sent")
 
+    # the trace has one client: one reply key, declared up front
+
     session = open_session(listen=[endpoint], low_latency=True)
     session.declare_queryable(BARE_KEY, zenoh.handlers.Callback(on_query, indirect=False))
     publisher = session.declare_publisher(BARE_OUT)
@@ -144,6 +146,7 @@ def bare_server(endpoint: str, out: Path) -> None:
 def bare_client(endpoint: str, kind: str) -> tuple[Callable[[], None], Callable[[], None]]:
     """One stamped bare round trip (``get`` or ``pubsub``) as cosim_overhead.bare_loop does it."""
     import zenoh
+    from cosim_overhead import _first_reply
 
     from cosim.transport import protocol
     from cosim.transport.session import open_session
@@ -167,13 +170,7 @@ def bare_client(endpoint: str, kind: str) -> tuple[Callable[[], None], Callable[
     else:
         subscriber = session.declare_subscriber(BARE_OUT)
         publisher = session.declare_publisher(BARE_IN)
-        while True:  # until the server's reply publisher matches our subscriber too
-            publisher.put(payload)
-            time.sleep(0.05)
-            if subscriber.try_recv() is not None:
-                break
-        while subscriber.try_recv() is not None:
-            pass
+        _first_reply(publisher, subscriber, payload)
 
         def one() -> None:
             stamp("m_enter")

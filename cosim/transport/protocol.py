@@ -19,9 +19,9 @@ Steps do not take a query: the master PUBLISHES ``[seq, t_s, dt_s, inputs]`` on
 ``cosim/<run>/<participant>/step/in`` and the server publishes ``[seq, True, outputs]`` (or
 ``[seq, False, error]``, :func:`error_fields`) on ``cosim/<run>/<participant>/step/out``. A zenoh
 get costs a timeout task on zenoh's timer thread and a second (final) message per query; a pair
-of publications does neither, and the round trip costs about half (DESIGN.md, the transport
-departures). ``seq`` counts the steps of a master, so a late reply to a step that timed out is
-recognised and dropped.
+of publications does neither, and its round trip costs about half (README, transport).
+``seq`` counts the steps of a master, so a late reply to a step that timed out is recognised
+and dropped. (The ``step`` query stays, for clients of session 2.)
 
 A failed call replies with ``reply_err`` carrying :func:`error_payload`; outputs are
 also published on ``cosim/<run>/<participant>/outputs`` as ``[t_s, outputs]``. A master

@@ -6,9 +6,10 @@ is given, so one server can be reached by any run of a master) answers the ops o
 lock, in zenoh's callback thread. Steps arrive as publications on ``.../step/in`` and are
 answered on ``.../step/out`` (:mod:`cosim.transport.protocol`), in zenoh's own network thread:
 no hand-off to a Python thread of zenoh's, which costs a thread wake-up per step (see
-``callback_thread``). After each step the outputs are also published on
-``cosim/<run>/<participant>/outputs`` (after the reply, so subscribers cost the master
-nothing; and only while a subscriber listens, so that no one listening costs nothing).
+``callback_thread``). After each step (and setup, load_state) the outputs are also published on
+``cosim/<run>/<participant>/outputs`` (a step's after its reply, so subscribers cost the
+master nothing; setup's and load_state's before theirs, so that they come before the first
+step's; and only while a subscriber listens, so that no one listening costs nothing).
 
 The participant itself comes from a factory ``run_id -> Participant``: a ``terminate``
 drops it and the next ``setup`` builds a fresh one, so a server outlives many runs. It
@@ -183,11 +184,11 @@ class ParticipantServer:
                 log.warning("participant '%s': %s failed: %s", self.name, op, exc)
                 self._reply(query, protocol.error_payload(exc, op, self._time), error=True)
                 return
+        if published is not None:  # before the reply: the next step (another thread) publishes after it
+            self._publish_outputs(published)
         self._reply(query, reply, error=False)
         if self.once and self._finished:
             self._stopped.set()
-        if published is not None:
-            self._publish_outputs(published)
 
     def _on_step(self, sample: zenoh.Sample) -> None:
         """A step's request ``[seq, t_s, dt_s, inputs]``: step, then publish ``[seq, ok, result]``."""
