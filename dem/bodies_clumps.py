@@ -203,7 +203,7 @@ def random_orientations(n: int, rng: np.random.Generator, max_tilt_rad: float = 
 
 def random_clumps(template: ClumpTemplate, n: int, lo, hi, seed: int = 0,
                   inside: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-                  max_tilt_rad: float = math.pi / 4, tries: int = 40) -> tuple[np.ndarray, np.ndarray]:
+                  max_tilt_rad: float = math.pi / 4, tries: int = 200) -> tuple[np.ndarray, np.ndarray]:
     """Up to n clumps that do not overlap, centres in the box lo..hi (m), placed one after another
     (random sequential insertion; a clump gives up after ``tries`` rejected draws, and the filling
     stops once 20 clumps in a row gave up). ``inside(member_centres (k, 3), radii (k,))`` -> bool (k,)
@@ -304,3 +304,11 @@ def keep_whole_clumps(src: Simulation, dst: Simulation, keep: np.ndarray) -> Clu
                       cs.bodies.inertia[0].copy())
     mtype = int(src.state.mtype[cs.members[0]])
     return add_clumps(dst, t, cs.bodies.pos[whole], cs.bodies.quat[whole], mtype)
+
+
+def bed_matches(sim: Simulation, shape: str) -> bool:
+    """Whether a (cached) bed is made of what a material of Table 5.1's ``shape`` needs: clumps for
+    'multi-sphere', plain spheres otherwise."""
+    cs = clump_set(sim)
+    has = cs is not None and len(cs) > 0
+    return has == (shape == "multi-sphere")

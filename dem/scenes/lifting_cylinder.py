@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dem.bodies_clumps import checkpoint_interactions, fill_with_pellets, keep_whole_clumps
+from dem.bodies_clumps import bed_matches, checkpoint_interactions, fill_with_pellets, keep_whole_clumps
 from dem.calibration_materials import BulkMaterial, apply, materials
 from dem.errors import DemError
 from dem.insertion import random_in_box
@@ -106,8 +106,9 @@ class LiftingCylinder:
         c = self.cfg
         sim = Simulation(c.dt_s, materials(self.bulk, FILL_PARAMS), parallel=False)
         sim.add_plane((0, 0, 0), (0, 0, 1), "steel", name="floor")
+        tall = 4.2 if self.bulk.shape == "multi-sphere" else 1.5  # pellets are poured from 4x the bed height
         sim.add_cylinder((0, 0, 0), (0, 0, 1), 0.5 * c.diameter_m, "steel", inside=True,
-                         axial_range_m=(0.0, 1.5 * c.fill_height_m), name="cylinder")
+                         axial_range_m=(0.0, tall * c.fill_height_m), name="cylinder")
         return sim
 
     def _build(self) -> Simulation:
@@ -115,7 +116,7 @@ class LiftingCylinder:
         rad = 0.5 * c.diameter_m
         sim = self._walls()
         if b.shape == "multi-sphere":  # wood pellets: four-sphere clumps, inserted loosely (a taller column)
-            top = 2.5 * c.fill_height_m
+            top = 4.0 * c.fill_height_m  # random insertion of rods packs loosely (solid fraction ~0.15)
             fill_with_pellets(sim, b.radius_max_m, b.density, (-rad, -rad, 0.0), (rad, rad, top), c.seed,
                               inside=lambda xm, r: np.hypot(xm[:, 0], xm[:, 1]) < rad - r)
             return sim
@@ -131,9 +132,11 @@ class LiftingCylinder:
 
     def fill(self) -> Simulation:
         """Fill and settle once (or load the cached checkpoint); trims the bed to the fill height."""
-        if self.path.exists():
-            sim = Simulation.load(self.path, interactions=checkpoint_interactions(self.path))
-        else:
+        sim = Simulation.load(self.path, interactions=checkpoint_interactions(self.path)) \
+            if self.path.exists() else None
+        if sim is not None and not bed_matches(sim, self.bulk.shape):
+            sim = None  # a bed of spheres cached before multi-sphere materials were clumps: fill again
+        if sim is None:
             sim = self._build()
             settle(sim, self.cfg.fill_settle_s)
             keep = sim.state.x[:, 2] + sim.state.radius <= self.cfg.fill_height_m
@@ -242,12 +245,14 @@ LIVE_DT_S = {"plastic_granulate": 5e-5, "wood_pellets": 5e-5, "wet_sand": 3.6e-5
 
 def live_config(material: str) -> LiftingCylinderConfig:
     """The static scene of the live calibration of ``material`` (Table 5.1 name): the reference's
-    100 mm cylinder and lift speed, a 60 mm bed, the whole heap surface measured, the mean of three
-    heaps (three fills: one heap scatters by ~1.4 deg sd, three by ~0.8), no cohesion with the
-    walls; wet sand (particles down to 1 mm, 4x as many per volume) in a 60 mm cylinder with a
-    40 mm bed and two heaps so that an evaluation stays near a minute."""
+    100 mm cylinder and lift speed, a 60 mm bed, the mean of three heaps (three fills), no
+    cohesion with the walls, read as the reference reads it (Fig. 5.12: the outermost particle per
+    layer on four sides; three heaps scatter by ~1.8 deg sd, the whole-surface fit by ~1.1, but
+    the surface fit reads 7-20 deg lower and put plastic granulate's target out of reach:
+    docs/calibration.md, section 0). Wet sand (particles down to 1 mm, 4x as many per volume): a
+    60 mm cylinder with a 40 mm bed, two heaps, the surface fit (session 2's scene)."""
     dt = LIVE_DT_S.get(material, 5e-5)
     if material == "wet_sand":
         return LiftingCylinderConfig(diameter_m=0.06, fill_height_m=0.04, dt_s=dt, measure="surface",
                                      heaps=2, wall_cohesion=False)
-    return LiftingCylinderConfig(dt_s=dt, measure="surface", heaps=3, wall_cohesion=False)
+    return LiftingCylinderConfig(dt_s=dt, measure="sides", heaps=3, wall_cohesion=False)

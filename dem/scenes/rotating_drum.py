@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dem.bodies_clumps import bed_matches, checkpoint_interactions, fill_with_pellets, pellet_template
 from dem.calibration_materials import POISSON, YOUNGS_PA, BulkMaterial, apply, materials
 from dem.errors import DemError
 from dem.insertion import random_in_box
@@ -108,28 +109,38 @@ class RotatingDrum:
 
     def fill(self) -> Simulation:
         """Fill and settle once (or load the cached checkpoint)."""
-        sim = Simulation.load(self.path) if self.path.exists() else None
+        sim = Simulation.load(self.path, interactions=checkpoint_interactions(self.path)) \
+            if self.path.exists() else None
         if sim is not None and "end_plate" not in [t.name for t in sim.materials.types]:
             sim = None  # filled before the end plates had their own type: fill again (same physics)
+        if sim is not None and not bed_matches(sim, self.bulk.shape):
+            sim = None  # a bed of spheres cached before multi-sphere materials were clumps: fill again
         if sim is None:
             c, b = self.cfg, self.bulk
             sim = self._walls()
             rad, half = 0.5 * c.diameter_m, 0.5 * c.length_m
             h = _fill_height(rad, c.fill_fraction)
             vol = c.fill_fraction * math.pi * rad**2 * c.length_m
-            rng = np.random.default_rng(c.seed)
-            n = int(0.62 * vol / (4 / 3 * math.pi * (0.5 * (b.radius_min_m + b.radius_max_m)) ** 3))
-            radii = rng.uniform(b.radius_min_m, b.radius_max_m, 3 * n)
-            lo = (-rad + b.radius_max_m, -half + b.radius_max_m, -rad + b.radius_max_m)
-            hi = (rad - b.radius_max_m, half - b.radius_max_m, -rad + 2.5 * h)
-            x, r = random_in_box(lo, hi, radii, seed=c.seed)
-            inside = np.hypot(x[:, 0], x[:, 2]) < rad - r
-            x, r = x[inside][:n], r[inside][:n]
-            sim.add_particles(x, r, "particle")
+            if b.shape == "multi-sphere":  # wood pellets: four-sphere clumps, inserted loosely (taller)
+                n = int(0.55 * vol * b.density / pellet_template(b.radius_max_m, b.density).mass_kg)
+                fill_with_pellets(sim, b.radius_max_m, b.density, (-rad, -half, -rad),
+                                  (rad, half, -rad + 4 * h), c.seed,
+                                  lambda xm, r: (np.hypot(xm[:, 0], xm[:, 2]) < rad - r)
+                                  & (np.abs(xm[:, 1]) < half - r), n)
+            else:
+                rng = np.random.default_rng(c.seed)
+                n = int(0.62 * vol / (4 / 3 * math.pi * (0.5 * (b.radius_min_m + b.radius_max_m)) ** 3))
+                radii = rng.uniform(b.radius_min_m, b.radius_max_m, 3 * n)
+                lo = (-rad + b.radius_max_m, -half + b.radius_max_m, -rad + b.radius_max_m)
+                hi = (rad - b.radius_max_m, half - b.radius_max_m, -rad + 2.5 * h)
+                x, r = random_in_box(lo, hi, radii, seed=c.seed)
+                inside = np.hypot(x[:, 0], x[:, 2]) < rad - r
+                sim.add_particles(x[inside][:n], r[inside][:n], "particle")
             settle(sim, 1.0)
             self.path.parent.mkdir(parents=True, exist_ok=True)
             sim.save(self.path)
-            sim = Simulation.load(self.path)  # every evaluation starts from the same restored state
+            sim = Simulation.load(self.path, interactions=checkpoint_interactions(self.path))  # every
+            # evaluation starts from the same restored state
         self.n_particles = sim.state.n
         return sim
 
