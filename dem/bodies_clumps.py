@@ -134,7 +134,7 @@ class ClumpSet(Interaction):
             from dem.kernels.clumps import clumps_step_serial
 
             s = sim.state
-            clumps_step_serial(self.pack(), s.x, s.v, s.omega, s.force, s.torque, dt_s)
+            clumps_step_serial(self.pack(), s.x, s.v, s.omega, s.force, s.torque, s.mass, sim.gravity, dt_s)
             return
         self._integrate_numpy(sim, dt_s)
 
@@ -143,7 +143,9 @@ class ClumpSet(Interaction):
         s = sim.state
         f = s.force[self.members]
         arm = s.x[self.members] - st.pos[self.member_body]
-        tq = np.cross(arm, f) + s.torque[self.members]
+        # the members' weights act at the centre of mass (no torque), as in kernels/clumps.py
+        contact = f - s.mass[self.members, None] * sim.gravity
+        tq = np.cross(arm, contact) + s.torque[self.members]
         st.force[:] = 0.0
         st.torque[:] = 0.0
         np.add.at(st.force, self.member_body, f)

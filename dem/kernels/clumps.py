@@ -94,8 +94,10 @@ def _free_rotation(quat, ang_mom, inertia, b, h):  # pragma: no cover - compiled
 
 @njit(inline="always", cache=True)
 def _one_body(b, pos, quat, vel, ang_mom, bomega, mass, inertia, fixed, first, members, offsets,
-              x, v, omega, force, torque, hk, dt):  # pragma: no cover - compiled
-    """Sum, kick (hk), drift (dt) and place body b (the NumPy path's arithmetic)."""
+              x, v, omega, force, torque, pmass, gravity, hk, dt):  # pragma: no cover - compiled
+    """Sum, kick (hk), drift (dt) and place body b (the NumPy path's arithmetic). The members'
+    weights (pmass g, in force) act at the centre of mass: no torque from them (equal member
+    masses of an asymmetric clump are not centred on it)."""
     fx = fy = fz = tx = ty = tz = 0.0
     bx, by, bz = pos[b, 0], pos[b, 1], pos[b, 2]
     for k in range(first[b], first[b + 1]):
@@ -105,9 +107,10 @@ def _one_body(b, pos, quat, vel, ang_mom, bomega, mass, inertia, fixed, first, m
         fx += gx
         fy += gy
         fz += gz
-        tx += (ay * gz - az * gy) + torque[i, 0]
-        ty += (az * gx - ax * gz) + torque[i, 1]
-        tz += (ax * gy - ay * gx) + torque[i, 2]
+        cx, cy, cz = gx - pmass[i] * gravity[0], gy - pmass[i] * gravity[1], gz - pmass[i] * gravity[2]
+        tx += (ay * cz - az * cy) + torque[i, 0]
+        ty += (az * cx - ax * cz) + torque[i, 1]
+        tz += (ax * cy - ay * cx) + torque[i, 2]
     if not fixed[b]:
         m = mass[b]
         vel[b, 0] += hk * fx / m
@@ -142,13 +145,14 @@ def _one_body(b, pos, quat, vel, ang_mom, bomega, mass, inertia, fixed, first, m
 
 
 @njit(parallel=True, cache=True, nogil=True)
-def clumps_step(pack, x, v, omega, force, torque, dt):  # pragma: no cover - compiled
-    """One step of every clump in ``pack`` (see the module doc); members' force/torque are final."""
+def clumps_step(pack, x, v, omega, force, torque, pmass, gravity, dt):  # pragma: no cover - compiled
+    """One step of every clump in ``pack`` (see the module doc); members' force/torque are final
+    (gravity included: pmass (N,) kg, gravity (3,) m/s^2)."""
     pos, quat, vel, ang_mom, bomega, mass, inertia, fixed, first, members, offsets, started = pack
     hk = dt if started[0] else 0.5 * dt  # leapfrog: the closing half kick and the next opening one
     for b in prange(pos.shape[0]):
         _one_body(b, pos, quat, vel, ang_mom, bomega, mass, inertia, fixed, first, members, offsets,
-                  x, v, omega, force, torque, hk, dt)
+                  x, v, omega, force, torque, pmass, gravity, hk, dt)
     if pos.shape[0] > 0:
         started[0] = 1
 
@@ -178,7 +182,7 @@ def advance_clumps(nsteps, x, v, omega, force, torque, radius, mass, inertia, mt
                     fbuf, tbuf)
         finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
                       True, False, x0[:n])
-        clumps_step(pack, x, v, omega, force, torque, dt)
+        clumps_step(pack, x, v, omega, force, torque, mass, gravity, dt)
         if s + 1 < nsteps:
             d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
     return nsteps, 0

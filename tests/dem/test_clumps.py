@@ -109,6 +109,24 @@ def test_free_asymmetric_clump_conserves_momentum_and_energy():
     assert np.abs(_member_distances(sim, cs) - d0).max() < 1e-12
 
 
+def test_asymmetric_clump_falls_without_spinning():
+    """Its members' equal masses are not centred on its centre of mass: their weights must still
+    give no torque (gravity acts at the centre of mass)."""
+    t = _kinked_rod()
+    assert np.linalg.norm(t.offsets_m.mean(0)) > 1e-4  # members' centroid off the centre of mass
+    for compiled in (True, False):
+        mat = single(youngs_modulus_pa=5e6, poisson_ratio=0.3, density_kg_m3=1000.0)
+        sim = Simulation(dt=1e-5, materials=mat, gravity=(0.0, 0.0, -9.81), parallel=False)
+        cs = ClumpSet(compiled=compiled)
+        cs.add(sim, t, np.array([0.0, 0.0, 1.0]), 0)
+        sim.add_interaction(cs)
+        sim.step(10000)  # 0.1 s of free fall
+        assert np.abs(cs.bodies.ang_mom).max() < 1e-22
+        # leapfrog: positions at whole steps, velocities half a step behind
+        assert cs.bodies.pos[0, 2] == pytest.approx(1.0 - 0.5 * 9.81 * 0.1**2, abs=1e-12)
+        assert cs.bodies.vel[0, 2] == pytest.approx(-9.81 * (10000 - 0.5) * 1e-5, rel=1e-9)
+
+
 def test_clumps_dropped_on_a_plane_come_to_rest_lying_flat():
     mat = single(youngs_modulus_pa=5e6, poisson_ratio=0.3, density_kg_m3=1000.0, cof=0.5, cor=0.3, corf=0.3)
     sim = Simulation(dt=2e-5, materials=mat, gravity=(0.0, 0.0, -9.81), parallel=False)
