@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -35,6 +36,7 @@ sys.path.insert(0, str(ROOT))
 import dem  # noqa: E402
 from dem.errors import DemWarning  # noqa: E402
 from dem.insertion import random_in_box  # noqa: E402
+from dem.kernels import sync as team_sync  # noqa: E402
 from dem.materials import Materials  # noqa: E402
 
 LAMMPS_IN = ROOT.parent / "shared" / "benchmarks" / "lammps_bed.in"
@@ -81,21 +83,30 @@ def build_bed(n: int, side_m: float, settle_steps: int, sort: bool = True) -> Pa
     return path
 
 
-def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: int) -> dict:
-    """One timed run on the cached bed: particle-steps per second (wall clock, process CPU time)."""
+def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: int, team: bool = True) -> dict:
+    """One timed run on the cached bed: particle-steps per second (wall clock, process CPU time).
+    ``team``: the parallel loop as one region per call (driver.advance_team) or two per step."""
     with warnings.catch_warnings():  # a bed saved with 2 chunks, run with 1: fine for timing
         warnings.simplefilter("ignore", DemWarning)
         sim = dem.Simulation.load(path, threads=abs(threads))
     # 1 thread: the serial kernels; -2: the parallel ones on 2 threads whatever the load
     sim.parallel = False if threads == 1 else (True if threads < 0 else parallel)
+    sim.thread_team = team
     if full:
         sim._materials = materials(True)
     sim.step(70)  # compile, warm up and (parallel=None) time serial against parallel
     t0, c0 = time.perf_counter(), time.process_time()
     sim.step(steps)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    team_on = sim._kern.parallel and team
     return {"psps": sim.n * steps / wall, "psps_cpu": sim.n * steps / cpu, "bpp": sim.memory_bytes() // sim.n,
-            "kernels": "parallel" if sim._kern.parallel else "serial"}
+            "kernels": ("thread team" if team_on else "parallel, 2 regions/step") if sim._kern.parallel
+            else "serial", "wait": max(sim.team_wait_fraction()) if team_on else 0.0}
+
+
+def start_burners(k: int) -> list[subprocess.Popen]:
+    """k busy-looping processes at normal priority: the loaded machine of a shared team, on purpose."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(k)]
 
 
 def lammps_setup(settle: int):
@@ -140,11 +151,16 @@ def main() -> None:
     ap.add_argument("--kernels", choices=["auto", "serial", "parallel"], default="auto",
                     help="auto: the simulation times both and keeps the faster (the default)")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--burners", type=int, default=0,
+                    help="busy-loop processes at normal priority during the rounds (a loaded machine)")
     args = ap.parse_args()
     numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
     load = os.getloadavg()[0]
     print(f"threads {numba.get_num_threads()}, load average {load:.1f} on {os.cpu_count()} cores, "
           f"dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
+    print(f"threading: numba layer {numba.config.THREADING_LAYER!r}, GOMP_SPINCOUNT="
+          f"{os.environ.get('GOMP_SPINCOUNT')}, thread team barrier: {team_sync.SPIN} pause spins, then "
+          f"sched_yield; {args.burners} burner processes")
     bed5 = build_bed(5000, 0.1, args.settle)
     bed50 = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k)
     bed50u = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k, sort=False)
@@ -153,32 +169,44 @@ def main() -> None:
     # rounds interleave ours and LAMMPS, so a neighbour's load hits both alike; best of the rounds
     best: dict[str, dict] = {}
     loads = []
-    for rnd in range(args.repeats):
-        loads.append(os.getloadavg()[0])
-        nt = args.threads
-        runs = {"5k": (bed5, False, args.steps, nt), "5k_full": (bed5, True, args.steps, nt),
-                "5k_1t": (bed5, False, args.steps, 1), "5k_2t": (bed5, False, args.steps, -2)}
-        if bed50 is not None:
-            runs["50k"] = (bed50, False, args.steps // 2, nt)
-            runs["50k_unsorted"] = (bed50u, False, args.steps // 4, nt)
-        for key, (bed, full, steps, threads) in runs.items():
-            r = timed(bed, full, steps, par, threads)
-            if key not in best or r["psps"] > best[key]["psps"]:
-                best[key] = r
-        if lmp is not None:
-            r = lammps_run(lmp, args.steps)
-            if "lammps" not in best or r["psps"] > best["lammps"]["psps"]:
-                best["lammps"] = r
-        print(f"  round {rnd + 1}: " + ", ".join(f"{k} {v['psps']:.3g}" for k, v in best.items()), flush=True)
+    burners = start_burners(args.burners)
+    try:
+        for rnd in range(args.repeats):
+            loads.append(os.getloadavg()[0])
+            nt = args.threads
+            runs = {"5k": (bed5, False, args.steps, nt, True), "5k_full": (bed5, True, args.steps, nt, True),
+                    "5k_1t": (bed5, False, args.steps, 1, True), "5k_2t": (bed5, False, args.steps, -2, True),
+                    "5k_2t_regions": (bed5, False, args.steps, -2, False)}
+            if bed50 is not None:
+                runs["50k"] = (bed50, False, args.steps // 2, nt, True)
+                runs["50k_unsorted"] = (bed50u, False, args.steps // 4, nt, True)
+            for key, (bed, full, steps, threads, team) in runs.items():
+                r = timed(bed, full, steps, par, threads, team)
+                if key not in best or r["psps"] > best[key]["psps"]:
+                    best[key] = r
+            if lmp is not None:
+                r = lammps_run(lmp, args.steps)
+                if "lammps" not in best or r["psps"] > best["lammps"]["psps"]:
+                    best["lammps"] = r
+            print(f"  round {rnd + 1}: " + ", ".join(f"{k} {v['psps']:.3g}" for k, v in best.items()),
+                  flush=True)
+    finally:
+        for b in burners:
+            b.kill()
     labels = {"5k": "5k  Hertz-Mindlin + history ", "5k_full": "5k  + EPSD2 rolling + SJKR  ",
               "5k_1t": "5k  Hertz-Mindlin, 1 thread ", "5k_2t": "5k  Hertz-Mindlin, 2 threads",
+              "5k_2t_regions": "5k  2 threads, 2 regions/step",
               "50k": "50k Hertz-Mindlin + history ",
               "50k_unsorted": "50k, particles not sorted   "}
     for key, label in labels.items():
         if key in best:
             r = best[key]
-            print(f"{label} {r['psps']:.3e} particle-steps/s wall ({r['kernels']}), "
+            wait = f", waits {100 * r['wait']:.0f}% at barriers" if r["wait"] else ""
+            print(f"{label} {r['psps']:.3e} particle-steps/s wall ({r['kernels']}{wait}), "
                   f"{r['psps_cpu']:.3e} per CPU second")
+    two, regions = best["5k_2t"]["psps"], best["5k_2t_regions"]["psps"]
+    print(f"2 threads / 1 thread (5k, wall): thread team {two / best['5k_1t']['psps']:.2f}, "
+          f"two regions per step {regions / best['5k_1t']['psps']:.2f}")
     psps5, psps5f = best["5k"]["psps"], best["5k_full"]["psps"]
     psps50 = best["50k"]["psps"] if "50k" in best else 0.0
     bpp = best["50k" if "50k" in best else "5k"]["bpp"]
@@ -202,7 +230,9 @@ def main() -> None:
           f"psps_5k_1t={one['psps']:.4g} psps_5k_1t_cpu={one['psps_cpu']:.4g} lammps_psps_cpu={lam_cpu:.4g} "
           f"psps_5k_2t={best['5k_2t']['psps']:.4g} "
           f"ratio_lammps_1t_cpu={one['psps_cpu'] / lam_cpu if lam_cpu else 0:.3g} "
-          f"psps_50k_unsorted={best.get('50k_unsorted', {'psps': 0.0})['psps']:.4g} load={max(loads):.1f}")
+          f"psps_50k_unsorted={best.get('50k_unsorted', {'psps': 0.0})['psps']:.4g} "
+          f"psps_5k_2t_regions={regions:.4g} scaling_2t={two / one['psps']:.3g} "
+          f"team_wait={best['5k_2t']['wait']:.3g} burners={args.burners} load={max(loads):.1f}")
 
 
 if __name__ == "__main__":

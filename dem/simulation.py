@@ -22,7 +22,7 @@ from dem.geometry.base import Geometry
 from dem.geometry.cylinder import Cylinder
 from dem.geometry.plane import Plane
 from dem.interaction import Interaction
-from dem.kernels import driver, forces, integrate, neighbours
+from dem.kernels import driver, forces, integrate, neighbours, sync
 from dem.materials import Materials
 from dem.state import FROZEN, ParticleState
 from dem.timestep import check_timestep
@@ -40,6 +40,7 @@ class _Kernels:
         sfx = "" if parallel else "_serial"
         self.parallel = parallel
         self.advance = getattr(driver, "advance" + sfx)
+        self.advance_team = driver.advance_team if parallel else None
         self.rebuild = getattr(driver, "rebuild" + sfx)
         self.pair_forces = getattr(forces, "pair_forces" + sfx)
         self.finish_forces = getattr(forces, "finish_forces" + sfx)
@@ -56,6 +57,9 @@ class Simulation:
     ``skin`` defaults to 0.2 of the largest diameter at the first step. ``domain`` is optional and
     only checked when particles are added (and used by the insertion helpers). ``parallel``:
     None picks the serial kernels below PARALLEL_MIN particles, True/False forces a choice.
+    ``thread_team`` (attribute, default True): the parallel compiled loop runs each step(n) call
+    as one region whose threads meet at barriers (driver.advance_team); False: two OpenMP
+    regions per step (driver.advance). Both give bitwise the same results.
     """
 
     def __init__(self, dt: float, materials: Materials, gravity: Sequence[float] = (0.0, 0.0, -9.81),
@@ -88,6 +92,9 @@ class Simulation:
         self._alloc(16, K_START)
         self._forces_ready = False
         self._dt_checked: tuple | None = None
+        self._team_sync = np.zeros(sync.SYNC_LEN, dtype=np.int64)  # the thread team's barrier counters
+        self._red = np.zeros(8 * sync.MAX_TEAM)  # the team's per-chunk displacement maxima (m^2)
+        self.thread_team = True  # parallel compiled steps: one region per call (driver.advance_team)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -289,7 +296,8 @@ class Simulation:
             self._dt_checked = key
         if self._bounds[-1] != st.n:  # after a restore or a resize: the cut the rebuild would make
             p = int(self.ctl[driver.C_PARITY])
-            neighbours.chunk_bounds(self._cnt2[p, :st.n], self._bounds)
+            neighbours.chunk_bounds(self._x0[:st.n], st.radius, self._nbr2[p, :st.n], self._cnt2[p, :st.n],
+                                    self._bounds)
         if not self._forces_ready:
             self._rebuild()
             self._forces(0.0)  # setup forces with dt = 0: no history increment (as LIGGGHTS setup)
@@ -448,13 +456,13 @@ class Simulation:
     def _advance(self, n: int) -> None:
         """n steps of the compiled loop (no Python hooks)."""
         done = 0
+        team = self._kern.advance_team is not None and self.thread_team and \
+            1 < self.nchunks <= sync.MAX_TEAM and numba.get_num_threads() >= self.nchunks
         while done < n:
-            k, status = self._kern.advance(n - done, *self._args(), self._nbr2, self._cnt2, self._ht2,
-                                           self._hr2, self._x0, self.ctl, self._wall_table, self._wref,
-                                           self._wmask, self._hwt, self._hwr, self._bounds, self.pair_table,
-                                           self.gravity,
-                                           self.dt, self.skin, self.rolling_on, self.cohesion_on,
-                                           self._fbuf, self._tbuf)
+            if team:
+                k, status = self._kern.advance_team(*self._advance_args(n - done), self._team_sync, self._red)
+            else:
+                k, status = self._kern.advance(*self._advance_args(n - done))
             self.steps_done += k
             done += k
             if status == 1:  # a row overflowed after the drift: grow, rebuild, finish this step
@@ -462,6 +470,20 @@ class Simulation:
                 self._forces(self.dt, kick=True)
                 self.steps_done += 1
                 done += 1
+
+    def _advance_args(self, n: int) -> tuple:
+        """The arguments of driver.advance for n steps."""
+        return (n, *self._args(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0, self.ctl,
+                self._wall_table, self._wref, self._wmask, self._hwt, self._hwr, self._bounds,
+                self.pair_table, self.gravity, self.dt, self.skin, self.rolling_on, self.cohesion_on,
+                self._fbuf, self._tbuf)
+
+    def team_wait_fraction(self) -> list[float]:
+        """Per chunk, the fraction of the last thread-team call (driver.advance_team) spent waiting
+        at barriers for the other chunks: the load imbalance (plus a descheduled partner)."""
+        w = self._team_sync
+        return [float(w[sync.WAITED + 8 * t]) / max(float(w[sync.WAITED + 8 * t + 1]), 1.0)
+                for t in range(self.nchunks)]
 
     def _python_step(self) -> None:
         st, n, dt = self.state, self.state.n, self.dt

@@ -25,8 +25,7 @@ KIND_PLANE, KIND_CYL_IN, KIND_CYL_OUT = 0, 1, 2
 FROZEN, BODY_MEMBER = 1, 2
 
 
-# error_model="numpy": no zero test before each division (a distance is never 0 for a listed pair)
-@njit(parallel=True, cache=True, nogil=True, fastmath=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True)
 def pair_forces(x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bounds, pp, dt, rolling, cohesion,
                 walls, wmask, hwt, hwr, force, torque, fbuf, tbuf):  # pragma: no cover - compiled
     """Contact forces of every listed pair and of the built-in walls near each particle.
@@ -35,147 +34,157 @@ def pair_forces(x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bound
     own particles into force/torque and those of partners beyond its range into fbuf[c]/tbuf[c]
     (rows >= bounds[c+1]); finish_forces adds the buffers of the earlier chunks. Updates the
     pair history (ht, hr) and the wall history (hwt, hwr) of the walls in wmask[i].
+    """
+    for c in prange(fbuf.shape[0]):
+        pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bounds, pp, dt, rolling,
+                   cohesion, walls, wmask, hwt, hwr, force, torque, fbuf, tbuf)
+
+
+# error_model="numpy": no zero test before each division (a distance is never 0 for a listed pair)
+@njit(cache=True, nogil=True, fastmath=True, error_model="numpy")
+def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bounds, pp, dt, rolling,
+               cohesion, walls, wmask, hwt, hwr, force, torque, fbuf, tbuf):  # pragma: no cover - compiled
+    """The pair and wall forces of chunk c (see pair_forces); one call per chunk and step.
+
     Written out in one body: an inlined helper taking arrays costs reference counting per call.
     """
     n = x.shape[0]
-    nch = fbuf.shape[0]
     nw = walls.shape[0]
-    for c in prange(nch):
-        lo = bounds[c]
-        hi = bounds[c + 1]
-        fb = fbuf[c]
-        tb = tbuf[c]
-        for i in range(lo, hi):
-            for d in range(3):
-                force[i, d] = 0.0
-                torque[i, d] = 0.0
-        for i in range(hi, n):
-            for d in range(3):
-                fb[i, d] = 0.0
-                tb[i, d] = 0.0
-        for i in range(lo, hi):
-            xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
-            vix, viy, viz = v[i, 0], v[i, 1], v[i, 2]
-            wix, wiy, wiz = omega[i, 0], omega[i, 1], omega[i, 2]
-            ri = radius[i]
-            mi = mass[i]
-            ti = mtype[i]
-            fx = fy = fz = 0.0
-            tx = ty = tz = 0.0
-            for k in range(cnt[i]):
-                j = nbr[i, k]
-                dx = xi - x[j, 0]
-                dy = yi - x[j, 1]
-                dz = zi - x[j, 2]
-                rj = radius[j]
-                rsum = ri + rj
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 >= rsum * rsum:
-                    for e in range(3):
-                        ht[i, k, e] = 0.0
-                        hr[i, k, e] = 0.0
+    lo = bounds[c]
+    hi = bounds[c + 1]
+    fb = fbuf[c]
+    tb = tbuf[c]
+    for i in range(lo, hi):
+        for d in range(3):
+            force[i, d] = 0.0
+            torque[i, d] = 0.0
+    for i in range(hi, n):
+        for d in range(3):
+            fb[i, d] = 0.0
+            tb[i, d] = 0.0
+    for i in range(lo, hi):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        vix, viy, viz = v[i, 0], v[i, 1], v[i, 2]
+        wix, wiy, wiz = omega[i, 0], omega[i, 1], omega[i, 2]
+        ri = radius[i]
+        mi = mass[i]
+        ti = mtype[i]
+        fx = fy = fz = 0.0
+        tx = ty = tz = 0.0
+        for k in range(cnt[i]):
+            j = nbr[i, k]
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            dz = zi - x[j, 2]
+            rj = radius[j]
+            rsum = ri + rj
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 >= rsum * rsum:
+                for e in range(3):
+                    ht[i, k, e] = 0.0
+                    hr[i, k, e] = 0.0
+                continue
+            dist = math.sqrt(d2)
+            inv = 1.0 / dist
+            nx, ny, nz = dx * inv, dy * inv, dz * inv
+            # velocity of i relative to j at the contact point: v_i - v_j - (r_i w_i + r_j w_j) x n
+            wjx, wjy, wjz = omega[j, 0], omega[j, 1], omega[j, 2]
+            cx = ri * wix + rj * wjx
+            cy = ri * wiy + rj * wjy
+            cz = ri * wiz + rj * wjz
+            vrx = vix - v[j, 0] - (cy * nz - cz * ny)
+            vry = viy - v[j, 1] - (cz * nx - cx * nz)
+            vrz = viz - v[j, 2] - (cx * ny - cy * nx)
+            mj = mass[j]
+            tj = mtype[j]
+            area = 0.0
+            if cohesion:
+                # overlap-circle radius^2 = (4 d^2 r_i^2 - (d^2 - r_j^2 + r_i^2)^2) / (4 d^2)
+                t0 = d2 - rj * rj + ri * ri
+                area = math.pi * max(ri * ri - t0 * t0 / (4.0 * d2), 0.0)
+            q0 = q1 = q2 = 0.0
+            if rolling:
+                q0, q1, q2 = hr[i, k, 0], hr[i, k, 1], hr[i, k, 2]
+            fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law_pre(
+                nx, ny, nz, rsum - dist, vrx, vry, vrz, wix - wjx, wiy - wjy, wiz - wjz,
+                ri * rj / rsum, mi * mj / (mi + mj), pp[ti, tj, P_ESTAR], pp[ti, tj, P_GSTAR],
+                pp[ti, tj, P_SQRT_2E], pp[ti, tj, P_SQRT_8G], pp[ti, tj, P_BETA], pp[ti, tj, P_MU],
+                pp[ti, tj, P_MUR], pp[ti, tj, P_CED], area, ht[i, k, 0], ht[i, k, 1], ht[i, k, 2],
+                q0, q1, q2, dt, rolling)
+            ht[i, k, 0], ht[i, k, 1], ht[i, k, 2] = s0, s1, s2
+            hr[i, k, 0], hr[i, k, 1], hr[i, k, 2] = q0, q1, q2  # zeros while rolling is off
+            gx = fn * nx + ftx
+            gy = fn * ny + fty
+            gz = fn * nz + ftz
+            fx += gx
+            fy += gy
+            fz += gz
+            # lever arm torque -r n x F_t on both (the contact point is -r_i n from i, +r_j n from j)
+            ax = ny * ftz - nz * fty
+            ay = nz * ftx - nx * ftz
+            az = nx * fty - ny * ftx
+            tx += -ri * ax + mrx
+            ty += -ri * ay + mry
+            tz += -ri * az + mrz
+            ux = -rj * ax - mrx
+            uy = -rj * ay - mry
+            uz = -rj * az - mrz
+            if j < hi:  # the chunk's own rows; no array-valued temporaries (reference counts)
+                force[j, 0] -= gx
+                force[j, 1] -= gy
+                force[j, 2] -= gz
+                torque[j, 0] += ux
+                torque[j, 1] += uy
+                torque[j, 2] += uz
+            else:
+                fb[j, 0] -= gx
+                fb[j, 1] -= gy
+                fb[j, 2] -= gz
+                tb[j, 0] += ux
+                tb[j, 1] += uy
+                tb[j, 2] += uz
+        mask = wmask[i]
+        if (mask != 0 or nw > 63) and not (flags[i] & FROZEN):
+            for w in range(nw):
+                if w < 63 and not (mask >> w) & 1:
                     continue
-                dist = math.sqrt(d2)
-                inv = 1.0 / dist
-                nx, ny, nz = dx * inv, dy * inv, dz * inv
-                # velocity of i relative to j at the contact point: v_i - v_j - (r_i w_i + r_j w_j) x n
-                wjx, wjy, wjz = omega[j, 0], omega[j, 1], omega[j, 2]
-                cx = ri * wix + rj * wjx
-                cy = ri * wiy + rj * wjy
-                cz = ri * wiz + rj * wjz
-                vrx = vix - v[j, 0] - (cy * nz - cz * ny)
-                vry = viy - v[j, 1] - (cz * nx - cx * nz)
-                vrz = viz - v[j, 2] - (cx * ny - cy * nx)
-                mj = mass[j]
-                tj = mtype[j]
-                area = 0.0
-                if cohesion:
-                    # overlap-circle radius^2 = (4 d^2 r_i^2 - (d^2 - r_j^2 + r_i^2)^2) / (4 d^2)
-                    t0 = d2 - rj * rj + ri * ri
-                    area = math.pi * max(ri * ri - t0 * t0 / (4.0 * d2), 0.0)
+                px = xi - walls[w, W_P]
+                py = yi - walls[w, W_P + 1]
+                pz = zi - walls[w, W_P + 2]
+                ax, ay, az = walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2]
+                touching, delta, nx, ny, nz = wall_gap_s(walls[w, W_KIND], px, py, pz, ax, ay, az,
+                                                         walls[w, W_R], walls[w, W_LO], walls[w, W_HI],
+                                                         ri)
+                if not touching or walls[w, W_ACTIVE] == 0.0:
+                    for e in range(3):
+                        hwt[i, w, e] = 0.0
+                        hwr[i, w, e] = 0.0
+                    continue
+                tw = int(walls[w, W_MTYPE])
                 q0 = q1 = q2 = 0.0
                 if rolling:
-                    q0, q1, q2 = hr[i, k, 0], hr[i, k, 1], hr[i, k, 2]
-                fn, ftx, fty, ftz, mrx, mry, mrz, s0, s1, s2, q0, q1, q2 = contact_law_pre(
-                    nx, ny, nz, rsum - dist, vrx, vry, vrz, wix - wjx, wiy - wjy, wiz - wjz,
-                    ri * rj / rsum, mi * mj / (mi + mj), pp[ti, tj, P_ESTAR], pp[ti, tj, P_GSTAR],
-                    pp[ti, tj, P_SQRT_2E], pp[ti, tj, P_SQRT_8G], pp[ti, tj, P_BETA], pp[ti, tj, P_MU],
-                    pp[ti, tj, P_MUR], pp[ti, tj, P_CED], area, ht[i, k, 0], ht[i, k, 1], ht[i, k, 2],
-                    q0, q1, q2, dt, rolling)
-                ht[i, k, 0], ht[i, k, 1], ht[i, k, 2] = s0, s1, s2
-                hr[i, k, 0], hr[i, k, 1], hr[i, k, 2] = q0, q1, q2  # zeros while rolling is off
-                gx = fn * nx + ftx
-                gy = fn * ny + fty
-                gz = fn * nz + ftz
+                    q0, q1, q2 = hwr[i, w, 0], hwr[i, w, 1], hwr[i, w, 2]
+                gx, gy, gz, ux, uy, uz, s0, s1, s2, q0, q1, q2 = wall_law(
+                    px, py, pz, ax, ay, az, nx, ny, nz, delta, vix, viy, viz, wix, wiy, wiz, ri, mi,
+                    walls[w, W_V], walls[w, W_V + 1], walls[w, W_V + 2], walls[w, W_OMEGA],
+                    pp[ti, tw, P_ESTAR], pp[ti, tw, P_GSTAR], pp[ti, tw, P_SQRT_2E],
+                    pp[ti, tw, P_SQRT_8G], pp[ti, tw, P_BETA], pp[ti, tw, P_MU], pp[ti, tw, P_MUR],
+                    pp[ti, tw, P_CED], hwt[i, w, 0], hwt[i, w, 1], hwt[i, w, 2], q0, q1, q2, dt,
+                    rolling, cohesion)
+                hwt[i, w, 0], hwt[i, w, 1], hwt[i, w, 2] = s0, s1, s2
+                hwr[i, w, 0], hwr[i, w, 1], hwr[i, w, 2] = q0, q1, q2
                 fx += gx
                 fy += gy
                 fz += gz
-                # lever arm torque -r n x F_t on both (the contact point is -r_i n from i, +r_j n from j)
-                ax = ny * ftz - nz * fty
-                ay = nz * ftx - nx * ftz
-                az = nx * fty - ny * ftx
-                tx += -ri * ax + mrx
-                ty += -ri * ay + mry
-                tz += -ri * az + mrz
-                ux = -rj * ax - mrx
-                uy = -rj * ay - mry
-                uz = -rj * az - mrz
-                if j < hi:  # the chunk's own rows; no array-valued temporaries (reference counts)
-                    force[j, 0] -= gx
-                    force[j, 1] -= gy
-                    force[j, 2] -= gz
-                    torque[j, 0] += ux
-                    torque[j, 1] += uy
-                    torque[j, 2] += uz
-                else:
-                    fb[j, 0] -= gx
-                    fb[j, 1] -= gy
-                    fb[j, 2] -= gz
-                    tb[j, 0] += ux
-                    tb[j, 1] += uy
-                    tb[j, 2] += uz
-            mask = wmask[i]
-            if (mask != 0 or nw > 63) and not (flags[i] & FROZEN):
-                for w in range(nw):
-                    if w < 63 and not (mask >> w) & 1:
-                        continue
-                    px = xi - walls[w, W_P]
-                    py = yi - walls[w, W_P + 1]
-                    pz = zi - walls[w, W_P + 2]
-                    ax, ay, az = walls[w, W_N], walls[w, W_N + 1], walls[w, W_N + 2]
-                    touching, delta, nx, ny, nz = wall_gap_s(walls[w, W_KIND], px, py, pz, ax, ay, az,
-                                                             walls[w, W_R], walls[w, W_LO], walls[w, W_HI],
-                                                             ri)
-                    if not touching or walls[w, W_ACTIVE] == 0.0:
-                        for e in range(3):
-                            hwt[i, w, e] = 0.0
-                            hwr[i, w, e] = 0.0
-                        continue
-                    tw = int(walls[w, W_MTYPE])
-                    q0 = q1 = q2 = 0.0
-                    if rolling:
-                        q0, q1, q2 = hwr[i, w, 0], hwr[i, w, 1], hwr[i, w, 2]
-                    gx, gy, gz, ux, uy, uz, s0, s1, s2, q0, q1, q2 = wall_law(
-                        px, py, pz, ax, ay, az, nx, ny, nz, delta, vix, viy, viz, wix, wiy, wiz, ri, mi,
-                        walls[w, W_V], walls[w, W_V + 1], walls[w, W_V + 2], walls[w, W_OMEGA],
-                        pp[ti, tw, P_ESTAR], pp[ti, tw, P_GSTAR], pp[ti, tw, P_SQRT_2E],
-                        pp[ti, tw, P_SQRT_8G], pp[ti, tw, P_BETA], pp[ti, tw, P_MU], pp[ti, tw, P_MUR],
-                        pp[ti, tw, P_CED], hwt[i, w, 0], hwt[i, w, 1], hwt[i, w, 2], q0, q1, q2, dt,
-                        rolling, cohesion)
-                    hwt[i, w, 0], hwt[i, w, 1], hwt[i, w, 2] = s0, s1, s2
-                    hwr[i, w, 0], hwr[i, w, 1], hwr[i, w, 2] = q0, q1, q2
-                    fx += gx
-                    fy += gy
-                    fz += gz
-                    tx += ux
-                    ty += uy
-                    tz += uz
-            force[i, 0] += fx
-            force[i, 1] += fy
-            force[i, 2] += fz
-            torque[i, 0] += tx
-            torque[i, 1] += ty
-            torque[i, 2] += tz
+                tx += ux
+                ty += uy
+                tz += uz
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[i, 2] += fz
+        torque[i, 0] += tx
+        torque[i, 1] += ty
+        torque[i, 2] += tz
 
 
 @njit(inline="always", cache=True)
@@ -270,19 +279,29 @@ def wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp, ht, hr, dt, 
     return gx, gy, gz, ux, uy, uz
 
 
-@njit(parallel=True, cache=True, nogil=True)  # no fastmath: its kicks must match integrate.py bitwise
+@njit(parallel=True, cache=True, nogil=True)
 def finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
                   kick, drift, x0):  # pragma: no cover - compiled
     """force/torque += the buffers of the earlier chunks + m g; then, if kick, v += F dt / 2m.
 
     With ``drift`` (and kick) the next step's half kick and drift follow in the same pass (the
     same arithmetic as integrate.kick_drift); returns the largest squared displacement since
-    x0 then, else 0.
+    x0 then, else 0. One call of finish_range per chunk.
     """
     dmax = 0.0
-    n = x.shape[0]
+    for c in prange(fbuf.shape[0]):
+        dmax = max(dmax, finish_range(bounds[c], bounds[c + 1], x, v, omega, force, torque, mass, inertia,
+                                      flags, fbuf, tbuf, bounds, gravity, dt, kick, drift, x0))
+    return dmax
+
+
+@njit(cache=True, nogil=True)  # no fastmath: its kicks must match integrate.py bitwise
+def finish_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
+                 kick, drift, x0):  # pragma: no cover - compiled
+    """finish_forces for particles lo..hi-1; returns their largest squared displacement (drift)."""
+    dmax = 0.0
     nch = fbuf.shape[0]
-    for i in prange(n):
+    for i in range(lo, hi):
         fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
         tx, ty, tz = torque[i, 0], torque[i, 1], torque[i, 2]
         for c in range(nch - 1):

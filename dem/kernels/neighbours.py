@@ -150,15 +150,32 @@ def points_query(x, radius, points, query_radius, cell_size):  # pragma: no cove
     return ptr, out[:m].copy()
 
 
+TOUCH_WEIGHT = 20  # a touching pair costs ~41 ns in the pair pass, a listed one ~2, a row ~4 (5k bed)
+
+
 @njit(cache=True, nogil=True)
-def chunk_bounds(cnt, bounds):  # pragma: no cover - compiled
-    """Cut particles 0..n-1 into len(bounds) - 1 chunks of about equal work (a row of k pairs
-    weighs k + 2: the pairs plus the particle's own pass); bounds[0] = 0, bounds[-1] = n."""
+def chunk_bounds(x0, radius, nbr, cnt, bounds):  # pragma: no cover - compiled
+    """Cut particles 0..n-1 into len(bounds) - 1 chunks of about equal pair-pass work; bounds[0] = 0,
+    bounds[-1] = n. A row weighs 2 (the particle's own pass) + its listed pairs + TOUCH_WEIGHT per
+    pair that touched at the build positions x0 (the contact law dominates: the bottom of a bed,
+    pressed by the weight above, has more contacts per listed pair than its top). Only list-time
+    data enter, so a restored checkpoint cuts the same chunks as the run that saved it."""
     n = cnt.shape[0]
     nch = bounds.shape[0] - 1
+    w = np.empty(n, dtype=np.int64)
     total = 0
     for i in range(n):
-        total += cnt[i] + 2
+        touch = 0
+        for k in range(cnt[i]):
+            j = nbr[i, k]
+            dx = x0[i, 0] - x0[j, 0]
+            dy = x0[i, 1] - x0[j, 1]
+            dz = x0[i, 2] - x0[j, 2]
+            rs = radius[i] + radius[j]
+            if dx * dx + dy * dy + dz * dz < rs * rs:
+                touch += 1
+        w[i] = cnt[i] + 2 + TOUCH_WEIGHT * touch
+        total += w[i]
     bounds[0] = 0
     acc = 0
     c = 1
@@ -166,7 +183,7 @@ def chunk_bounds(cnt, bounds):  # pragma: no cover - compiled
         while c < nch and acc * nch >= c * total:
             bounds[c] = i
             c += 1
-        acc += cnt[i] + 2
+        acc += w[i]
     while c <= nch:
         bounds[c] = n
         c += 1

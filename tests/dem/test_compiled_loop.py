@@ -101,13 +101,32 @@ def test_a_few_steps_with_meshes_stay_in_python():
 
 @pytest.mark.parametrize("nch", [1, 2, 3, 8])
 def test_chunk_bounds_cut_equal_work(nch):
+    """A bed whose low-index half is packed (many of its listed pairs touch at the build
+    positions x0) and whose high half is loose: equal weights cnt + 2 + TOUCH_WEIGHT * touching,
+    so the packed half is cut into more, smaller chunks."""
+    from dem.kernels.neighbours import TOUCH_WEIGHT
+
     rng = np.random.default_rng(nch)
-    cnt = np.concatenate([rng.integers(8, 12, 3000), rng.integers(0, 3, 3000)]).astype(np.int32)
+    n, k = 6000, 12
+    x0 = rng.uniform(0.0, 1.0, (n, 3))
+    x0[: n // 2] *= 0.02  # the packed half: 3000 points in a 2 cm cube
+    radius = np.full(n, 0.004)
+    cnt = rng.integers(2, k, n).astype(np.int32)
+    nbr = np.zeros((n, k), dtype=np.int32)
+    for i in range(n - 1):
+        nbr[i] = rng.integers(i + 1, n, k) if i >= n // 2 else rng.integers(i + 1, n // 2 + 1, k)
+    cnt[n - 1] = 0
+    d2 = np.sum((x0[:, None, :] - x0[nbr]) ** 2, axis=2)
+    touch = np.sum((d2 < (2 * 0.004) ** 2) & (np.arange(k)[None, :] < cnt[:, None]), axis=1)
+    assert touch[: n // 2].sum() > 1000 > 10 * touch[n // 2:].sum()
     bounds = np.full(nch + 1, -1, dtype=np.int64)
-    chunk_bounds(cnt, bounds)
-    assert bounds[0] == 0 and bounds[-1] == len(cnt) and np.all(np.diff(bounds) >= 0)
-    work = np.array([(cnt[a:b] + 2).sum() for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
-    assert work.max() - work.min() <= 2 * (cnt.max() + 2)  # equal to within a row or two
+    chunk_bounds(x0, radius, nbr, cnt, bounds)
+    assert bounds[0] == 0 and bounds[-1] == n and np.all(np.diff(bounds) >= 0)
+    weight = cnt + 2 + TOUCH_WEIGHT * touch
+    work = np.array([weight[a:b].sum() for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
+    assert work.max() - work.min() <= 2 * weight.max()  # equal to within a row or two
+    if nch == 2:
+        assert bounds[1] < 0.45 * n  # the packed half weighs more than the loose one
 
 
 def _pair_histories(sim, order=None):

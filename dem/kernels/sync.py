@@ -1,0 +1,141 @@
+"""Atomics and a spin-then-yield barrier for a persistent team of threads inside one prange region.
+
+One OpenMP region per ``step(n)`` call instead of two per step: each chunk of the prange runs
+the whole step loop on its own particles and the chunks meet at a barrier between phases.
+numba has no atomics, so the intrinsics below emit LLVM atomic loads/stores and compare-and-swap
+(acquire/release order: the data a chunk wrote before its barrier store is visible to the
+partner after its barrier load), the x86 ``pause`` hint and calls to libc's ``sched_yield``.
+
+The barrier spins briefly (a balanced phase ends within microseconds of the partner's), then
+yields the core, so on a loaded machine the waiting thread does not hold the core the late one
+needs. Sync array layout (int64): [GATE] the handshake, [EPOCH + 8 t] the barrier count of
+chunk t (a cache line apart), [RESULT], [RESULT + 1] steps done and status, [WAITED + 8 t] and
+[WAITED + 8 t + 1] the TSC cycles chunk t waited at barriers and spent in the region.
+"""
+
+from __future__ import annotations
+
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+GATE, RESULT, EPOCH = 0, 2, 8
+MAX_TEAM = 16
+WAITED = EPOCH + 8 * MAX_TEAM
+SYNC_LEN = WAITED + 8 * MAX_TEAM
+SPIN = 2000  # pause iterations (~70 ns each here) before a waiting thread yields its core
+JOIN_CYCLES = 20_000_000  # TSC cycles (~8 ms at 2.6 GHz) chunk 0 waits for its partners to start
+
+
+def _item_ptr(context, builder, aty, arr, idx):
+    ary = context.make_array(aty)(context, builder, arr)
+    i = context.cast(builder, idx, types.int64, types.intp)
+    return cgutils.get_item_pointer(context, builder, aty, ary, [i], wraparound=False)
+
+
+@intrinsic
+def load_acquire(typingctx, arr, idx):
+    """arr[idx] (int64 array) as an atomic acquire load."""
+    def codegen(context, builder, sig, args):
+        ptr = _item_ptr(context, builder, sig.args[0], args[0], args[1])
+        return builder.load_atomic(ptr, "acquire", 8)
+    return types.int64(arr, types.int64), codegen
+
+
+@intrinsic
+def store_release(typingctx, arr, idx, val):
+    """arr[idx] = val (int64 array) as an atomic release store."""
+    def codegen(context, builder, sig, args):
+        ptr = _item_ptr(context, builder, sig.args[0], args[0], args[1])
+        builder.store_atomic(args[2], ptr, "release", 8)
+        return context.get_dummy_value()
+    return types.void(arr, types.int64, types.int64), codegen
+
+
+@intrinsic
+def compare_swap(typingctx, arr, idx, old, new):
+    """Atomically: if arr[idx] == old then arr[idx] = new; returns the value found."""
+    def codegen(context, builder, sig, args):
+        ptr = _item_ptr(context, builder, sig.args[0], args[0], args[1])
+        res = builder.cmpxchg(ptr, args[2], args[3], "seq_cst", "seq_cst")
+        return builder.extract_value(res, 0)
+    return types.int64(arr, types.int64, types.int64, types.int64), codegen
+
+
+@intrinsic
+def cpu_pause(typingctx):
+    """The x86 spin-wait hint (saves power, leaves the pipeline to the other work)."""
+    def codegen(context, builder, sig, args):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), []),
+                                            "llvm.x86.sse2.pause")
+        builder.call(fn, [])
+        return context.get_dummy_value()
+    return types.void(), codegen
+
+
+@intrinsic
+def os_yield(typingctx):
+    """libc sched_yield(): give the core to another runnable thread."""
+    def codegen(context, builder, sig, args):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(32), []),
+                                            "sched_yield")
+        builder.call(fn, [])
+        return context.get_dummy_value()
+    return types.void(), codegen
+
+
+@intrinsic
+def cycles(typingctx):
+    """The CPU's time-stamp counter (cycles; for timeouts only)."""
+    def codegen(context, builder, sig, args):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(64), []),
+                                            "llvm.readcyclecounter")
+        return builder.call(fn, [])
+    return types.int64(), codegen
+
+
+@njit(cache=True, nogil=True)
+def barrier(sync, t, nt, b):  # pragma: no cover - compiled
+    """Chunk t of nt arrives at barrier number b (1, 2, ...) and waits for the others; returns
+    the TSC cycles it waited (the load imbalance the benchmark reports)."""
+    store_release(sync, EPOCH + 8 * t, b)
+    t0 = cycles()
+    for u in range(nt):
+        if u == t:
+            continue
+        k = 0
+        while load_acquire(sync, EPOCH + 8 * u) < b:
+            k += 1
+            if k < SPIN:
+                cpu_pause()
+            else:
+                os_yield()
+    return cycles() - t0
+
+
+@njit(cache=True, nogil=True)
+def join(sync, t, nt):  # pragma: no cover - compiled
+    """The team handshake at the start of a region; True: run as a team, False: chunk 0 runs
+    alone (its partners did not start within JOIN_CYCLES, e.g. fewer threads than chunks) and
+    the others return at once. Whoever swaps GATE first decides, so no chunk waits forever."""
+    if t > 0:
+        while True:
+            g = load_acquire(sync, GATE)
+            if g < 0:
+                return False  # chunk 0 went solo
+            if compare_swap(sync, GATE, g, g + 1) == g:
+                return True
+    t0 = cycles()
+    k = 0
+    while True:
+        g = load_acquire(sync, GATE)
+        if g == nt - 1:
+            return True
+        if g == 0 and cycles() - t0 > JOIN_CYCLES and compare_swap(sync, GATE, 0, -1) == 0:
+            return False
+        k += 1
+        if k < SPIN:
+            cpu_pause()
+        else:
+            os_yield()
