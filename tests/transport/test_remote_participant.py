@@ -269,6 +269,26 @@ def test_a_master_that_dies_leaves_nothing_set_up_on_the_server(served_lag, endp
     assert built[0].terminated
 
 
+def test_a_server_gone_between_steps_is_named_at_once(endpoint):
+    """The server closes after a step: the next step fails at once (the step publisher no longer
+    matches anything), long before timeout_s, naming participant, call and time."""
+    server = ParticipantServer(lambda run: PyLag("lag"), "lag", endpoint=endpoint).start()
+    remote = RemoteParticipant.at("lag", endpoint, run_id="gone", timeout_s=30.0)
+    try:
+        remote.setup(0.0, {})
+        remote.step(0.0, 0.1)
+        server.close()
+        started = time.monotonic()
+        with pytest.raises(ParticipantError, match="stopped or died") as info:
+            remote.step(0.1, 0.1)  # sent before or after the master has seen the link close
+        assert time.monotonic() - started < 10.0
+        assert (info.value.participant, info.value.call) == ("lag", "step")
+        assert info.value.time == pytest.approx(0.1)
+    finally:
+        remote.terminate()  # the server is gone: must not raise
+        server.close()
+
+
 def test_a_bad_endpoint_is_refused_when_built_naming_the_participant():
     with pytest.raises(ParticipantError) as info:
         RemoteParticipant.at("dem", "localhost:7447")
