@@ -448,6 +448,8 @@ def main() -> None:
         load_after = os.getloadavg()[0]
         # last: it wraps functions of the master for good
         trace = zenoh_step_trace.run_trace(sys.modules[__name__], fmus["compiled"], Path(tmp))
+        trace += ("\n\nthe same with two remote participants (a, b), median offsets in their order, us:\n"
+                  + zenoh_step_trace.run_trace_two(sys.modules[__name__], fmus["compiled"], Path(tmp)))
     report(results, slow, args, (load_before, load_after), profile, trace)
 
 

@@ -185,6 +185,66 @@ def bare_client(endpoint: str, kind: str) -> tuple[Callable[[], None], Callable[
     return one, session.close
 
 
+def run_trace_two(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
+    """The traced timeline of a step with two remote participants (a and b), as text: each event's
+    median offset from the step start, in the order of those medians. Call after :func:`run_trace`
+    (the master's functions are wrapped already)."""
+    import subprocess
+
+    import yaml
+
+    endpoints, procs, outs = {}, [], {}
+    for name in ("a", "b"):
+        spec = folder / f"trace2_{name}.yaml"
+        spec.write_text(yaml.safe_dump({"name": name, "kind": "fmu", "source": str(fmu)}))
+        endpoints[name], outs[name] = bench.free_endpoint(), folder / f"trace2_{name}.json"
+        cmd = [sys.executable, __file__, str(spec), endpoints[name], str(outs[name])]
+        procs.append(bench._wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                                        text=True), bench.READY_PREFIX))
+    run, close = bench.master_loop(bench.scenario_file(folder, fmu, endpoints, 2, 2 * steps + 200))
+    run(100)
+    STAMPS.clear()
+    for _ in range(steps):
+        run(1)
+    master = list(STAMPS)
+    close()
+    bench.stop(procs)
+    offsets: dict[str, list[float]] = {}
+    servers = {name: _groups(load(out)[0], "srv_enter") for name, out in outs.items()}
+    master_steps = _groups_all(master, "m_enter")
+    for name in servers:
+        servers[name] = [g for g in servers[name] if g["srv_enter"] >= master_steps[0][0][1]]
+    for k, step in enumerate(master_steps):
+        t0, counts = step[0][1], {}
+        events = []
+        for label, ns in step:
+            counts[label] = counts.get(label, 0) + 1
+            events.append((f"master: {LABELS[label].split(': ', 1)[1]} #{counts[label]}", ns))
+        for name, callbacks in servers.items():
+            if k < len(callbacks):
+                shown = [label for label in SERVER_SHOWN if label in callbacks[k]]
+                events += [(f"server {name}: {LABELS[label].split(': ', 1)[1]}", callbacks[k][label])
+                           for label in shown]
+        for label, ns in events:
+            offsets.setdefault(label, []).append((ns - t0) / 1e3)
+    rows = sorted(((statistics.median(v), label) for label, v in offsets.items()))
+    return "\n".join(f"{label:<52}{value:8.1f}" for value, label in rows)
+
+
+SERVER_SHOWN = ("srv_enter", "srv_fmu_done", "srv_reply_sent")
+
+
+def _groups_all(stamps: list[tuple[str, int]], first: str) -> list[list[tuple[str, int]]]:
+    """Stamps cut into groups opened by ``first``, every stamp kept (labels may repeat)."""
+    groups: list[list[tuple[str, int]]] = []
+    for label, ns in stamps:
+        if label == first:
+            groups.append([])
+        if groups:
+            groups[-1].append((label, ns))
+    return groups
+
+
 def run_trace(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
     """The traced timelines of one step of ours and of the two bare round trips, as text.
 
