@@ -3,6 +3,7 @@ and on scenes with the film edges, the parcel's start or the wave's height chang
 
     .venv/bin/python -m dem.scenes.psm_margin              # the default sweep, ~1-2 min per case
     .venv/bin/python -m dem.scenes.psm_margin --edge 0.03 --parcel-x 0.05 --stroke 0.03
+    .venv/bin/python -m dem.scenes.psm_margin --diameter 0.05 --dt 1e-4   # another film or time step
 
 Each case reports when the parcel's centre passed x = 3.0 m while riding on the film (the
 transport tests' rule), where it came to rest, and the clearance between the parked effector
@@ -91,10 +92,18 @@ def main() -> None:
     ap.add_argument("--stroke", type=float, default=0.03, help="wave height reduction (m)")
     ap.add_argument("--parcel-y", type=float, default=0.01, help="parcel offset across (m), 0 = no case")
     ap.add_argument("--seconds", type=float, default=8.0, help="simulated seconds per case")
+    ap.add_argument("--diameter", type=float, default=None, help="film sphere diameter (m)")
+    ap.add_argument("--dt", type=float, default=None, help="time step (s); default PsmParams'")
     args = ap.parse_args()
     from tqdm import tqdm
 
     base, wave = PsmParams(), ScriptedWave()
+    if args.diameter is not None:
+        base = replace(base, particle_diameter_m=args.diameter)
+    if args.dt is not None:
+        base = replace(base, dt_s=args.dt)
+    print(f"film spheres {base.particle_diameter_m * 1e3:.1f} mm, section {base.film_width_m} m, "
+          f"dt {base.dt_s:g} s")
     todo = cases(base, wave, args.edge, args.parcel_x, args.stroke, args.parcel_y)
     results = []
     t0 = time.perf_counter()
@@ -110,7 +119,8 @@ def main() -> None:
             and r.x_end_m > 3.0 and r.stayed_on]
     print(f"{len(good)} of {len(results)} cases carry the parcel past 3.0 m in 5-8 s on the film and "
           f"leave it there ({time.perf_counter() - t0:.0f} s wall)")
-    print(f"MARGIN passed={len(good)}/{len(results)} edge_m={args.edge} parcel_x_m={args.parcel_x} "
+    print(f"MARGIN passed={len(good)}/{len(results)} d_m={base.particle_diameter_m:g} dt_s={base.dt_s:g} "
+          f"edge_m={args.edge} parcel_x_m={args.parcel_x} "
           f"stroke_m={args.stroke} parcel_y_m={args.parcel_y} "
           f"min_clearance_mm={min(r.clearance_m for r in results) * 1e3:.0f}")
 
