@@ -96,3 +96,5 @@ def apply(sim, bulk: BulkMaterial, params: dict[str, float], wall_cohesion: bool
     m.set_pair("particle", "particle", cof, cor, corf, coh)
     m.set_pair("particle", "steel", bulk.cof_steel, cor, corf, coh_wall)
     m.set_pair("particle", "painted", bulk.cof_painted, cor, corf, coh_wall)
+    if any(t.name == "end_plate" for t in m.types):  # the drum's end plates: painted, as the drum
+        m.set_pair("particle", "end_plate", bulk.cof_painted, cor, corf, coh_wall)
