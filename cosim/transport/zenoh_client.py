@@ -10,13 +10,14 @@ round trips overlap. The other ops are zenoh queries.
 
 A step is a pair of publications, not a query, because a query costs more than the round trip
 itself: zenoh starts a timeout task on its timer thread for every query and answers it with
-two messages (the reply, then a final), which wake about five threads more per round trip;
-a publication pair is about half the round trip (the figures: README, transport). The reply
-is read from the subscriber's channel by the master's own thread (no callback, no hop to a
-Python thread). The timeout of a step is kept by a watchdog thread that looks twice a second
-at most (``transport.timeout_s`` / 4) and, past the deadline, publishes a "timeout" marker to
-the master's own subscriber; a server that vanishes (its subscriber undeclared, its link
-closed) makes a matching listener publish a "gone" marker the same way.
+two messages (the reply, then a final): about eight thread wake-ups in this process per
+round trip against four for a publication pair, whose round trip is about half (the figures:
+README, transport). The reply is read from the subscriber's channel by the master's own thread
+(no callback, no hop to a Python thread). The timeout of a step is kept by a watchdog thread
+that looks every ``transport.timeout_s`` / 4 (0.5 s at most) and, past the deadline,
+publishes a "timeout" marker to the master's own subscriber; a server that vanishes (its
+subscriber undeclared, its link closed) makes a matching listener publish a "gone" marker the
+same way.
 
 Two zenoh sessions reach the server: a low-latency one (``cosim.transport.session``) for
 setup, set, step and terminate, whose messages must fit 64 KiB, and a normal one, opened at
