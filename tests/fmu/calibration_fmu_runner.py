@@ -19,9 +19,12 @@ H = 0.1  # s, communication step
 STATIC = {"scene": "lifting_cylinder", "container_diameter": 0.08, "fill_height": 0.06, "lift_speed": 0.05,
           "settle_time": 0.3, "aor_directions": 16}
 STATIC_STOP = 2.0  # s: lift ~1.4 s, settling <= 0.3 s
+# A 79-particle drum is chaotic: three end-face snapshots scattered 25-53 deg between fills and flipped
+# the friction trend after round-off changes of the engine; five whole-surface snapshots kept a gap of
+# 6.7-18.5 deg between COF 0.1 and 0.9 over three fill seeds.
 DRUM = {"scene": "rotating_drum", "container_diameter": 0.12, "drum_length": 0.04, "spin_up_time": 0.8,
-        "snapshots": 3, "snapshot_interval": 0.2}
-DRUM_STOP = 1.6  # s: 0.8 s spin-up and 3 snapshots 0.2 s apart
+        "snapshots": 5, "snapshot_interval": 0.2, "aor_measure": "surface"}
+DRUM_STOP = 1.8  # s: 0.8 s spin-up and 5 snapshots 0.2 s apart
 STATIC_COFS = (0.05, 0.5)  # particle-particle COF: a bed that runs out flat, a heap
 DRUM_COFS = (0.1, 0.9)
 OUTPUTS = ["angle_of_repose", "aor_static", "aor_dynamic", "calibration_progress", "calibration_phase",

@@ -111,7 +111,7 @@ def test_the_fmu_measures_what_the_scenes_own_evaluation_measures(runs: dict[str
         settle_s=s["settle_time"], directions=s["aor_directions"]), cache)
     drum = RotatingDrum(PROXY, RotatingDrumConfig(
         diameter_m=d["container_diameter"], length_m=d["drum_length"], spin_up_s=d["spin_up_time"],
-        snapshots=d["snapshots"], snapshot_every_s=d["snapshot_interval"]), cache)
+        snapshots=d["snapshots"], snapshot_every_s=d["snapshot_interval"], measure=d["aor_measure"]), cache)
     params = {"cor": 0.3, "corf": 0.1, "cohesion_j_m3": 0.0}
     assert cylinder.evaluate({**params, "cof": runner.STATIC_COFS[1]}) == pytest.approx(
         math.degrees(_final(runs["static"][1], "aor_static")), abs=1e-9)
