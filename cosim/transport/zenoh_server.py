@@ -5,8 +5,8 @@ is given, so one server can be reached by any run of a master) answers the ops o
 :mod:`cosim.transport.protocol`. Calls reach the participant one at a time, under a
 lock, in zenoh's callback thread. Steps arrive as publications on ``.../step/in`` and are
 answered on ``.../step/out`` (:mod:`cosim.transport.protocol`), in zenoh's own network thread:
-no hand-off to a Python thread of zenoh's, which costs a thread wake-up per step (see
-``callback_thread``). After each step (and setup, load_state) the outputs are also published on
+no hand-off to a Python thread of zenoh's, which costs a thread wake-up per step. After each
+step (and setup, load_state) the outputs are also published on
 ``cosim/<run>/<participant>/outputs`` (a step's after its reply, so subscribers cost the
 master nothing; setup's and load_state's before theirs, so that they come before the first
 step's; and only while a subscriber listens, so that no one listening costs nothing).
@@ -55,11 +55,12 @@ class ParticipantServer:
     ``once``: stop by itself after the first run ends (terminated, or its master died).
     ``defaults``: parameters and start values of the served participant's own file; the
     master's values at ``setup`` override them.
-    ``callback_thread``: ``"network"`` steps the participant in zenoh's network thread (the
-    fastest: no thread hop); ``"python"`` hands each step to zenoh's Python callback thread,
-    one thread wake-up more per step (zenoh's default, kept for comparison). A long step in
-    the network thread does not break the link: a 25 s step was answered (the keep-alives
-    wait in the socket, and the other side's lease is fed by this side's keep-alive task).
+
+    Steps run in zenoh's network thread (``Callback(indirect=False)``): zenoh's default hands
+    each callback to a Python thread of its own, one thread wake-up more per step (counted:
+    ~1 per step in that thread). A long step there does not break the link: a 25 s step was
+    answered (the keep-alives wait in the socket; the other side's lease is fed by this side's
+    keep-alive task).
     """
 
     def __init__(
@@ -71,11 +72,7 @@ class ParticipantServer:
         run: str | None = None,
         once: bool = False,
         defaults: Mapping[str, Value] | None = None,
-        callback_thread: str = "network",
     ):
-        if callback_thread not in ("network", "python"):
-            raise TransportError(f"callback_thread must be 'network' or 'python', not {callback_thread!r}")
-        self.callback_thread = callback_thread
         self.name = check_key_chunk(name, "participant name")
         self.run = "*" if run is None else check_key_chunk(run, "run id")
         self.endpoint = endpoint
@@ -124,7 +121,7 @@ class ParticipantServer:
             what=f"declaring the queryable {self.key_expr}",
         )
         step_key = key(self.run, self.name, protocol.STEP_IN)
-        handler = zenoh.handlers.Callback(self._on_step, indirect=self.callback_thread == "python")
+        handler = zenoh.handlers.Callback(self._on_step, indirect=False)  # no hop: see the class docstring
         self._step_in = zenoh_call(lambda: session.declare_subscriber(step_key, handler),
                                    what=f"subscribing to the steps on {step_key}")
         token_key = key(self.run, self.name, protocol.MASTER_TOKEN)

@@ -191,3 +191,18 @@ def test_a_killed_master_makes_a_once_server_clean_up_and_exit(tmp_path, serve, 
     assert served.proc.wait(timeout=20) == 0
     served.stop()
     assert "run doomed: its master is gone without terminating participant 'lag'" in "\n".join(served.lines)
+
+
+@pytest.mark.slow
+def test_a_step_longer_than_the_zenoh_lease_keeps_the_link(tmp_path, serve, endpoint):
+    """Steps run in zenoh's network thread on the server: one of 12 s (zenoh's lease is 10 s)
+    must still be answered, and the link must still carry the terminate after it."""
+    serve(lag_python_yaml(tmp_path, sleep_at_s=0.1, sleep_s=12.0), endpoint)
+    remote = RemoteParticipant.at("lag", endpoint, run_id="long", timeout_s=60.0)
+    remote.setup(0.0, {})
+    remote.step(0.0, 0.1)
+    started = time.monotonic()
+    remote.step(0.1, 0.1)
+    assert time.monotonic() - started >= 12.0
+    assert remote.get_outputs()["n_steps"] == 2
+    remote.terminate()  # a query: raises if the link is gone
