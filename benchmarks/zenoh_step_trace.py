@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import statistics
 import sys
 import threading
@@ -267,6 +268,7 @@ def run_trace(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
     for _ in range(steps):
         run(1)
     master = list(STAMPS)
+    woken = {"ours": wakeups({"master": os.getpid(), "server": proc.pid}, lambda: run(1), steps)}
     close()
     bench.stop([proc])
     columns = {"ours": timeline(master, load(out)[0], MASTER_ORDER)}
@@ -282,6 +284,7 @@ def run_trace(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
         for _ in range(steps):
             one()
         bare_master[kind] = list(STAMPS)
+        woken[f"bare {kind}"] = wakeups({"master": os.getpid(), "server": proc.pid}, one, steps)
         close()
     bench.stop([proc])
     server = load(out)[0]
@@ -290,7 +293,37 @@ def run_trace(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
         window = [s for s in server if first <= s[1] <= last + 10**9]
         order = [label for label in BARE_ORDER if kind == "get" or label != "srv_final_sent"]
         columns[label] = timeline(bare_master[kind], window, order)
-    return format_timeline(columns)
+    lines = ["thread wake-ups per step (voluntary context switches, /proc/PID/task/*/status), by thread:"]
+    lines += [f"  {case:<12}{text}" for case, text in woken.items()]
+    return format_timeline(columns) + "\n\n" + "\n".join(lines)
+
+
+def _switches(pid: int) -> dict[str, int]:
+    """Voluntary context switches of every thread of ``pid``, summed by thread name (digits dropped)."""
+    counts: dict[str, int] = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip().rstrip("0123456789").rstrip("-")
+            status = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+        except FileNotFoundError:  # the thread ended meanwhile
+            continue
+        line = next(row for row in status.splitlines() if row.startswith("voluntary_ctxt_switches"))
+        counts[name] = counts.get(name, 0) + int(line.split()[1])
+    return counts
+
+
+def wakeups(pids: dict[str, int], one: Callable[[], Any], steps: int) -> str:
+    """How often each process's threads went to sleep (and so were woken) per step of ``one``."""
+    before = {who: _switches(pid) for who, pid in pids.items()}
+    for _ in range(steps):
+        one()
+    parts = []
+    for who, pid in pids.items():
+        after = _switches(pid)
+        per = {name: (n - before[who].get(name, 0)) / steps for name, n in after.items()}
+        shown = ", ".join(f"{name} {v:.1f}" for name, v in sorted(per.items()) if v >= 0.05)
+        parts.append(f"{who} {sum(per.values()):.1f} ({shown})")
+    return "; ".join(parts)
 
 
 def dump(out: Path) -> None:
