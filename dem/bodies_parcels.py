@@ -1,7 +1,7 @@
 """Parcels in the general engine: rounded-box rigid bodies in contact with the simulation's
 spheres, its planes and each other, as an Interaction (dem/interaction.py).
 
-The PSM twin uses the same contact kernels inside its fused stepper (dem/kernels/bonds_psm.py);
+The PSM twin uses the same contact kernels inside its fused stepper (dem/kernels/psm_stepper.py);
 this class brings parcels to any Simulation (a conveyor, a chute, a pile of parcels).
 """
 

@@ -87,7 +87,7 @@ def bond_coefficients(mass, inertia, bonds, rest, p):
     return coef
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy", fastmath=True)  # 1.4x; results within 1e-14
+@nb.njit(cache=True, nogil=True)
 def bond_forces(x, v, omega, bonds, rest, coef, hist, broken, p, dt, force, torque):
     """Add the forces and torques of every intact bond into ``force``/``torque`` (N, N m).
 
@@ -95,29 +95,47 @@ def bond_forces(x, v, omega, bonds, rest, coef, hist, broken, p, dt, force, torq
     (m); coef: (nb, NCOEF) from ``bond_coefficients``; hist: (nb, NHIST); broken: (nb,) uint8
     (set here on breakage). Returns the number of bonds broken in this call.
     """
+    nb_ = bonds.shape[0]
+    return bond_forces_owned(x, v, omega, bonds, rest, coef, hist.reshape((1, nb_, NHIST)), broken, p,
+                             np.arange(nb_), np.zeros(nb_, np.uint8), 0, x.shape[0], dt, force, torque)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", fastmath=True)  # 1.4x; results within 1e-14
+def bond_forces_owned(x, v, omega, bonds, rest, coef, hist2, broken, p, blist, use2, lo, hi, dt, force,
+                      torque):
+    """``bond_forces`` over the bonds ``blist`` (ascending), adding only to the particles in
+    [lo, hi): a thread owning those particles computes every bond that touches them, and a bond
+    between two threads' particles is computed by both. hist2 (2, nb, NHIST): bond b's history
+    is ``hist2[0, b]`` or, where ``use2[k]``, the copy ``hist2[1, b]`` (the thread that does not
+    own the bond's first particle keeps its own copy, equal to the owner's, so neither reads what
+    the other writes). Returns the number of bonds broken, counted where the history is layer 0.
+    """
     n_broken = 0
     rb = p[BP_RB]
     area = math.pi * rb * rb
     i_bend = math.pi * rb**4 / 4.0
-    for b in range(bonds.shape[0]):
+    ulo, uhi = np.uintp(lo), np.uintp(hi)
+    for k in range(blist.shape[0]):
+        b = blist[k]
         if broken[b]:
             continue
-        i = bonds[b, 0]
-        j = bonds[b, 1]
+        i = np.uintp(bonds[b, 0])  # unsigned: no negative-index wraparound code (~8 %)
+        j = np.uintp(bonds[b, 1])
+        u = use2[k]
         lb = rest[b]
         dx = x[j, 0] - x[i, 0]
         dy = x[j, 1] - x[i, 1]
         dz = x[j, 2] - x[i, 2]
         d = math.sqrt(dx * dx + dy * dy + dz * dz)
         nx, ny, nz = dx / d, dy / d, dz / d
-        h = 0.5 * d
+        half = 0.5 * d
         # velocity of j's bond end minus i's, at the middle: v + w x r (r = -h n for j, +h n for i)
         sx = omega[j, 1] * nz - omega[j, 2] * ny + omega[i, 1] * nz - omega[i, 2] * ny
         sy = omega[j, 2] * nx - omega[j, 0] * nz + omega[i, 2] * nx - omega[i, 0] * nz
         sz = omega[j, 0] * ny - omega[j, 1] * nx + omega[i, 0] * ny - omega[i, 1] * nx
-        vx = v[j, 0] - v[i, 0] - h * sx
-        vy = v[j, 1] - v[i, 1] - h * sy
-        vz = v[j, 2] - v[i, 2] - h * sz
+        vx = v[j, 0] - v[i, 0] - half * sx
+        vy = v[j, 1] - v[i, 1] - half * sy
+        vz = v[j, 2] - v[i, 2] - half * sz
         vn = vx * nx + vy * ny + vz * nz
         vtx, vty, vtz = vx - vn * nx, vy - vn * ny, vz - vn * nz
         wx = omega[j, 0] - omega[i, 0]
@@ -131,15 +149,15 @@ def bond_forces(x, v, omega, bonds, rest, coef, hist, broken, p, dt, force, torq
         kn_i = coef[b, 2]
         kt_ip = coef[b, 3]
         # incremental tangential force and bending moment, rotated with the bond (eqs 3.54, 3.56)
-        ftx, fty, ftz = _onto_plane(hist[b, 0], hist[b, 1], hist[b, 2], nx, ny, nz)
+        ftx, fty, ftz = _onto_plane(hist2[u, b, 0], hist2[u, b, 1], hist2[u, b, 2], nx, ny, nz)
         ftx += kt_a * vtx * dt
         fty += kt_a * vty * dt
         ftz += kt_a * vtz * dt
-        mtx, mty, mtz = _onto_plane(hist[b, 3], hist[b, 4], hist[b, 5], nx, ny, nz)
+        mtx, mty, mtz = _onto_plane(hist2[u, b, 3], hist2[u, b, 4], hist2[u, b, 5], nx, ny, nz)
         mtx += kn_i * wtx * dt
         mty += kn_i * wty * dt
         mtz += kn_i * wtz * dt
-        mn = hist[b, 6] + kt_ip * wn * dt  # eq 3.55
+        mn = hist2[u, b, 6] + kt_ip * wn * dt  # eq 3.55
         fn = kn_a * (d - lb)  # eq 3.53 summed; > 0 in tension
 
         if p[BP_BREAK] > 0.0:
@@ -148,14 +166,14 @@ def bond_forces(x, v, omega, bonds, rest, coef, hist, broken, p, dt, force, torq
             sigma = fn / area + mt * rb / i_bend
             tau = ft / area + abs(mn) * rb / (2.0 * i_bend)
             if sigma > p[BP_SIGMA] or tau > p[BP_TAU]:
-                broken[b] = 1
-                n_broken += 1
-                for k in range(NHIST):
-                    hist[b, k] = 0.0
+                broken[b] = 1  # both threads of a shared bond write the same
+                n_broken += 1 - u
+                for m in range(NHIST):
+                    hist2[u, b, m] = 0.0
                 continue
-        hist[b, 0], hist[b, 1], hist[b, 2] = ftx, fty, ftz
-        hist[b, 3], hist[b, 4], hist[b, 5] = mtx, mty, mtz
-        hist[b, 6] = mn
+        hist2[u, b, 0], hist2[u, b, 1], hist2[u, b, 2] = ftx, fty, ftz
+        hist2[u, b, 3], hist2[u, b, 4], hist2[u, b, 5] = mtx, mty, mtz
+        hist2[u, b, 6] = mn
 
         # local damping (eqs 3.49-3.52) with the pair's effective mass and moment of inertia
         cn, ct, cwn, cwt = coef[b, 4], coef[b, 5], coef[b, 6], coef[b, 7]
@@ -164,24 +182,26 @@ def bond_forces(x, v, omega, bonds, rest, coef, hist, broken, p, dt, force, torq
         fz = fn * nz + ftz + cn * vn * nz + ct * vtz
         # tangential part of the force acts at the middle: torque (h n) x F_t on both spheres
         gx, gy, gz = ftx + ct * vtx, fty + ct * vty, ftz + ct * vtz
-        tx = h * (ny * gz - nz * gy)
-        ty = h * (nz * gx - nx * gz)
-        tz = h * (nx * gy - ny * gx)
+        tx = half * (ny * gz - nz * gy)
+        ty = half * (nz * gx - nx * gz)
+        tz = half * (nx * gy - ny * gx)
         mx = mtx + cwt * wtx + (mn + cwn * wn) * nx
         my = mty + cwt * wty + (mn + cwn * wn) * ny
         mz = mtz + cwt * wtz + (mn + cwn * wn) * nz
-        force[i, 0] += fx
-        force[i, 1] += fy
-        force[i, 2] += fz
-        force[j, 0] -= fx
-        force[j, 1] -= fy
-        force[j, 2] -= fz
-        torque[i, 0] += tx + mx
-        torque[i, 1] += ty + my
-        torque[i, 2] += tz + mz
-        torque[j, 0] += tx - mx
-        torque[j, 1] += ty - my
-        torque[j, 2] += tz - mz
+        if ulo <= i < uhi:
+            force[i, 0] += fx
+            force[i, 1] += fy
+            force[i, 2] += fz
+            torque[i, 0] += tx + mx
+            torque[i, 1] += ty + my
+            torque[i, 2] += tz + mz
+        if ulo <= j < uhi:
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            force[j, 2] -= fz
+            torque[j, 0] += tx - mx
+            torque[j, 1] += ty - my
+            torque[j, 2] += tz - mz
     return n_broken
 
 

@@ -1,9 +1,5 @@
-"""The PSM twin's whole time step in one numba call: bonded film + rounded-box parcels +
-kinematic convex effectors, velocity Verlet, many steps per call.
-
-At the RL time steps of the twin (~1e-4 s) one Python call per step would cost more than
-the physics, so the film, parcel and effector kernels are fused here. Film-film contact of
-non-bonded spheres is not computed: the film is one layer that does not fold onto itself.
+"""The PSM twin's effector kernels: the convex effector mesh placed, its look-up tables, and its
+contact with the film spheres as free-wheeling wheels. The stepper is dem/kernels/psm_stepper.py.
 """
 
 from __future__ import annotations
@@ -13,11 +9,8 @@ import math
 import numba as nb
 import numpy as np
 
-from dem.kernels.bonds import bond_forces
-from dem.kernels.bonds_stepper import drift, half_kick
 from dem.kernels.contact_law import contact_law_pre
-from dem.kernels.rigid import _closest_on_triangle, bodies_drift, bodies_kick, body_omega, q_rot
-from dem.kernels.rigid_contact import box_sphere_forces, near_candidates
+from dem.kernels.rigid import _closest_on_triangle, q_rot
 from dem.materials import P_BETA, P_ESTAR, P_GSTAR, P_MU, P_SQRT_2E, P_SQRT_8G
 
 SKIN_M = 0.02  # candidate-list skin: rebuilt before anything can have moved 20 mm closer
@@ -189,6 +182,21 @@ def mesh_half_extents(body_tri):
     return h
 
 
+@nb.njit(inline="always", cache=True, nogil=True)
+def _without_rolling(nx, ny, nz, svx, svy, svz, sx, sy, sz):
+    """Sliding velocity and tangential spring without their components along the rolling
+    direction (X projected onto the tangent plane of normal n): the wheels roll along X."""
+    ex, ey, ez = 1.0 - nx * nx, -nx * ny, -nx * nz
+    en = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if en > 1e-9:
+        ex, ey, ez = ex / en, ey / en, ez / en
+        p = svx * ex + svy * ey + svz * ez
+        svx, svy, svz = svx - p * ex, svy - p * ey, svz - p * ez
+        p = sx * ex + sy * ey + sz * ez
+        sx, sy, sz = sx - p * ex, sy - p * ey, sz - p * ez
+    return svx, svy, svz, sx, sy, sz
+
+
 @nb.njit(cache=True, nogil=True)
 def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body, mcentre, mangle, mvel, momega, mmtype,
                         table, hist, cand, ncand, dt, force, torque, mforce):
@@ -252,16 +260,8 @@ def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body, mcentre, mangle,
             svx = v[a, 0] - lever * (omega[a, 1] * nz - omega[a, 2] * ny) - ux
             svy = v[a, 1] - lever * (omega[a, 2] * nx - omega[a, 0] * nz) - uy
             svz = v[a, 2] - lever * (omega[a, 0] * ny - omega[a, 1] * nx) - uz
-            # rolling direction: X on the tangent plane
-            ex, ey, ez = 1.0 - nx * nx, -nx * ny, -nx * nz
-            en = math.sqrt(ex * ex + ey * ey + ez * ez)
-            sx, sy, sz = hist[m, a, 0], hist[m, a, 1], hist[m, a, 2]
-            if en > 1e-9:
-                ex, ey, ez = ex / en, ey / en, ez / en
-                p = svx * ex + svy * ey + svz * ez
-                svx, svy, svz = svx - p * ex, svy - p * ey, svz - p * ez
-                p = sx * ex + sy * ey + sz * ez
-                sx, sy, sz = sx - p * ex, sy - p * ey, sz - p * ez
+            svx, svy, svz, sx, sy, sz = _without_rolling(nx, ny, nz, svx, svy, svz, hist[m, a, 0],
+                                                         hist[m, a, 1], hist[m, a, 2])
             res = contact_law_pre(nx, ny, nz, delta, svx, svy, svz, omega[a, 0] - wx, omega[a, 1] - wy,
                                   omega[a, 2] - wz, rs, mass[a], tab[P_ESTAR], tab[P_GSTAR], tab[P_SQRT_2E],
                                   tab[P_SQRT_8G], tab[P_BETA], tab[P_MU], 0.0, 0.0, 0.0, sx, sy, sz,
@@ -279,90 +279,3 @@ def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body, mcentre, mangle,
             mforce[m, 1] -= fy
             mforce[m, 2] -= fz
     return ncontact
-
-
-@nb.njit(cache=True, nogil=True)
-def psm_forces(f, b, p, e, table, g, damping_per_s, dt, counts):
-    """Forces of the current state (f: film tuple, b: bonds, p: parcels, e: effectors)."""
-    x, v, omega, radius, mass, inertia, mtype, flags, force, torque = f
-    pairs, rest, coef, hist, broken, bp = b
-    ppos, pquat, pvel, pang, pomega, pmass, pinertia, pcore, pround, pbound, pmtype, pfixed, \
-        pforce, ptorque, phist, pcand, pncand = p
-    body, mpos, mvel, mangle, mspin, mbound, mmtype, tri, fnormal, mforce, mhist, mcand, mncand = e
-    n = x.shape[0]
-    for a in range(n):
-        for k in range(3):
-            force[a, k] = 0.0
-            torque[a, k] = 0.0
-    for q in range(ppos.shape[0]):
-        for k in range(3):
-            pforce[q, k] = pmass[q] * g[k]
-            ptorque[q, k] = 0.0
-    for m in range(mpos.shape[0]):
-        for k in range(3):
-            mforce[m, k] = 0.0
-    counts[0] += bond_forces(x, v, omega, pairs, rest, coef, hist, broken, bp, dt, force, torque)
-    counts[1] = box_sphere_forces(x, v, omega, radius, mass, mtype, flags, ppos, pquat, pvel, pomega, pmass,
-                                  pcore, pround, pbound, pmtype, table, phist, pcand, pncand, dt, force,
-                                  torque, pforce, ptorque)
-    counts[2] = wheel_sphere_forces(x, v, omega, radius, mass, mtype, body, mpos, mangle, mvel, mspin,
-                                    mmtype, table, mhist, mcand, mncand, dt, force, torque, mforce)
-    for a in range(n):
-        m_a = mass[a]
-        for k in range(3):
-            force[a, k] += m_a * (g[k] - damping_per_s * v[a, k])
-            torque[a, k] -= damping_per_s * inertia[a] * omega[a, k]
-
-
-@nb.njit(cache=True, nogil=True)
-def _max_speed(v, pvel, pomega, pbound, mvel, mspin, mbound):
-    """Fastest sphere plus fastest body surface point (m/s): a bound on how fast they close."""
-    v2 = 0.0
-    for a in range(v.shape[0]):
-        v2 = max(v2, v[a, 0] ** 2 + v[a, 1] ** 2 + v[a, 2] ** 2)
-    body = 0.0
-    for q in range(pvel.shape[0]):
-        w = math.sqrt(pomega[q, 0] ** 2 + pomega[q, 1] ** 2 + pomega[q, 2] ** 2)
-        body = max(body, math.sqrt(pvel[q, 0] ** 2 + pvel[q, 1] ** 2 + pvel[q, 2] ** 2) + w * pbound[q])
-    for m in range(mvel.shape[0]):
-        w = math.sqrt(mspin[m, 0] ** 2 + mspin[m, 1] ** 2 + mspin[m, 2] ** 2)
-        body = max(body, math.sqrt(mvel[m, 0] ** 2 + mvel[m, 1] ** 2 + mvel[m, 2] ** 2) + w * mbound[m])
-    return math.sqrt(v2) + body
-
-
-@nb.njit(cache=True, nogil=True)
-def refresh_candidates(f, p, e, skin):
-    """Rebuild the spheres-near-a-body lists of the parcels and the effectors."""
-    x, radius = f[0], f[3]
-    near_candidates(x, radius, p[0], p[9], skin, p[15], p[16], p[14])
-    near_candidates(x, radius, e[1], e[5], skin, e[11], e[12], e[10])
-
-
-@nb.njit(cache=True, nogil=True)
-def psm_run(nsteps, f, b, p, e, table, g, damping_per_s, dt, counts):
-    """Advance ``nsteps`` steps of dt (s). The effectors move at their set velocity (m/s) and
-    tilt rate (rad/s about X); forces must hold those of the current state on entry."""
-    x, v, omega, radius, mass, inertia, mtype, flags, force, torque = f
-    ppos, pquat, pvel, pang, pomega, pmass, pinertia, pcore, pround, pbound, pmtype, pfixed, \
-        pforce, ptorque, phist, pcand, pncand = p
-    body, mpos, mvel, mangle, mspin, mbound, mmtype, tri, fnormal, mforce, mhist, mcand, mncand = e
-    travel = 0.0  # bound on how much closer a sphere and a body got since the last rebuild (m)
-    for step in range(nsteps):
-        half_kick(v, omega, mass, inertia, flags, force, torque, dt)
-        bodies_kick(pvel, pang, pmass, pforce, ptorque, pfixed, 0.5 * dt)
-        drift(x, v, flags, dt)
-        bodies_drift(ppos, pquat, pvel, pang, pinertia, pomega, pfixed, dt)
-        for m in range(mpos.shape[0]):
-            for k in range(3):
-                mpos[m, k] += mvel[m, k] * dt
-            mangle[m] += mspin[m, 0] * dt
-        travel += _max_speed(v, pvel, pomega, pbound, mvel, mspin, mbound) * dt
-        if step == 0 or travel > SKIN_M:
-            refresh_candidates(f, p, e, SKIN_M)
-            travel = 0.0
-        psm_forces(f, b, p, e, table, g, damping_per_s, dt, counts)
-        half_kick(v, omega, mass, inertia, flags, force, torque, dt)
-        bodies_kick(pvel, pang, pmass, pforce, ptorque, pfixed, 0.5 * dt)
-        body_omega(pquat, pang, pinertia, pomega)
-    # the contacts are computed in the body frame; the space-frame mesh is for observers
-    place_meshes(body[0], body[1], mpos, mangle, tri, fnormal)

@@ -35,7 +35,13 @@ def bonded_forces(x, v, omega, mass, inertia, flags, ext_force, bonds, rest, coe
 @nb.njit(cache=True, nogil=True)
 def half_kick(v, omega, mass, inertia, flags, force, torque, dt):
     """v += F dt / 2m, omega += T dt / 2I for particles that are not frozen."""
-    for a in range(v.shape[0]):
+    half_kick_range(0, v.shape[0], v, omega, mass, inertia, flags, force, torque, dt)
+
+
+@nb.njit(cache=True, nogil=True)
+def half_kick_range(lo, hi, v, omega, mass, inertia, flags, force, torque, dt):
+    """``half_kick`` for the particles lo <= a < hi."""
+    for a in range(lo, hi):
         if flags[a] & 1:
             continue
         f = 0.5 * dt / mass[a]
@@ -48,7 +54,13 @@ def half_kick(v, omega, mass, inertia, flags, force, torque, dt):
 @nb.njit(cache=True, nogil=True)
 def drift(x, v, flags, dt):
     """x += v dt for all particles: frozen ones move with their prescribed velocity (usually 0)."""
-    for a in range(x.shape[0]):
+    drift_range(0, x.shape[0], x, v, dt)
+
+
+@nb.njit(cache=True, nogil=True)
+def drift_range(lo, hi, x, v, dt):
+    """``drift`` for the particles lo <= a < hi."""
+    for a in range(lo, hi):
         for k in range(3):
             x[a, k] += v[a, k] * dt
 

@@ -46,17 +46,11 @@ import numpy as np
 from dem.bodies import RigidBodies, RoundedBox
 from dem.contact.bonds import BondModel, BondSet
 from dem.errors import DemError
-from dem.kernels.bonds_psm import (
-    SKIN_M,
-    mesh_half_extents,
-    mesh_planes,
-    place_meshes,
-    psm_forces,
-    psm_run,
-    refresh_candidates,
-)
+from dem.kernels.bonds_psm import SKIN_M, mesh_half_extents, mesh_planes, place_meshes
+from dem.kernels.psm_stepper import psm_forces, psm_run, refresh_candidates
 from dem.materials import TABLE_4_2, Materials
 from dem.scenes.effector import EffectorShape, load_convex_stl, write_effector_stl
+from dem.scenes.psm_threads import StepperChoice, team_work
 
 SCENE_VERSION = 6  # bump when the initialisation changes: it keys the cache
 REFERENCE_DIAMETER_M = 5e-3  # Table 4.3
@@ -189,9 +183,13 @@ def effector_stl_path(p: PsmParams) -> Path:
 
 
 class PsmScene:
-    """A running PSM twin. Build with ``PsmScene.build(params)``."""
+    """A running PSM twin. Build with ``PsmScene.build(params)``.
 
-    def __init__(self, params: PsmParams):
+    ``threads``: 1 or 2 threads for the stepper, or None to time both now and then and keep the
+    faster (dem.scenes.psm_threads); the results are bitwise equal either way.
+    """
+
+    def __init__(self, params: PsmParams, threads: int | None = None):
         params.check()
         self.params = p = params
         self.materials = psm_materials(p)
@@ -227,6 +225,8 @@ class PsmScene:
         self.torque = np.zeros((n, 3))
         self.bonds = BondSet.between_neighbours(self.x, self.radius, p.bond_model(), cutoff_factor=1.01,
                                                 max_bonds=4)
+        self._work: tuple = ()
+        self.stepper = StepperChoice(threads)
         self.parcels = RigidBodies()
         self.phist = np.zeros((0, n, 6))
         # effectors
@@ -331,7 +331,7 @@ class PsmScene:
         done = 0
         while done < steps:
             k = min(chunk, steps - done)
-            psm_run(k, *self._packed())
+            self.stepper.run(k, psm_run, self._packed())
             done += k
             if bar is not None:
                 bar.update(k)
@@ -358,12 +358,15 @@ class PsmScene:
         b = (bs.pairs, bs.rest, bs.coefficients(self.mass, self.inertia), bs.hist, bs.broken, bs.params)
         pb = self.parcels
         n = len(self.x)
+        fresh_lists = False
         if self.pcand.shape != (len(pb), n):
             self.pcand = np.zeros((len(pb), n), np.int32)
             self.pncand = np.zeros(len(pb), np.int64)
+            fresh_lists = True
         if self.mcand.shape != (len(self.mpos), n):
             self.mcand = np.zeros((len(self.mpos), n), np.int32)
             self.mncand = np.zeros(len(self.mpos), np.int64)
+            fresh_lists = True
         p = (pb.pos, pb.quat, pb.vel, pb.ang_mom, pb.omega, pb.mass, pb.inertia, pb.core, pb.rounding,
              pb.bound, pb.mtype, pb.fixed, pb.force, pb.torque, self.phist, self.pcand, self.pncand)
         if self.mface.shape != (len(self.mpos), n):
@@ -372,14 +375,37 @@ class PsmScene:
         body = (self.body_tri, self.body_normal, self.body_planes, self.body_half, self.mface, self.mseen)
         e = (body, self.mpos, self.mvel, self.mangle, self.mspin, self.mbound, self.mmtype, self.tri,
              self.fnormal, self.mforce, self.mhist, self.mcand, self.mncand)
-        return f, b, p, e, self.table, self.gravity, self.damping_per_s, self.params.dt_s, self.counts
+        return (f, b, p, e, self.table, self.gravity, self.damping_per_s, self.params.dt_s, self.counts,
+                self._work_tuple(stale=fresh_lists))
+
+    def _work_tuple(self, stale: bool) -> tuple:
+        """The stepper's work arrays; the bond history lives in layer 0 of a (2, nb, 9) array whose
+        layer 1 holds the thread team's copies (psm_stepper). ``stale``: the candidate lists were
+        replaced, so the contact buffer is cleared."""
+        bs = self.bonds
+        if not self._work or bs.hist.base is not self._work[2] or len(self._work[0]) != len(self.x):
+            hist2 = np.zeros((2, *bs.hist.shape))
+            hist2[0] = bs.hist
+            bs.hist = hist2[0]
+            self._work = team_work(self.shape[1], bs.pairs, hist2, self.mass, self.inertia, self.flags,
+                                   self.stepper.split)
+        elif self.stepper.balance(self._work[10], self.shape[0]):
+            self._work = team_work(self.shape[1], bs.pairs, self._work[2], self.mass, self.inertia,
+                                   self.flags, self.stepper.split)
+        elif stale:
+            self._work[0][:] = 0.0
+            self._work[1][:] = 0.0
+        moving = (self.flags & 1) == 0  # the flags may have been loaded or set since
+        self._work[11][:] = np.where(moving, 1.0 / self.mass, 0.0)
+        self._work[12][:] = np.where(moving, 1.0 / self.inertia, 0.0)
+        return self._work
 
     def prime(self) -> None:
         """Forces of the current state (after building, loading or moving things by hand)."""
-        f, b, p, e, table, g, damp, dt, counts = self._packed()
+        f, b, p, e, table, g, damp, dt, counts, w = self._packed()
         place_meshes(self.body_tri, self.body_normal, self.mpos, self.mangle, self.tri, self.fnormal)
-        refresh_candidates(f, p, e, SKIN_M)
-        psm_forces(f, b, p, e, table, g, damp, 0.0, counts)
+        refresh_candidates(f, p, e, SKIN_M, w)
+        psm_forces(f, b, p, e, table, g, damp, 0.0, counts, w)
 
     def set_effector_pose(self, i: int, position: tuple[float, float, float],
                           velocity: tuple[float, float, float] = (0.0, 0.0, 0.0), tilt_rad: float = 0.0,
@@ -402,7 +428,7 @@ class PsmScene:
         steps = int(math.floor(steps_f + 1e-9))
         self._steps_carry = steps_f - steps
         if steps > 0:
-            psm_run(steps, *self._packed())
+            self.stepper.run(steps, psm_run, self._packed())
             self.time += steps * self.params.dt_s
             if not (np.isfinite(self.x).all() and np.isfinite(self.parcels.pos).all()):
                 raise DemError(f"PsmScene.advance: the state became non-finite by t = {self.time:.4f} s "
