@@ -11,7 +11,7 @@ For each variant of the scene (``VARIANTS``) and each parcel mass this runs the 
 parcel past 3.0 m on the film, the sinking depth at rest and the parcel's pitch (the angle alpha
 it rides at). Every run is appended to a JSON-lines checkpoint, so a cut sweep resumes.
 
-    .venv/bin/python -m dem.scenes.psm_fig47                         # all variants (~1 h quiet)
+    .venv/bin/python -m dem.scenes.psm_fig47           # all variants (4 took 16 min at load 10-15)
     .venv/bin/python -m dem.scenes.psm_fig47 --variants default,narrow_0.20
     .venv/bin/python -m dem.scenes.psm_fig47 --plot-only             # table + PNG from the log
 
@@ -288,10 +288,12 @@ def sweep(variants: list[Variant], masses: tuple[float, ...], strokes: tuple[flo
 
 
 # -- reporting ---------------------------------------------------------------------------------
-def rest_table(variants: list[Variant], masses: tuple[float, ...]) -> dict[tuple[str, float], dict]:
-    """Sinking at rest of each (variant, mass) from the (cached) initialised scenes."""
+def rest_table(variants: list[Variant], masses: tuple[float, ...],
+               runs: dict[str, dict]) -> dict[tuple[str, float], dict]:
+    """Sinking at rest of each (variant, mass) that has runs, from the (cached) initialised scenes."""
+    have = {(r["variant"], r["mass_kg"]) for r in runs.values()}
     return {(v.name, m): sinking(PsmScene.build(replace(v.params, parcel_mass_kg=m)))
-            for v in variants for m in masses}
+            for v in variants for m in masses if (v.name, m) in have}
 
 
 def summary(variants: list[Variant], masses: tuple[float, ...], runs: dict[str, dict],
@@ -305,7 +307,8 @@ def summary(variants: list[Variant], masses: tuple[float, ...], runs: dict[str, 
                 continue
             low = lowest_carried(mine)
             at = {r["stroke_m"]: r for r in mine}
-            rows.append({"variant": v.name, "mass_kg": m, "lowest_m": low, **rest[(v.name, m)],
+            rows.append({"variant": v.name, "mass_kg": m, "lowest_m": low,
+                         "lowest_txt": _lowest_txt(low, mine), **rest[(v.name, m)],
                          "runs": " ".join(f"{r['stroke_m']:.3f}:{_short(r)}" for r in mine),
                          "t_past_055": (at.get(0.55) or {}).get("t_past_s"),
                          "pitch_max_deg": max(r["pitch_max_deg"] for r in mine)})
@@ -335,7 +338,7 @@ def write_table(rows: list[dict], variants: list[Variant], path: Path) -> str:
              "| runs (stroke: time past 3.0 m, or outcome @ farthest x) |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
-        low = f"{r['lowest_m']:.3f}" if r["lowest_m"] is not None else "none <= 0.55"
+        low = r["lowest_txt"]
         t55 = f"{r['t_past_055']:.2f}" if r["t_past_055"] is not None else "-"
         lines.append(f"| {r['variant']} | {r['mass_kg']} | {r['sink_below_edges_m']:.3f} "
                      f"| {r['pocket_m']:.3f} | {low} | {t55} | {r['runs']} |")
@@ -431,6 +434,40 @@ def plot_frames(fr: dict, path: Path, semi_z_m: float = 0.10) -> Path:
     return path
 
 
+def plot_thresholds(rows: list[dict], path: Path) -> Path:
+    """The lowest delivering wave over the parcel mass, one line per variant (open marker: at most
+    that, the lowest stroke tried already delivered; at 0.6 m: none up to 0.55 m delivered)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.8), layout="constrained")
+    names = list(dict.fromkeys(r["variant"] for r in rows))
+    colours = plt.get_cmap("tab20")(np.linspace(0, 1, 20))
+    for k, name in enumerate(names):
+        mine = sorted((r for r in rows if r["variant"] == name), key=lambda r: r["mass_kg"])
+        m = [r["mass_kg"] for r in mine]
+        y = [r["lowest_m"] if r["lowest_m"] is not None else 0.6 for r in mine]
+        main = name == "default"
+        c = "k" if main else colours[(2 * k) % 20]
+        ax.plot(m, y, "-" if main else "--", color=c, lw=2 if main else 0.9, label=name,
+                zorder=3 if main else 2)
+        for mi, yi, r in zip(m, y, mine, strict=True):
+            ax.plot([mi], [yi], "o", color=c, mfc="white" if r["lowest_txt"].startswith("<=") else c, ms=6,
+                    zorder=4)
+    ax.axhline(0.55, color="k", ls=":", lw=0.8)
+    ax.text(ax.get_xlim()[0], 0.555, " the lift's full stroke", fontsize=7, va="bottom")
+    ax.set_xlabel("parcel mass (kg)")
+    ax.set_ylabel("lowest wave delivering the parcel past 3.0 m (m)")
+    ax.set_title("Fig. 4.7 study: 0.6 = not delivered up to 0.55 m; open = at most this", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def _outline(ax, corners: np.ndarray, colour: str, label: str | None) -> None:
     """The parcel's side view: the hull of its corners in x-z."""
     pts = corners[:, [0, 2]]
@@ -463,7 +500,7 @@ def main() -> None:
     t0 = time.perf_counter()
     runs = load_log(log) if args.plot_only else sweep(variants, masses, strokes, log)
     done = [v for v in variants if any(r["variant"] == v.name for r in runs.values())]
-    rows = summary(done, masses, runs, rest_table(done, masses))
+    rows = summary(done, masses, runs, rest_table(done, masses, runs))
     print(write_table(rows, done, args.out / "fig47.md"))
     fv, fs = args.frames.split(":")
     fpath = args.out / "fig47_frames.json"
@@ -473,14 +510,19 @@ def main() -> None:
         fpath.write_text(json.dumps(fr))
     if fr is not None:
         print(f"wrote {plot_frames(fr, args.out / 'fig47.png')}")
-    low = {(r["variant"], r["mass_kg"]): r["lowest_m"] for r in rows}
-    parts = [f"{v.name}={'/'.join(_fmt(low.get((v.name, m))) for m in masses)}" for v in done]
+    print(f"wrote {plot_thresholds(rows, args.out / 'fig47_threshold.png')}")
+    low = {(r["variant"], r["mass_kg"]): r["lowest_txt"] for r in rows}
+    parts = [f"{v.name}={'/'.join(low.get((v.name, m), '-') for m in masses)}" for v in done]
     print(f"({time.perf_counter() - t0:.0f} s wall)")
     print("FIG47 " + " ".join(parts))
 
 
-def _fmt(x: float | None) -> str:
-    return "none" if x is None else f"{x:.3f}"
+def _lowest_txt(low: float | None, runs: list[dict]) -> str:
+    """'0.412', '<=0.400' when the lowest stroke tried already carried, 'none<=0.550' when none did."""
+    top, bottom = max(r["stroke_m"] for r in runs), min(r["stroke_m"] for r in runs)
+    if low is None:
+        return f"none<={top:.3f}"
+    return f"<={low:.3f}" if low <= bottom else f"{low:.3f}"
 
 
 if __name__ == "__main__":

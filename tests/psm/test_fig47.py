@@ -34,6 +34,18 @@ def test_lowest_carried_wave_needs_every_higher_wave_to_carry():
     assert f47.lowest_carried([_run("carried", 0.25), _run("carried", 0.30)]) == 0.25
 
 
+def test_lowest_text_and_threshold_plot(tmp_path):
+    runs = [_run("carried", 0.25), _run("carried", 0.30)]
+    assert f47._lowest_txt(f47.lowest_carried(runs), runs) == "<=0.250"  # the lowest tried carried
+    runs = [_run("overtaken", 0.25), _run("carried", 0.30)]
+    assert f47._lowest_txt(f47.lowest_carried(runs), runs) == "0.300"
+    runs = [_run("rolled", 0.25), _run("rolled", 0.55)]
+    assert f47._lowest_txt(f47.lowest_carried(runs), runs) == "none<=0.550"
+    rows = [{"variant": "default", "mass_kg": m, "lowest_m": low, "lowest_txt": txt}
+            for m, low, txt in ((0.7, 0.41, "0.410"), (1.5, 0.25, "<=0.250"), (3.0, None, "none<=0.550"))]
+    assert f47.plot_thresholds(rows, tmp_path / "t.png").stat().st_size > 5_000
+
+
 def test_sweep_resumes_from_its_log_and_refines_the_threshold(tmp_path, monkeypatch):
     """Runs in the log are not run again; a torn last line is skipped; after two carrying strokes in a
     row the higher ones are skipped, and the midpoint below the lowest carrying one is run."""
