@@ -164,20 +164,14 @@ class RunResult:
     """Largest tilt of the parcel's up axis from the vertical over the run."""
     pitch_at_start_deg: float | None
     """Pitch when the parcel first moved faster than 0.05 m/s along x (the static friction gave)."""
-    snapshot: dict | None = None
-    """Film middle profile, parcel corners and effector x at ``SNAPSHOT_AFTER_LIFT_S``."""
-
-
-SNAPSHOT_AFTER_LIFT_S = 1.0
 
 
 def run_one(variant: Variant, mass_kg: float, stroke_m: float, t_max_s: float = T_MAX_S) -> RunResult:
     """The scripted wave at ``stroke_m`` on the variant's scene with a parcel of ``mass_kg``."""
     scene = PsmScene.build(replace(variant.params, parcel_mass_kg=mass_kg))
     wave = replace(WAVE, stroke_m=stroke_m, start_x_m=variant.params.effector_x_m[0])
-    t_snap = stroke_m / wave.lift_m_s + SNAPSHOT_AFTER_LIFT_S
     st = {"t_past": None, "x_max": -math.inf, "pitch_max": -math.inf, "tilt_max": 0.0, "gap": math.inf,
-          "pitch_start": None, "snap": None, "outcome": "stalled", "t": 0.0}
+          "pitch_start": None, "outcome": "stalled", "t": 0.0}
 
     def observe(t: float, s: PsmScene) -> None:
         st["t"] = t
@@ -190,11 +184,6 @@ def run_one(variant: Variant, mass_kg: float, stroke_m: float, t_max_s: float = 
         st["tilt_max"] = max(st["tilt_max"], tilt_deg(s))
         if st["pitch_start"] is None and s.parcels.vel[0, 0] > 0.05:
             st["pitch_start"] = pitch_deg(s)
-        if st["snap"] is None and t >= t_snap - 1e-9:
-            x, z = centre_profile(s)
-            st["snap"] = {"t_s": t, "x": x.round(4).tolist(), "z": z.round(4).tolist(),
-                          "corners": parcel_corners(s).round(4).tolist(), "effector_x_m": ex,
-                          "effector_z_m": float(s.mpos[0, 2]), "pitch_deg": pitch_deg(s)}
         if not on_film(s):
             st["outcome"] = "off"
             raise _Stop
@@ -215,7 +204,7 @@ def run_one(variant: Variant, mass_kg: float, stroke_m: float, t_max_s: float = 
         st["outcome"] = "carried" if x_end > TARGET_X_M else "back"
     gap = st["gap"] if math.isfinite(st["gap"]) else None
     return RunResult(variant.name, mass_kg, stroke_m, st["outcome"], st["t_past"], st["x_max"], x_end,
-                     st["t"], gap, st["pitch_max"], st["tilt_max"], st["pitch_start"], st["snap"])
+                     st["t"], gap, st["pitch_max"], st["tilt_max"], st["pitch_start"])
 
 
 # -- the sweep ---------------------------------------------------------------------------------
