@@ -97,7 +97,7 @@ def bond_forces(x, v, omega, bonds, rest, coef, hist, broken, p, dt, force, torq
     """
     nb_ = bonds.shape[0]
     return bond_forces_owned(x, v, omega, bonds, rest, coef, hist.reshape((1, nb_, NHIST)), broken, p,
-                             np.arange(nb_), np.zeros(nb_, np.uint8), 0, x.shape[0], dt, force, torque)
+                             None, None, 0, x.shape[0], dt, force, torque)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", fastmath=True)  # 1.4x; results within 1e-14
@@ -109,19 +109,27 @@ def bond_forces_owned(x, v, omega, bonds, rest, coef, hist2, broken, p, blist, u
     is ``hist2[0, b]`` or, where ``use2[k]``, the copy ``hist2[1, b]`` (the thread that does not
     own the bond's first particle keeps its own copy, equal to the owner's, so neither reads what
     the other writes). Returns the number of bonds broken, counted where the history is layer 0.
+    ``blist`` and ``use2`` None: every bond, history layer 0, added to every particle (numba
+    compiles that case without the look-ups and ownership tests: ~10 % faster).
     """
     n_broken = 0
     rb = p[BP_RB]
     area = math.pi * rb * rb
     i_bend = math.pi * rb**4 / 4.0
     ulo, uhi = np.uintp(lo), np.uintp(hi)
-    for k in range(blist.shape[0]):
-        b = blist[k]
+    nloop = bonds.shape[0]
+    if blist is not None:
+        nloop = blist.shape[0]
+    for k in range(nloop):
+        b = k
+        u = 0
+        if blist is not None:
+            b = blist[k]
+            u = use2[k]
         if broken[b]:
             continue
         i = np.uintp(bonds[b, 0])  # unsigned: no negative-index wraparound code (~8 %)
         j = np.uintp(bonds[b, 1])
-        u = use2[k]
         lb = rest[b]
         dx = x[j, 0] - x[i, 0]
         dy = x[j, 1] - x[i, 1]
@@ -188,14 +196,14 @@ def bond_forces_owned(x, v, omega, bonds, rest, coef, hist2, broken, p, blist, u
         mx = mtx + cwt * wtx + (mn + cwn * wn) * nx
         my = mty + cwt * wty + (mn + cwn * wn) * ny
         mz = mtz + cwt * wtz + (mn + cwn * wn) * nz
-        if ulo <= i < uhi:
+        if blist is None or ulo <= i < uhi:
             force[i, 0] += fx
             force[i, 1] += fy
             force[i, 2] += fz
             torque[i, 0] += tx + mx
             torque[i, 1] += ty + my
             torque[i, 2] += tz + mz
-        if ulo <= j < uhi:
+        if blist is None or ulo <= j < uhi:
             force[j, 0] -= fx
             force[j, 1] -= fy
             force[j, 2] -= fz

@@ -74,8 +74,8 @@ def contacts(f, p, e, table, g, dt, counts, w):
 
 @nb.njit(cache=True, nogil=True)
 def film_bonds(lo, hi, f, b, blist, use2, dt, w):
-    """Force and torque of the bonds (blist) on the spheres lo <= a < hi, from zero. Returns
-    the number of bonds broken."""
+    """Force and torque of the bonds (blist; None: all) on the spheres lo <= a < hi, from zero.
+    Returns the number of bonds broken."""
     x, v, omega, radius, mass, inertia, mtype, flags, force, torque = f
     pairs, rest, coef, hist, broken, bp = b
     for a in range(lo, hi):
@@ -136,7 +136,7 @@ def psm_forces(f, b, p, e, table, g, damping_per_s, dt, counts, w):
     """Forces of the current state (f: film tuple, b: bonds, p: parcels, e: effectors)."""
     n = f[0].shape[0]
     contacts(f, p, e, table, g, dt, counts, w)
-    counts[0] += film_bonds(0, n, f, b, w[3], w[4], dt, w)
+    counts[0] += film_bonds(0, n, f, b, None, None, dt, w)
     film_finish(0, n, f, g, damping_per_s, w)
 
 
@@ -194,7 +194,7 @@ def psm_run(nsteps, f, b, p, e, table, g, damping_per_s, dt, counts, w):
             refresh_candidates(f, p, e, SKIN_M, w)
             travel = 0.0
         contacts(f, p, e, table, g, dt, counts, w)
-        counts[0] += film_bonds(0, n, f, b, w[3], w[4], dt, w)
+        counts[0] += film_bonds(0, n, f, b, None, None, dt, w)
         finish_kick(0, n, f, g, damping_per_s, dt, w)
         bodies_second_half(p, dt)
     # the contacts are computed in the body frame; the space-frame mesh is for observers

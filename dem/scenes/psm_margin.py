@@ -94,6 +94,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=8.0, help="simulated seconds per case")
     ap.add_argument("--diameter", type=float, default=None, help="film sphere diameter (m)")
     ap.add_argument("--dt", type=float, default=None, help="time step (s); default PsmParams'")
+    ap.add_argument("--width", type=float, default=None, help="simulated film section across (m)")
     args = ap.parse_args()
     from tqdm import tqdm
 
@@ -102,6 +103,8 @@ def main() -> None:
         base = replace(base, particle_diameter_m=args.diameter)
     if args.dt is not None:
         base = replace(base, dt_s=args.dt)
+    if args.width is not None:
+        base = replace(base, film_width_m=args.width)
     print(f"film spheres {base.particle_diameter_m * 1e3:.1f} mm, section {base.film_width_m} m, "
           f"dt {base.dt_s:g} s")
     todo = cases(base, wave, args.edge, args.parcel_x, args.stroke, args.parcel_y)
