@@ -238,9 +238,10 @@ def adjust_density(bulk: BulkMaterial, cfg: LiftingCylinderConfig | None = None,
     return bulk, measured
 
 
-LIVE_DT_S = {"plastic_granulate": 5e-5, "wood_pellets": 5e-5, "wet_sand": 3.6e-5}
+LIVE_DT_S = {"plastic_granulate": 5e-5, "wood_pellets": 6.5e-5, "wet_sand": 3.6e-5}
 """Time steps of the live calibration: 16-20 % of the smallest particle's Rayleigh time (at 8e-5 s,
-26 %, heaps of plastic granulate scattered twice as much between fills; docs/calibration.md)."""
+26 %, heaps of plastic granulate scattered twice as much between fills; docs/calibration.md).
+Wood pellets (4 mm members, 1107-1337 kg/m^3 during the density adjustment): 19-18 %."""
 
 
 def live_config(material: str) -> LiftingCylinderConfig:
@@ -255,4 +256,5 @@ def live_config(material: str) -> LiftingCylinderConfig:
     if material == "wet_sand":
         return LiftingCylinderConfig(diameter_m=0.06, fill_height_m=0.04, dt_s=dt, measure="surface",
                                      heaps=2, wall_cohesion=False)
-    return LiftingCylinderConfig(dt_s=dt, measure="sides", heaps=3, wall_cohesion=False)
+    heaps = 2 if material == "wood_pellets" else 3  # a pellet bed has 4 spheres per pellet: two heaps
+    return LiftingCylinderConfig(dt_s=dt, measure="sides", heaps=heaps, wall_cohesion=False)
