@@ -105,7 +105,8 @@ def test_the_heavier_parcel_rides_the_wave_at_a_steeper_angle(tmp_path):
 def test_a_3kg_parcel_needs_a_higher_wave_than_a_07kg_one():
     """At 0.45 m the 0.7 kg parcel is delivered past 3.0 m while the 3 kg one rolls over; the full
     0.55 m wave delivers the 3 kg parcel upright (the study, docs/figures/fig47.md: the lowest
-    delivering wave is 0.41 m for 0.7 kg and 0.48 m for 3 kg on session 2's setting)."""
+    delivering wave is 0.41 m for 0.7 kg and 0.48 m for 3 kg on session 2's setting; at 0.45 m the
+    same split holds with the edges 20 mm up or down and the parcel 50 mm further on or back)."""
     v = f47.VARIANTS[0]
     assert v.params == f47.STUDY_BASE
     light = f47.run_one(v, 0.7, 0.45)
