@@ -116,7 +116,7 @@ class LiftingCylinder:
         rad = 0.5 * c.diameter_m
         sim = self._walls()
         if b.shape == "multi-sphere":  # wood pellets: four-sphere clumps, inserted loosely (a taller column)
-            top = 4.0 * c.fill_height_m  # random insertion of rods packs loosely (solid fraction ~0.15)
+            top = 4.0 * c.fill_height_m  # random insertion of rods packs loosely (solid fraction ~0.25)
             fill_with_pellets(sim, b.radius_max_m, b.density, (-rad, -rad, 0.0), (rad, rad, top), c.seed,
                               inside=lambda xm, r: np.hypot(xm[:, 0], xm[:, 1]) < rad - r)
             return sim
