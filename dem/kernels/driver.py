@@ -97,7 +97,7 @@ def advance_team(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtyp
                  nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt, skin,
                  rolling, cohesion, fbuf, tbuf, sync, red):  # pragma: no cover - compiled
     """advance in ONE parallel region: chunk t of the prange runs every step on its particles and
-    the chunks meet at spin-then-yield barriers (kernels/sync.py), two per step (three with a
+    the chunks meet at spin-then-sleep barriers (kernels/sync.py), two per step (four with a
     rebuild) instead of two OpenMP fork/joins. The same arithmetic, chunks and summation order
     as advance, so the results are bitwise equal. sync: int64[SYNC_LEN], red: float64[8 nchunks]."""
     for q in range(sync.shape[0]):

@@ -1,14 +1,16 @@
-"""Atomics and a spin-then-yield barrier for a persistent team of threads inside one prange region.
+"""Atomics and a spin-then-sleep barrier for a persistent team of threads inside one prange region.
 
 One OpenMP region per ``step(n)`` call instead of two per step: each chunk of the prange runs
 the whole step loop on its own particles and the chunks meet at a barrier between phases.
 numba has no atomics, so the intrinsics below emit LLVM atomic loads/stores and compare-and-swap
 (acquire/release order: the data a chunk wrote before its barrier store is visible to the
-partner after its barrier load), the x86 ``pause`` hint and calls to libc's ``sched_yield``.
+partner after its barrier load), the x86 ``pause`` hint and calls to libc's ``usleep``.
 
 The barrier spins briefly (a balanced phase ends within microseconds of the partner's), then
-yields the core, so on a loaded machine the waiting thread does not hold the core the late one
-needs. Sync array layout (int64): [GATE] the handshake, [EPOCH + 8 t] the barrier count of
+sleeps in short naps, so on a loaded machine the waiting thread neither holds the core the late
+one needs nor spends its scheduler share: sched_yield instead kept it runnable, and with two
+busy processes on the two cores the team crawled (0.63x one thread) while OpenMP's sleeping
+threads did not. Sync array layout (int64): [GATE] the handshake, [EPOCH + 8 t] the barrier count of
 chunk t (a cache line apart), [RESULT], [RESULT + 1] steps done and status, [WAITED + 8 t] and
 [WAITED + 8 t + 1] the TSC cycles chunk t waited at barriers and spent in the region.
 """
@@ -24,7 +26,8 @@ GATE, RESULT, EPOCH = 0, 2, 8
 MAX_TEAM = 16
 WAITED = EPOCH + 8 * MAX_TEAM
 SYNC_LEN = WAITED + 8 * MAX_TEAM
-SPIN = 2000  # pause iterations (~70 ns each here) before a waiting thread yields its core
+SPIN = 2000  # pause iterations (~70 ns each here) before a waiting thread sleeps
+SLEEP_US = 50  # then it polls every 50 us (+ the kernel's timer slack) off the run queue
 JOIN_CYCLES = 20_000_000  # TSC cycles (~8 ms at 2.6 GHz) chunk 0 waits for its partners to start
 
 
@@ -86,6 +89,17 @@ def os_yield(typingctx):
 
 
 @intrinsic
+def os_sleep_us(typingctx, us):
+    """libc usleep(us): sleep (not runnable) for at least us microseconds."""
+    def codegen(context, builder, sig, args):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(32), [ir.IntType(32)]),
+                                            "usleep")
+        builder.call(fn, [builder.trunc(args[0], ir.IntType(32))])
+        return context.get_dummy_value()
+    return types.void(types.int64), codegen
+
+
+@intrinsic
 def cycles(typingctx):
     """The CPU's time-stamp counter (cycles; for timeouts only)."""
     def codegen(context, builder, sig, args):
@@ -110,7 +124,7 @@ def barrier(sync, t, nt, b):  # pragma: no cover - compiled
             if k < SPIN:
                 cpu_pause()
             else:
-                os_yield()
+                os_sleep_us(SLEEP_US)
     return cycles() - t0
 
 
@@ -138,4 +152,4 @@ def join(sync, t, nt):  # pragma: no cover - compiled
         if k < SPIN:
             cpu_pause()
         else:
-            os_yield()
+            os_sleep_us(SLEEP_US)

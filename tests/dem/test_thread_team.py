@@ -1,5 +1,5 @@
 """The thread team (driver.advance_team: one parallel region per step(n) call, chunks meeting at
-spin-then-yield barriers) against the two-region loop and the serial kernels: bitwise equal,
+spin-then-sleep barriers) against the two-region loop and the serial kernels: bitwise equal,
 through rebuilds, moving walls, a neighbour-row overflow and the solo fallback."""
 
 from __future__ import annotations
