@@ -18,10 +18,11 @@ def _plt():
 
 
 def plot_calibration(history, target, path: Path, title: str) -> None:
-    """Static and dynamic angle with their target bands, and the reward, against the iteration."""
+    """Static and dynamic angle with their target bands, the reward and the four parameters
+    (scaled to their Table 5.2 range, as Fig. 5.15's bottom panel) against the iteration."""
     plt = _plt()
     it = np.array([s.iteration for s in history])
-    fig, (ax, axr) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    fig, (ax, axr, axp) = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
     for key, tgt, colour, label in (("static_deg", target.static_deg, "tab:blue", "static AoR"),
                                     ("dynamic_deg", target.dynamic_deg, "tab:orange", "dynamic AoR")):
         ax.plot(it, [getattr(s, key) for s in history], "o-", color=colour, ms=3, label=label)
@@ -30,8 +31,14 @@ def plot_calibration(history, target, path: Path, title: str) -> None:
     ax.legend()
     ax.set_title(f"{title}: MORL-A2C calibration")
     axr.plot(it, [s.reward for s in history], "k.-")
-    axr.set_xlabel("iteration")
     axr.set_ylabel("reward")
+    scale = {"cof": 1.0, "cor": 1.0, "corf": 1.0, "cohesion_j_m3": 1e5}  # Table 5.2's upper ends
+    for name, top in scale.items():
+        vals = [s.params.get(name, np.nan) / top for s in history]
+        axp.plot(it, vals, ".-", ms=3, label=name if top == 1.0 else f"{name} / 1e5")
+    axp.set_ylabel("parameter")
+    axp.set_xlabel("iteration")
+    axp.legend(fontsize=7, ncol=4)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

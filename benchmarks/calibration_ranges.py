@@ -103,7 +103,7 @@ def plot(results: dict[str, list[dict]], path: Path, extra: dict[str, list] | No
         if more:
             ax.scatter([p[0] for p in more], [p[1] for p in more], color=colour, s=6, alpha=0.35,
                        label=f"{mat}: other live evaluations (calibration runs)")
-        ax.scatter(s, d, color=colour, s=18, label=f"{mat}: live corners")
+        ax.scatter(s, d, color=colour, s=18, label=f"{mat}: live states (corners and chosen states)")
         for r in rows:
             ax.annotate(f"{r['cof']:.1f}/{r['corf']:.1f}/{r['cohesion_j_m3'] / 1e3:.0f}k",
                         (r["static_deg"], r["dynamic_deg"]), fontsize=6, color=colour)
@@ -114,7 +114,7 @@ def plot(results: dict[str, list[dict]], path: Path, extra: dict[str, list] | No
                 label=f"{mat}: Table 5.1 target")
     ax.set_xlabel("static angle of repose (deg)")
     ax.set_ylabel("dynamic angle of repose (deg)")
-    ax.set_title("Angles our DEM model reaches (labels COF/CORF/cohesion, COR 0.5)")
+    ax.set_title("Angles our DEM model reaches (labels COF/CORF/cohesion in kJ/m^3)")
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
