@@ -147,8 +147,8 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
     target = Target(cfg.static_deg or bulk.static_deg, cfg.dynamic_deg or bulk.dynamic_deg,
                     cfg.tolerance_deg or bulk.tolerance_deg)
     if bulk.shape != "sphere":
-        echo(f"note: {cfg.material} is '{bulk.shape}' in Table 5.1; the scenes simulate it as single "
-             f"spheres of the same radius (clumps are not wired into the calibration scenes yet)")
+        echo(f"note: {cfg.material} is '{bulk.shape}' in Table 5.1: the scenes fill it as four-sphere "
+             "clumps (dem.bodies_clumps)")
     static, drum = _scenes(cfg, bulk)
     if cfg.adjust_density:
         bulk, dens = adjust_density(bulk, static.cfg, Path(cfg.cache_dir))
