@@ -161,3 +161,22 @@ def test_compiled_clump_checkpoint_continues_bitwise(tmp_path):
     assert np.array_equal(back.state.x, sim.state.x)
     assert np.array_equal(back.interactions[0].bodies.quat, cs.bodies.quat)
     assert math.isclose(back.interactions[0].kinetic_energy(), cs.kinetic_energy(), rel_tol=0, abs_tol=0)
+
+
+def test_row_overflow_inside_the_compiled_clump_loop_finishes_the_step_as_the_python_loop(monkeypatch):
+    ref, _ = _bed(compiled=False, n=16)
+    fast, cfast = _bed(compiled=True, n=16)
+    for sim in (ref, fast):
+        sim.step(1500)  # the pellets have landed in a heap
+        longest = int(sim.ctl[2])
+        assert longest >= 3
+        sim._alloc(sim._cap, longest - 1)  # rows one partner short: the next rebuild overflows
+        sim.request_rebuild()
+    ref.step(300)
+    calls = []
+    update = ClumpSet.integrate
+    monkeypatch.setattr(cfast, "integrate", lambda sim, dt: (calls.append(dt), update(cfast, sim, dt)))
+    fast.step(300)  # status 1 at the first step: grown, rebuilt and finished in Python, then compiled
+    assert len(calls) == 1  # the one step finished in Python
+    assert fast._k > longest - 1 and fast._k == ref._k
+    assert np.abs(fast.state.x - ref.state.x).max() < 1e-12
