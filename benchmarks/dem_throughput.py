@@ -160,7 +160,7 @@ def main() -> None:
           f"dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
     print(f"threading: numba layer {numba.config.THREADING_LAYER!r}, GOMP_SPINCOUNT="
           f"{os.environ.get('GOMP_SPINCOUNT')}, thread team barrier: {team_sync.SPIN} pause spins, then "
-          f"{team_sync.SLEEP_US} us naps; {args.burners} burner processes")
+          f"a futex sleep; {args.burners} burner processes")
     bed5 = build_bed(5000, 0.1, args.settle)
     bed50 = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k)
     bed50u = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k, sort=False)

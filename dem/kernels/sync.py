@@ -4,14 +4,19 @@ One OpenMP region per ``step(n)`` call instead of two per step: each chunk of th
 the whole step loop on its own particles and the chunks meet at a barrier between phases.
 numba has no atomics, so the intrinsics below emit LLVM atomic loads/stores and compare-and-swap
 (acquire/release order: the data a chunk wrote before its barrier store is visible to the
-partner after its barrier load), the x86 ``pause`` hint and calls to libc's ``usleep``.
+partner after its barrier load), the x86 ``pause`` hint and Linux futex wait/wake (libc
+``syscall``).
 
-The barrier spins briefly (a balanced phase ends within microseconds of the partner's), then
-sleeps in short naps, so on a loaded machine the waiting thread neither holds the core the late
-one needs nor spends its scheduler share: sched_yield instead kept it runnable, and with two
-busy processes on the two cores the team crawled (0.63x one thread) while OpenMP's sleeping
-threads did not. Sync array layout (int64): [GATE] the handshake, [EPOCH + 8 t] the barrier count of
-chunk t (a cache line apart), [RESULT], [RESULT + 1] steps done and status, [WAITED + 8 t] and
+The barrier spins briefly (~10 us: a balanced phase ends within microseconds of the partner's),
+then sleeps on a futex that the arriving chunk wakes, so on a loaded machine the waiting thread
+neither holds the core the late one needs nor spends its scheduler share, and it is back at
+once when woken (as OpenMP's own sleeping threads). Measured against the alternatives: a
+sched_yield loop kept it runnable (0.63x one thread with two busy processes on the cores),
+50 us naps added their latency to every late barrier (PERFORMANCE.md).
+
+Sync array layout (int64): [GATE] the handshake, [EPOCH + 8 t] the barrier count of
+chunk t (a cache line apart), [RESULT], [RESULT + 1] steps done and status, [SLEEPERS] threads
+in (or about to enter) a futex wait, [WAITED + 8 t] and
 [WAITED + 8 t + 1] the TSC cycles chunk t waited at barriers and spent in the region.
 """
 
@@ -22,12 +27,12 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-GATE, RESULT, EPOCH = 0, 2, 8
+GATE, RESULT, SLEEPERS, EPOCH = 0, 2, 4, 8
 MAX_TEAM = 16
 WAITED = EPOCH + 8 * MAX_TEAM
 SYNC_LEN = WAITED + 8 * MAX_TEAM
-SPIN = 2000  # pause iterations (~70 ns each here) before a waiting thread sleeps
-SLEEP_US = 50  # then it polls every 50 us (+ the kernel's timer slack) off the run queue
+SPIN = 200  # pause iterations (~50 ns each here) before a waiting thread sleeps
+SLEEP_US = 50  # join: polls every 50 us (+ the kernel's timer slack) for partners to start
 JOIN_CYCLES = 20_000_000  # TSC cycles (~8 ms at 2.6 GHz) chunk 0 waits for its partners to start
 
 
@@ -54,6 +59,60 @@ def store_release(typingctx, arr, idx, val):
         builder.store_atomic(args[2], ptr, "release", 8)
         return context.get_dummy_value()
     return types.void(arr, types.int64, types.int64), codegen
+
+
+@intrinsic
+def fetch_add(typingctx, arr, idx, val):
+    """Atomically arr[idx] += val (sequentially consistent); returns the old value."""
+    def codegen(context, builder, sig, args):
+        ptr = _item_ptr(context, builder, sig.args[0], args[0], args[1])
+        return builder.atomic_rmw("add", ptr, args[2], "seq_cst")
+    return types.int64(arr, types.int64, types.int64), codegen
+
+
+@intrinsic
+def store_seq_cst(typingctx, arr, idx, val):
+    """arr[idx] = val (int64 array) as a sequentially consistent atomic store."""
+    def codegen(context, builder, sig, args):
+        ptr = _item_ptr(context, builder, sig.args[0], args[0], args[1])
+        builder.store_atomic(args[2], ptr, "seq_cst", 8)
+        return context.get_dummy_value()
+    return types.void(arr, types.int64, types.int64), codegen
+
+
+def _futex(context, builder, aty, arr, idx, op, val, timeout_ns):
+    """syscall(SYS_futex, &low 32 bits of arr[idx], op, val, timeout or NULL, NULL, 0)."""
+    i32, i64 = ir.IntType(32), ir.IntType(64)
+    ptr = builder.bitcast(_item_ptr(context, builder, aty, arr, idx), i32.as_pointer())  # little-endian
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i64, [i64], var_arg=True), "syscall")
+    null = ir.Constant(i64.as_pointer(), None)
+    ts = null
+    if timeout_ns:
+        ts = cgutils.alloca_once(builder, ir.ArrayType(i64, 2))
+        builder.store(ir.Constant(ir.ArrayType(i64, 2), [0, timeout_ns]), ts)
+        ts = builder.bitcast(ts, i64.as_pointer())
+    return builder.call(fn, [ir.Constant(i64, 202), ptr, ir.Constant(i32, op), val, ts, null,
+                             ir.Constant(i32, 0)])
+
+
+@intrinsic
+def futex_wait(typingctx, arr, idx, expected):
+    """Sleep while the low 32 bits of arr[idx] equal expected (woken by futex_wake, at most 1 ms)."""
+    def codegen(context, builder, sig, args):
+        val = builder.trunc(args[2], ir.IntType(32))
+        _futex(context, builder, sig.args[0], args[0], args[1], 128, val, 1_000_000)  # FUTEX_WAIT_PRIVATE
+        return context.get_dummy_value()
+    return types.void(arr, types.int64, types.int64), codegen
+
+
+@intrinsic
+def futex_wake(typingctx, arr, idx):
+    """Wake every thread sleeping in futex_wait on arr[idx]."""
+    def codegen(context, builder, sig, args):
+        _futex(context, builder, sig.args[0], args[0], args[1], 129,  # FUTEX_WAKE_PRIVATE
+               ir.Constant(ir.IntType(32), 2**31 - 1), 0)
+        return context.get_dummy_value()
+    return types.void(arr, types.int64), codegen
 
 
 @intrinsic
@@ -113,18 +172,29 @@ def cycles(typingctx):
 def barrier(sync, t, nt, b):  # pragma: no cover - compiled
     """Chunk t of nt arrives at barrier number b (1, 2, ...) and waits for the others; returns
     the TSC cycles it waited (the load imbalance the benchmark reports)."""
-    store_release(sync, EPOCH + 8 * t, b)
+    store_seq_cst(sync, EPOCH + 8 * t, b)
+    if load_acquire(sync, SLEEPERS) > 0:
+        futex_wake(sync, EPOCH + 8 * t)
     t0 = cycles()
     for u in range(nt):
         if u == t:
             continue
         k = 0
-        while load_acquire(sync, EPOCH + 8 * u) < b:
+        while True:
+            e = load_acquire(sync, EPOCH + 8 * u)
+            if e >= b:
+                break
             k += 1
             if k < SPIN:
                 cpu_pause()
-            else:
-                os_sleep_us(SLEEP_US)
+                continue
+            # announce the sleep, then look again: either the arriving chunk sees SLEEPERS > 0 and
+            # wakes us, or we see its new epoch (both sides sequentially consistent)
+            fetch_add(sync, SLEEPERS, 1)
+            e = load_acquire(sync, EPOCH + 8 * u)
+            if e < b:
+                futex_wait(sync, EPOCH + 8 * u, e)  # returns at once if the epoch moved meanwhile
+            fetch_add(sync, SLEEPERS, -1)
     return cycles() - t0
 
 
