@@ -99,9 +99,12 @@ def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: in
     sim.step(steps)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     team_on = sim._kern.parallel and team
+    alone = team_on and sim._team_sync[team_sync.GATE] == -1  # the partner never started: chunk 0 ran all
+    label = ("thread team" + (" (partner never started: ran alone)" if alone else "")) if team_on else \
+        "parallel, 2 regions/step"
     return {"psps": sim.n * steps / wall, "psps_cpu": sim.n * steps / cpu, "bpp": sim.memory_bytes() // sim.n,
-            "kernels": ("thread team" if team_on else "parallel, 2 regions/step") if sim._kern.parallel
-            else "serial", "wait": max(sim.team_wait_fraction()) if team_on else 0.0}
+            "kernels": label if sim._kern.parallel else "serial",
+            "wait": max(sim.team_wait_fraction()) if team_on else 0.0, "alone": alone}
 
 
 def start_burners(k: int) -> list[subprocess.Popen]:
@@ -232,7 +235,8 @@ def main() -> None:
           f"ratio_lammps_1t_cpu={one['psps_cpu'] / lam_cpu if lam_cpu else 0:.3g} "
           f"psps_50k_unsorted={best.get('50k_unsorted', {'psps': 0.0})['psps']:.4g} "
           f"psps_5k_2t_regions={regions:.4g} scaling_2t={two / one['psps']:.3g} "
-          f"team_wait={best['5k_2t']['wait']:.3g} burners={args.burners} load={max(loads):.1f}")
+          f"team_wait={best['5k_2t']['wait']:.3g} team_alone={int(best['5k_2t']['alone'])} "
+          f"burners={args.burners} load={max(loads):.1f}")
 
 
 if __name__ == "__main__":
