@@ -63,15 +63,16 @@ def patch_server() -> None:
     from cosim.participants.fmu import FmuParticipant
     from cosim.transport import protocol, zenoh_server
 
-    original_on_step = zenoh_server.ParticipantServer._on_step
+    for name in ("_on_step", "_on_fanout_step"):  # a step of its own, or its entry of a fan-out
+        original_on_step = getattr(zenoh_server.ParticipantServer, name)
 
-    def on_step(self: Any, sample: Any) -> None:
-        stamp("srv_enter")
-        _thread("server callback")
-        original_on_step(self, sample)
-        stamp("srv_return")
+        def on_step(self: Any, sample: Any, original: Callable = original_on_step) -> None:
+            stamp("srv_enter")
+            _thread("server callback")
+            original(self, sample)
+            stamp("srv_return")
 
-    zenoh_server.ParticipantServer._on_step = on_step
+        setattr(zenoh_server.ParticipantServer, name, on_step)
     _wrap(protocol, "unpack", None, "srv_decoded")
     _wrap(protocol, "pack", None, "srv_packed")
     _wrap(FmuParticipant, "get_outputs", None, "srv_fmu_done")
@@ -89,7 +90,7 @@ def patch_server() -> None:
 def patch_master() -> None:
     """Stamp the master side of a step (Cosimulation.step, RemoteParticipant, protocol)."""
     from cosim.master import Cosimulation
-    from cosim.transport import protocol, zenoh_client
+    from cosim.transport import fanout, protocol, zenoh_client
 
     _wrap(Cosimulation, "step", "m_enter", "m_return")
     _wrap(protocol, "pack", None, "m_packed")
@@ -98,11 +99,11 @@ def patch_master() -> None:
 
     def call(fn: Callable[[], Any], *, what: str, **kwargs: Any) -> Any:
         result = original_call(fn, what=what, **kwargs)
-        if what.startswith("publishing a step"):
+        if what.startswith(("publishing a step", "publishing a fan-out step")):
             stamp("m_issued")
         return result
 
-    zenoh_client.zenoh_call = call
+    zenoh_client.zenoh_call = fanout.zenoh_call = call
 
 
 def bare_server(endpoint: str, out: Path) -> None:

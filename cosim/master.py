@@ -8,7 +8,10 @@ communication step from t to t+dt reads like the FMI sequence:
 
 Jacobi does each phase for all active participants before the next (so remote steps
 overlap); Gauss-Seidel runs the whole sequence participant by participant in the scenario's
-``order`` (default: as listed), so each sees the outputs that those before it produced in the same step. A
+``order`` (default: as listed), so each sees the outputs that those before it produced in the same step;
+consecutive participants of that order of which none reads another's output form a group that
+steps like Jacobi (the same results: none of them waits for another). Remote participants that
+start together take one zenoh publication (``cosim.transport.fanout``). A
 participant with ``step_multiple`` m steps every m-th communication step by m*dt (the
 last one cut at stop_time) and its outputs become visible when its macro step ends (no
 look-ahead; under Gauss-Seidel, to those after it in that last communication step).
@@ -65,6 +68,7 @@ class _Slot:
     dirty: set[str] = field(default_factory=set)  # unconnected inputs to send at the next step
     pending: dict[str, Value] | None = None  # outputs of a macro step not yet due
     due: int = 0  # step index at whose end the pending outputs become visible
+    fanout: bool = False  # a member of the master's fan-out group of remote participants
 
 
 @dataclass(frozen=True)
@@ -136,6 +140,8 @@ class Cosimulation:
         # participants compute while the remote ones' requests are out
         self._starts_first = [(n, s) for n, s in self._order if _steps_elsewhere(s.participant)]
         self._starts_first += [(n, s) for n, s in self._order if not _steps_elsewhere(s.participant)]
+        self._waves = _independent_runs(self._order)  # Gauss-Seidel groups that may step together
+        self._fanout = _fanout_group(self._slots)
         self._uniform = all(slot.multiple == 1 for slot in self._slots.values())
         self._jacobi = scenario.algorithm == "jacobi"
         self._record_names = self._recorded(scenario)
@@ -300,8 +306,7 @@ class Cosimulation:
         """Every phase for all before the next: remote participants' steps overlap."""
         for name, slot in active:
             slot.participant.set_inputs(self._inputs_for(name, slot))
-        for _, slot in active:
-            slot.participant.start_step(t, self._macro_step(slot, k))
+        self._start_steps(active, k, t)
         for _, slot in active:
             slot.participant.finish_step()
         for name, slot in active:
@@ -316,18 +321,34 @@ class Cosimulation:
 
         Outputs are published as soon as they belong to the end of this communication step, so
         the participants after them use them in this step: at once for a participant stepping
-        every step, at the last step of its macro step for one with a step_multiple.
+        every step, at the last step of its macro step for one with a step_multiple. A group of
+        consecutive participants none of which reads another's output (``_independent_runs``)
+        steps at once: its members' inputs do not depend on each other's steps.
         """
-        for name, slot in self._order:
-            if k % slot.multiple == 0:
-                participant = slot.participant
-                participant.set_inputs(self._inputs_for(name, slot))
-                participant.start_step(t, self._macro_step(slot, k))
-                participant.finish_step()
-                slot.pending = participant.get_outputs()
-            if slot.pending is not None and slot.due == k + 1:
-                self._publish(name, slot.pending)
-                slot.pending = None
+        for wave in self._waves:
+            active = [(n, s) for n, s in wave if k % s.multiple == 0]
+            for name, slot in active:
+                slot.participant.set_inputs(self._inputs_for(name, slot))
+            self._start_steps(active, k, t)
+            for _, slot in active:
+                slot.participant.finish_step()
+                slot.pending = slot.participant.get_outputs()
+            for name, slot in wave:
+                if slot.pending is not None and slot.due == k + 1:
+                    self._publish(name, slot.pending)
+                    slot.pending = None
+
+    def _start_steps(self, active: list[tuple[str, _Slot]], k: int, t: float) -> None:
+        """Start the steps of ``active`` (remote ones listed first); those of the fan-out group's
+        members go out as one publication."""
+        fanout = self._fanout
+        if fanout is not None:
+            members = [(slot.participant, self._macro_step(slot, k)) for _, slot in active if slot.fanout]
+            if members:
+                fanout.start(t, members)
+        for _, slot in active:
+            if fanout is None or not slot.fanout:
+                slot.participant.start_step(t, self._macro_step(slot, k))
 
     def _inputs_for(self, name: str, slot: _Slot) -> dict[str, Value]:
         values = {dv: src[sv] for dv, src, sv in slot.plain}
@@ -545,6 +566,38 @@ class Cosimulation:
 def _steps_elsewhere(participant: Participant) -> bool:
     """Whether start_step only sends a request (a remote proxy) rather than stepping here."""
     return type(participant).start_step is not Participant.start_step
+
+
+def _independent_runs(order: list[tuple[str, _Slot]]) -> list[list[tuple[str, _Slot]]]:
+    """``order`` cut into runs of consecutive participants none of which reads another's output
+    in the same run (a connection between two members starts a new run); participants that step
+    elsewhere come first within a run, so local ones compute while their requests are out."""
+    runs: list[list[tuple[str, _Slot]]] = []
+    names: set[str] = set()
+    for name, slot in order:
+        sources = {sp for sp, *_ in slot.incoming}
+        if not runs or sources & names:
+            runs.append([])
+            names = set()
+        runs[-1].append((name, slot))
+        names.add(name)
+    return [[m for m in run if _steps_elsewhere(m[1].participant)] +
+            [m for m in run if not _steps_elsewhere(m[1].participant)] for run in runs]
+
+
+def _fanout_group(slots: Mapping[str, _Slot]) -> object | None:
+    """The fan-out group of the remote participants (``cosim.transport.fanout``), if two or more
+    of them are zenoh proxies; its members are marked on their slots."""
+    proxies = [s for s in slots.values() if type(s.participant).__module__ == "cosim.transport.zenoh_client"]
+    if len(proxies) < 2:  # (and no zenoh import for a master without them)
+        return None
+    from cosim.transport.fanout import StepFanout
+
+    group = StepFanout.of([slot.participant for slot in slots.values()])
+    if group is not None:
+        for slot in slots.values():
+            slot.fanout = slot.participant in group.members
+    return group
 
 
 def _scale(value: Value, gain: float, offset: float) -> Value:

@@ -8,20 +8,24 @@ with JSON, which also turns every float into text and back. Values keep their ty
 Requests (query payloads) and replies, by op, the last chunk of ``cosim/<run>/<participant>/<op>``:
 
 - ``describe``: nothing -> ``{"name", "variables", "can_save_state", "direct_feedthrough"}``
-- ``setup``: ``[start_time_s, parameters, run]`` -> outputs
+- ``setup``: ``[start_time_s, parameters, run, slot]`` -> outputs (``slot``: this participant's
+  index in the run's fan-out layout, or None when its steps always come on its own key)
 - ``set``: inputs -> outputs after the inputs are set
-- ``step``: ``[t_s, dt_s, inputs]`` -> outputs at t + dt
 - ``save_state``: nothing -> state bytes
 - ``load_state``: state bytes -> outputs
 - ``terminate``: nothing -> None
 
-Steps do not take a query: the master PUBLISHES ``[seq, t_s, dt_s, inputs]`` on
-``cosim/<run>/<participant>/step/in`` and the server publishes ``[seq, True, outputs]`` (or
-``[seq, False, error]``, :func:`error_fields`) on ``cosim/<run>/<participant>/step/out``. A zenoh
-get costs a timeout task on zenoh's timer thread and a second (final) message per query; a pair
-of publications does neither, and its round trip costs about half (README, transport).
-``seq`` counts the steps of a master, so a late reply to a step that timed out is recognised
-and dropped. (The ``step`` query stays, for clients of session 2.)
+Steps do not take a query. A step of one participant: the master PUBLISHES ``[seq, t_s, dt_s,
+inputs]`` on ``cosim/<run>/<participant>/step/in``. The steps of several participants that start
+together (a Jacobi step, or a Gauss-Seidel group without mutual dependency) take ONE publication
+on ``cosim/<run>/step/in`` (:data:`FANOUT_STEP`): ``[seq, t_s, [[dt_s, inputs] | None, ...]]``,
+one entry per slot of the layout agreed at setup (None: that participant does not step now).
+Either way the server publishes ``[seq, True, outputs]`` (or ``[seq, False, error]``,
+:func:`error_fields`) on ``cosim/<run>/<participant>/step/out``. A zenoh get costs a timeout task
+on zenoh's timer thread and a second (final) message per query; a pair of publications does
+neither, and its round trip costs about half (README, transport). ``seq`` counts the steps of a
+master, so a late reply to a step that timed out is recognised and dropped. (The ``step`` query
+of sessions 1-3 is gone: no master of this version sends it.)
 
 A failed call replies with ``reply_err`` carrying :func:`error_payload`; outputs are
 also published on ``cosim/<run>/<participant>/outputs`` as ``[t_s, outputs]``. A master
@@ -39,7 +43,7 @@ import msgpack
 from cosim.errors import ParticipantError
 from cosim.participant import Variable
 
-OPS = ("describe", "setup", "set", "step", "save_state", "load_state", "terminate")
+OPS = ("describe", "setup", "set", "save_state", "load_state", "terminate")
 BULK_OPS = ("describe", "save_state", "load_state")
 """Ops a master sends over a normal zenoh session, as their payloads (variable lists, a DEM
 checkpoint) may exceed what one low-latency message carries; the others take its low-latency
@@ -47,6 +51,8 @@ session (:mod:`cosim.transport.session`) and must fit LOW_LATENCY_MAX_BYTES."""
 STEP_IN = "step/in"
 STEP_OUT = "step/out"
 """The last chunks of the keys of a step's request and reply publications."""
+FANOUT_STEP = "step/in"
+"""``cosim/<run>/step/in``: the one publication of the steps of several participants."""
 OUTPUTS_OP = "outputs"
 MASTER_TOKEN = "master"
 """Liveliness token ``cosim/<run>/<participant>/master`` a master holds from setup to terminate."""

@@ -105,6 +105,13 @@ def key(run: str, participant: str, op: str) -> str:
     return f"cosim/{run}/{participant}/{op}"
 
 
+def run_key(run: str, op: str) -> str:
+    """The key expression ``cosim/<run>/<op>`` of what concerns every participant of a run (the
+    fan-out step ``cosim/<run>/step/in``: one chunk fewer than a participant's step keys, and no
+    participant op is called ``in``, so it matches no participant's key)."""
+    return f"cosim/{run}/{op}"
+
+
 def check_key_chunk(value: str, what: str) -> str:
     """A run id or participant name must be one non-empty key chunk (no '/', '*', '$', '?', '#')."""
     if not value or any(c in value for c in "/*$?#") or value != value.strip():

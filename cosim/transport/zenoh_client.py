@@ -6,7 +6,9 @@
 inputs and the step (``.../step/in``) and returns at once; ``finish_step`` waits for the
 reply on ``.../step/out``, which carries the outputs, cached for ``get_outputs``. The master
 starts the steps of every participant of a Jacobi group before it finishes any, so remote
-round trips overlap. The other ops are zenoh queries.
+round trips overlap. The other ops are zenoh queries. A master with several remote
+participants puts them in one :class:`cosim.transport.fanout.StepFanout`: they share one
+low-latency session, and the steps that start together go out as ONE publication.
 
 A step is a pair of publications, not a query, because a query costs more than the round trip
 itself: zenoh starts a timeout task on its timer thread for every query and answers it with
@@ -125,6 +127,8 @@ class RemoteParticipant(Participant):
         self._set_up = False
         self._silent = False  # the last call got no reply: the server is dead or hung
         self._token: Any = None
+        self._link: Any = None  # a StepFanout whose session this one shares, or None
+        self._slot: int | None = None  # its index in the link's fan-out layout
 
     @classmethod
     def at(cls, name: str, endpoint: str = DEFAULT_ENDPOINT, run_id: str = "default",
@@ -150,30 +154,47 @@ class RemoteParticipant(Participant):
         self._time = start_time
         self._inputs, self._pending, self._silent = {}, None, False
         self._hold_token()
-        self._outputs = self._query("setup", protocol.pack([start_time, dict(parameters), self.run_id]))
+        self._outputs = self._query("setup", protocol.pack([start_time, dict(parameters), self.run_id,
+                                                            self._slot]))
         self._set_up = True
 
     def set_inputs(self, values: Mapping[str, Value]) -> None:
         self._inputs.update(values)
 
     def start_step(self, t: float, dt: float) -> None:
+        self._ready_to_step(t)
+        seq = self._next_seq()
+        payload = protocol.pack([seq, t, dt, self._inputs])
+        if len(payload) > LOW_LATENCY_MAX_BYTES:
+            raise self._too_big("step", payload)
+        publisher = self._step_pub
+        zenoh_call(lambda: publisher.put(payload), what="publishing a step", participant=self.name,
+                   call="step", time=t)
+        self._sent(seq, t, dt)
+
+    def _ready_to_step(self, t: float) -> None:
+        """Refuse a step while one is under way or the server is gone; connect at the first."""
         if self._pending is not None:
             raise ParticipantError(self.name, "start_step",
                                    "a step is already under way: call finish_step first", t)
         self._time = t
         self._connect()
-        self._seq += 1
-        payload = protocol.pack([self._seq, t, dt, self._inputs])
-        if len(payload) > LOW_LATENCY_MAX_BYTES:
-            raise self._too_big("step", payload)
         if not self._served:
             raise self._gone("step")
+
+    def _next_seq(self) -> int:
+        """The next step number: the link's, shared by its members, so a fan-out step has one."""
+        if self._link is not None:
+            return self._link.next_seq()
+        self._seq += 1
+        return self._seq
+
+    def _sent(self, seq: int, t: float, dt: float) -> None:
+        """Step ``seq`` is out: its reply is awaited from now on."""
         self._inputs = {}  # the server's participant holds them from now on
-        publisher = self._step_pub
-        zenoh_call(lambda: publisher.put(payload), what="publishing a step", participant=self.name,
-                   call="step", time=t)
-        self._deadline = (self._seq, _time.monotonic() + self.timeout_s)
-        self._pending = (self._seq, t + dt)
+        self._seq = seq
+        self._deadline = (seq, _time.monotonic() + self.timeout_s)
+        self._pending = (seq, t + dt)
 
     def finish_step(self) -> None:
         if self._pending is None:
@@ -246,11 +267,21 @@ class RemoteParticipant(Participant):
                                      call="setup")
 
     def close(self) -> None:
-        """Close the zenoh sessions (idempotent)."""
+        """Close the zenoh sessions (idempotent); a session shared through a link is left to
+        the link, which closes it when its last member leaves."""
         if self._watchdog is not None:
             self._watchdog.stop()
             self._watchdog = None
-        sessions = [self._session, self._bulk]
+        shared = self._link is not None and self._session is not None
+        if shared:  # withdraw what is ours from the shared session, then leave it
+            declared = [self._token, self._step_matching, self._step_pub, self._step_sub,
+                        *self._queriers.values()]
+            for entity in declared:
+                if entity is not None:
+                    with contextlib.suppress(zenoh.ZError):  # the link's session closed meanwhile
+                        entity.undeclare()
+            self._link.release(self)
+        sessions = [self._bulk] if shared else [self._session, self._bulk]
         self._session = self._bulk = None
         self._token = None  # closing the session withdraws it
         self._queriers.clear()
@@ -303,7 +334,8 @@ class RemoteParticipant(Participant):
         if self._connected:
             return
         if self._session is None:
-            self._session = self._open(low_latency=True)
+            link = self._link
+            self._session = link.session(self) if link is not None else self._open(low_latency=True)
         self._declare(self._session, tuple(op for op in protocol.OPS if op not in protocol.BULK_OPS))
         self._declare_steps(self._session)
         self._connected = True

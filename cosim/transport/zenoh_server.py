@@ -3,7 +3,9 @@
 One queryable on ``cosim/<run>/<participant>/*`` (``<run>`` is ``*`` unless a run id
 is given, so one server can be reached by any run of a master) answers the ops of
 :mod:`cosim.transport.protocol`. Calls reach the participant one at a time, under a
-lock, in zenoh's callback thread. Steps arrive as publications on ``.../step/in`` and are
+lock, in zenoh's callback thread. Steps arrive as publications, on ``.../step/in`` (this
+participant's alone) or on ``cosim/<run>/step/in`` (the steps of several participants in one
+message, of which this one takes the entry of the slot its master gave it at setup), and are
 answered on ``.../step/out`` (:mod:`cosim.transport.protocol`), in zenoh's own network thread:
 no hand-off to a Python thread of zenoh's, which costs a thread wake-up per step. After each
 step (and setup, load_state) the outputs are also published on
@@ -38,6 +40,7 @@ from cosim.transport.session import (
     check_key_chunk,
     key,
     open_session,
+    run_key,
     zenoh_call,
 )
 
@@ -46,7 +49,7 @@ log = logging.getLogger(__name__)
 ParticipantFactory = Callable[[str], Participant]
 """Builds a fresh participant for a run id."""
 
-_PUBLISHING_OPS = {"setup", "step", "load_state"}
+_PUBLISHING_OPS = {"setup", "load_state"}
 
 
 class ParticipantServer:
@@ -93,13 +96,14 @@ class ParticipantServer:
         self._publisher: zenoh.Publisher | None = None
         self._step_out: zenoh.Publisher | None = None  # replies to steps, of the run set up
         self._step_in: Any = None
+        self._fanout_in: Any = None
+        self._slots: dict[str, int] = {}  # run -> this participant's slot in its fan-out steps
         self._watched = False  # a subscriber matches the publisher: only then are outputs packed and sent
         self._watch: Any = None
         self._handlers: dict[str, Callable[[str, bytes], Any]] = {
             "describe": self._describe,
             "setup": self._setup,
             "set": self._set,
-            "step": self._step,
             "save_state": self._save_state,
             "load_state": self._load_state,
             "terminate": self._terminate,
@@ -124,6 +128,10 @@ class ParticipantServer:
         handler = zenoh.handlers.Callback(self._on_step, indirect=False)  # no hop: see the class docstring
         self._step_in = zenoh_call(lambda: session.declare_subscriber(step_key, handler),
                                    what=f"subscribing to the steps on {step_key}")
+        fan_key = run_key(self.run, protocol.FANOUT_STEP)
+        fan_handler = zenoh.handlers.Callback(self._on_fanout_step, indirect=False)
+        self._fanout_in = zenoh_call(lambda: session.declare_subscriber(fan_key, fan_handler),
+                                     what=f"subscribing to the fan-out steps on {fan_key}")
         token_key = key(self.run, self.name, protocol.MASTER_TOKEN)
         self._masters = zenoh_call(
             lambda: session.liveliness().declare_subscriber(token_key, self._on_master_token),
@@ -190,10 +198,40 @@ class ParticipantServer:
     def _on_step(self, sample: zenoh.Sample) -> None:
         """A step's request ``[seq, t_s, dt_s, inputs]``: step, then publish ``[seq, ok, result]``."""
         run = str(sample.key_expr).split("/")[1]
-        seq, published = -1, None
+        try:
+            seq, t, dt, inputs = protocol.unpack(sample.payload.to_bytes())
+        except Exception as exc:  # noqa: BLE001 - not our payload: tell the master, stay up
+            self._reply_step(run, -1, exc)
+            return
+        self._step_and_reply(run, seq, t, dt, inputs)
+
+    def _on_fanout_step(self, sample: zenoh.Sample) -> None:
+        """Several participants' steps ``[seq, t_s, [[dt_s, inputs] | None, ...]]``: this one's
+        entry is at the slot its run gave it at setup; no entry (or no slot): not ours to step."""
+        run = str(sample.key_expr).split("/")[1]
+        slot = self._slots.get(run)
+        if slot is None:
+            return
+        try:
+            seq, t, entries = protocol.unpack(sample.payload.to_bytes())
+            entry = entries[slot] if slot < len(entries) else None
+        except Exception as exc:  # noqa: BLE001 - not our payload: tell the master, stay up
+            self._reply_step(run, -1, exc)
+            return
+        if entry is not None:
+            self._step_and_reply(run, seq, t, entry[0], entry[1])
+
+    def _reply_step(self, run: str, seq: int, exc: BaseException) -> None:
+        log.warning("participant '%s': step failed: %s", self.name, exc)
+        out = self._step_out if run == self._run_id else None
+        reply = protocol.pack([seq, False, protocol.error_fields(exc, "step", self._time)])
+        self._publish_reply(run, out, reply)
+
+    def _step_and_reply(self, run: str, seq: int, t: float, dt: float, inputs: dict[str, Value]) -> None:
+        """Step, then publish ``[seq, ok, result]`` on the run's reply key (and the outputs)."""
+        published = None
         with self._lock:
             try:
-                seq, t, dt, inputs = protocol.unpack(sample.payload.to_bytes())
                 outputs = self._step_values(run, t, dt, inputs)
                 reply = protocol.pack([seq, True, outputs])
                 if len(reply) > LOW_LATENCY_MAX_BYTES:
@@ -289,7 +327,7 @@ class ParticipantServer:
         }
 
     def _setup(self, run: str, payload: bytes) -> dict[str, Any]:
-        start_time, parameters, _run = protocol.unpack(payload)  # the key names the run too
+        start_time, parameters, _run, slot = protocol.unpack(payload)  # the key names the run too
         if self._set_up:  # a previous master left without terminate: start afresh
             log.warning("run %s takes participant '%s' over from run %s, which never terminated it",
                         run, self.name, self._run_id)
@@ -300,6 +338,10 @@ class ParticipantServer:
         self._set_up = True
         self._steps = 0
         self._run_id = run
+        if slot is not None:
+            self._slots[run] = slot
+            while len(self._slots) > 16:  # runs long gone: keep the newest
+                del self._slots[next(iter(self._slots))]
         self._declare_publisher(self._run_id)
         log.info("run %s: participant '%s' set up at t=%g s", self._run_id, self.name, start_time)
         return participant.get_outputs()
@@ -333,10 +375,6 @@ class ParticipantServer:
         participant = self._require_setup("set", run)
         participant.set_inputs(protocol.unpack(payload))
         return participant.get_outputs()
-
-    def _step(self, run: str, payload: bytes) -> dict[str, Any]:
-        t, dt, inputs = protocol.unpack(payload)
-        return self._step_values(run, t, dt, inputs)
 
     def _step_values(self, run: str, t: float, dt: float, inputs: dict[str, Value]) -> dict[str, Any]:
         participant = self._require_setup("step", run)
