@@ -8,13 +8,16 @@ communication step for:
         n_steps on the compiled FMU, since the master reads every output too) on an FMU2Slave;
   (ii)  our master in-process, one FMU whose output feeds its input (one set, doStep, get);
   (iii) our master with that FMU served by `cosim serve` in another process (zenoh1), and
-        with two such FMUs in two processes, coupled both ways under Jacobi (zenoh2);
+        with two such FMUs in two processes, coupled both ways under Jacobi (zenoh2: both steps
+        in ONE fan-out publication, cosim.transport.fanout), and the same without the fan-out
+        (zenoh2_sep: a publication per participant, as in session 3), for the gain in one run;
   (iv)  bare zenoh round trips to another process, with payloads of a step's size, on the
         low-latency transport our steps take, answered in zenoh's network thread: a querier's
         get (rt, the issue's reference) and a publication answered by a publication (ps, what
         our steps take since session 3); and two at once to two processes (rt2, ps2: both
         requests out before either reply is awaited, as the master does): the floor of zenoh2,
-        as on 2 cores the master and both servers burn CPU on every round trip;
+        as on 2 cores the master and both servers burn CPU on every round trip; and one
+        publication to two servers over one session, answered by two (fan2: the bare fan-out);
   (v)   two served Python participants whose steps sleep 1 ms each, coupled both ways: under
         Jacobi the master overlaps their steps (~1 ms + a round trip), under Gauss-Seidel it
         cannot (~2 ms + two round trips).
@@ -69,6 +72,11 @@ BARE_KEY = "bench/roundtrip"
 def bare_keys(client: str) -> tuple[str, str]:
     """The request and reply keys of one client of the bare put/put round trip."""
     return f"bench/step/{client}/in", f"bench/step/{client}/out"
+
+
+def fan_keys(client: str, server: str) -> tuple[str, str]:
+    """The request key of one client of the bare fan-out, and the reply key of one server."""
+    return f"bench/fan/{client}/in", f"bench/fan/{client}/{server}/out"
 SLOW_STEP_S = 1e-3  # s, the step of each participant in case (v)
 
 
@@ -139,11 +147,15 @@ def scenario_file(folder: Path, fmu: Path, remote: dict[str, str], n_participant
     return write_scenario(folder, name, participants, connections, steps)
 
 
-def master_loop(path: Path) -> tuple[Callable[[int], float], Callable[[], None]]:
-    """(ii)/(iii) our master, stepping a scenario without recorders."""
+def master_loop(path: Path, fanout: bool = True) -> tuple[Callable[[int], float], Callable[[], None]]:
+    """(ii)/(iii) our master, stepping a scenario without recorders; ``fanout=False``: its remote
+    participants step with a publication each (no fan-out group), as in session 3."""
+    from unittest import mock
+
     from cosim.master import Cosimulation
 
-    sim = Cosimulation.from_file(path)
+    with contextlib.nullcontext() if fanout else mock.patch("cosim.master._fanout_group", return_value=None):
+        sim = Cosimulation.from_file(path)
     sim.reset()
 
     def run(n: int) -> float:
@@ -215,6 +227,16 @@ def bare_server(endpoint: str) -> None:
         publisher.put(reply)
 
     session.declare_subscriber(bare_keys("*")[0], zenoh.handlers.Callback(on_request, indirect=False))
+    server = endpoint.rsplit(":", 1)[1]
+
+    def on_fan(sample: zenoh.Sample) -> None:  # a fan-out: the same reply, on this server's key
+        client = "fan-" + str(sample.key_expr).split("/")[2]
+        publisher = publishers.get(client)
+        if publisher is None:
+            publisher = publishers[client] = session.declare_publisher(fan_keys(client[4:], server)[1])
+        publisher.put(reply)
+
+    session.declare_subscriber(fan_keys("*", server)[0], zenoh.handlers.Callback(on_fan, indirect=False))
     stopped = []
     signal.signal(signal.SIGTERM, lambda *_: stopped.append(1))
     print("bare: ready", flush=True)
@@ -229,15 +251,31 @@ def bare_loop(endpoints: list[str], kind: str = "get") -> tuple[Callable[[int], 
 
     ``kind``: ``get``, a querier's get and the reply from its channel (the issue's reference);
     ``pubsub``, a publication and the reply publication from a subscriber's channel (what our
-    steps take)."""
+    steps take); ``fanout``, one publication over one session connected to every server, each
+    reply from a subscriber's channel of its own (what our fan-out steps take)."""
     import zenoh
 
     from cosim.transport import protocol
     from cosim.transport.session import open_session
 
-    sessions = [open_session(connect=[endpoint], low_latency=True) for endpoint in endpoints]
+    if kind == "fanout":
+        sessions = [open_session(connect=endpoints, low_latency=True)]
+    else:
+        sessions = [open_session(connect=[endpoint], low_latency=True) for endpoint in endpoints]
     payload = protocol.pack([1, 0.001, DT, {"u": 0.5}])
-    if kind == "get":
+    if kind == "fanout":
+        session, client = sessions[0], f"{os.getpid()}-{id(sessions[0])}"
+        replies = [session.declare_subscriber(fan_keys(client, ep.rsplit(":", 1)[1])[1]) for ep in endpoints]
+        publisher = session.declare_publisher(fan_keys(client, "*")[0])
+        _wait_matching([publisher])
+        for subscriber in replies:
+            _first_reply(publisher, subscriber, payload)
+
+        def one() -> None:
+            publisher.put(payload)
+            for subscriber in replies:
+                protocol.unpack(subscriber.recv().payload.to_bytes())
+    elif kind == "get":
         queriers = [s.declare_querier(BARE_KEY, consolidation=zenoh.ConsolidationMode.NONE, timeout=30.0)
                     for s in sessions]
         _wait_matching(queriers)
@@ -349,11 +387,12 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
         run_inproc, close = master_loop(scenario_file(folder, fmu, {}, 1, local_steps))
         stack.callback(close)
         remote_runs = {}
-        for case, names in (("zenoh1", ["a"]), ("zenoh2", ["a", "b"])):
+        for case, names in (("zenoh1", ["a"]), ("zenoh2", ["a", "b"]), ("zenoh2_sep", ["a", "b"])):
             endpoints = {name: free_endpoint() for name in names}
             procs = [serve(folder, fmu, name, ep) for name, ep in endpoints.items()]
             stack.callback(stop, procs)
-            run, close = master_loop(scenario_file(folder, fmu, endpoints, len(names), remote_steps))
+            run, close = master_loop(scenario_file(folder, fmu, endpoints, len(names), remote_steps),
+                                     fanout=case != "zenoh2_sep")
             stack.callback(close)
             remote_runs[case] = run
         # In-process runs are short: four times the repeats cost little and find quieter moments.
@@ -361,6 +400,7 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
                             4 * args.repeats, f"{label}, in-process")
         remote = interleaved({"zenoh1": (remote_runs["zenoh1"], args.remote_steps),
                               "zenoh2": (remote_runs["zenoh2"], args.remote_steps),
+                              "zenoh2_sep": (remote_runs["zenoh2_sep"], args.remote_steps),
                               **{case: (run, args.remote_steps) for case, run in bare.items()}},
                              args.repeats, f"{label}, over zenoh",
                              per_step=True)
@@ -438,7 +478,8 @@ def main() -> None:
         stack.callback(stop, procs)
         bare = {}
         for case, eps, kind in (("rt", endpoints[:1], "get"), ("rt2", endpoints, "get"),
-                                ("ps", endpoints[:1], "pubsub"), ("ps2", endpoints, "pubsub")):
+                                ("ps", endpoints[:1], "pubsub"), ("ps2", endpoints, "pubsub"),
+                                ("fan2", endpoints, "fanout")):
             bare[case], close = bare_loop(eps, kind)
             stack.callback(close)
         for kind, fmu in fmus.items():
@@ -463,8 +504,10 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
     print(f"{'case':<34}{'compiled':>28}{'pythonfmu':>28}")
     labels = {"fmpy": "(i) fmpy loop set/doStep/get", "inproc": "(ii) master, in-process",
               "zenoh1": "(iii) master, 1 FMU over zenoh", "zenoh2": "(iii) master, 2 FMUs over zenoh",
+              "zenoh2_sep": "(iii) 2 FMUs, no fan-out",
               "rt": "(iv) bare zenoh get round trip", "rt2": "(iv) 2 bare round trips at once",
-              "ps": "(iv) bare put/put round trip", "ps2": "(iv) 2 bare put/put at once"}
+              "ps": "(iv) bare put/put round trip", "ps2": "(iv) 2 bare put/put at once",
+              "fan2": "(iv) bare fan-out to 2"}
     for case, label in labels.items():
         cells = ""
         for kind in kinds:
@@ -488,7 +531,9 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
                             ("zenoh2", "rt", "2 remotes over the bare get (the goal, <= 1.3x)"),
                             ("zenoh1", "ps", "1 remote over the bare put/put (what a step takes)"),
                             ("zenoh2", "rt2", "2 remotes over 2 bare gets at once"),
-                            ("zenoh2", "ps2", "2 remotes over 2 bare put/put at once (their floor)")):
+                            ("zenoh2", "ps2", "2 remotes over 2 bare put/put at once"),
+                            ("zenoh2", "fan2", "2 remotes over the bare fan-out (their floor)"),
+                            ("zenoh2_sep", "zenoh2", "2 remotes without the fan-out over with it")):
         print(f"  {what:<54}{c[case] / c[ref]:6.2f}x {m[case] / m[ref]:6.2f}x {q[case] / q[ref]:6.2f}x")
     print(f"  two bare put/put at once cost {m['ps2'] / m['ps']:.2f}x one (medians) on {os.cpu_count()} "
           f"cores, where 3 processes (master and 2 servers) each burn CPU on every round trip")
@@ -505,7 +550,9 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
           f"zenoh_ratio_med={zenoh_ratio_med:.2f} zenoh_rt2_us={c['rt2']:.1f} "
           f"zenoh1_ratio={c['zenoh1'] / c['rt']:.2f} zenoh2_over_rt2={c['zenoh2'] / c['rt2']:.2f} "
           f"zenoh_ps_us={c['ps']:.1f} zenoh_ps2_us={c['ps2']:.1f} zenoh1_over_ps={c['zenoh1'] / c['ps']:.2f} "
-          f"zenoh2_over_ps2={c['zenoh2'] / c['ps2']:.2f} "
+          f"zenoh2_over_ps2={c['zenoh2'] / c['ps2']:.2f} zenoh2_sep_us={c['zenoh2_sep']:.1f} "
+          f"zenoh_fan2_us={c['fan2']:.1f} zenoh2_over_fan2={c['zenoh2'] / c['fan2']:.2f} "
+          f"fanout_gain_med={m['zenoh2_sep'] / m['zenoh2']:.2f} "
           f"py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} py_zenoh1_us={p['zenoh1']:.1f} "
           f"py_zenoh2_us={p['zenoh2']:.1f} slow2_jacobi_us={slow['jacobi'][0]:.0f} "
           f"slow2_gs_us={slow['gauss-seidel'][0]:.0f} load={max(load):.1f}")

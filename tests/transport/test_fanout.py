@@ -123,6 +123,45 @@ def test_gauss_seidel_steps_dependent_remotes_one_after_the_other():
     assert [(s.fanned, s.own) for s in servers.values()] == [(0, 40), (0, 40)]
 
 
+def test_reset_reopens_the_shared_session_and_repeats_the_episode():
+    """terminate closes the group's session with its last member; the next setup opens it again."""
+    servers = [CountingServer(lambda run, n=n: PyLag(n, **LAGS[n]), n, endpoint=_endpoint()).start()
+               for n in "ab"]
+    try:
+        scenario = _scenario("jacobi", [("a", "b"), ("b", "a")])
+        sim = Cosimulation(scenario, {s.name: RemoteParticipant.at(s.name, s.endpoint, run_id="fan-3",
+                                                                   timeout_s=20.0) for s in servers})
+        episodes = []
+        for _ in range(3):
+            sim.reset()
+            episodes.append(sim.advance(0.2))
+        sim.close()
+    finally:
+        for s in servers:
+            s.close()
+    assert episodes[0] == episodes[1] == episodes[2]
+    assert episodes[0]["a.n_steps"] == 20
+    assert [(s.fanned, s.own) for s in servers] == [(60, 0), (60, 0)]
+
+
+def test_a_silent_one_of_two_times_out_naming_it():
+    """b's step at t >= 0.05 s hangs 1.5 s; its timeout is 0.4 s: the error names b, not a."""
+    servers = [CountingServer(lambda run: PyLag("a"), "a", endpoint=_endpoint()).start(),
+               CountingServer(lambda run: PyLag("b", sleep_at_s=0.05, sleep_s=1.5), "b",
+                              endpoint=_endpoint()).start()]
+    try:
+        sim = Cosimulation(_scenario("jacobi", [("a", "b"), ("b", "a")]),
+                           {s.name: RemoteParticipant.at(s.name, s.endpoint, run_id="fan-4", timeout_s=0.4)
+                            for s in servers})
+        with pytest.raises(ParticipantError, match=r"participant 'b': step failed at t=0\.05 s: no reply "
+                           r"from the server at tcp/127\.0\.0\.1:\d+ within timeout_s=0\.4 s"):
+            sim.run()
+        assert (sim.summary.status, sim.summary.steps) == ("failed", 5)
+    finally:
+        for s in servers:
+            s.close()
+
+
 def test_a_fanout_too_big_for_one_message_goes_as_two_and_one_too_big_is_named():
     servers = [CountingServer(lambda run, n=n: PyLag(n), n, endpoint=_endpoint()).start() for n in "ab"]
     a, b = (RemoteParticipant.at(s.name, s.endpoint, run_id="fan-2", timeout_s=20.0) for s in servers)
