@@ -147,15 +147,20 @@ def scenario_file(folder: Path, fmu: Path, remote: dict[str, str], n_participant
     return write_scenario(folder, name, participants, connections, steps)
 
 
-def master_loop(path: Path, fanout: bool = True) -> tuple[Callable[[int], float], Callable[[], None]]:
+def master_loop(path: Path, fanout: bool = True, spin_us: float = 0.0
+                ) -> tuple[Callable[[int], float], Callable[[], None]]:
     """(ii)/(iii) our master, stepping a scenario without recorders; ``fanout=False``: its remote
-    participants step with a publication each (no fan-out group), as in session 3."""
+    participants step with a publication each (no fan-out group), as in session 3; ``spin_us``:
+    they poll that long for a step's reply before blocking (COSIM_ZENOH_SPIN_US)."""
     from unittest import mock
 
     from cosim.master import Cosimulation
 
     with contextlib.nullcontext() if fanout else mock.patch("cosim.master._fanout_group", return_value=None):
         sim = Cosimulation.from_file(path)
+    for participant in sim.participants.values():
+        if hasattr(participant, "spin_s"):
+            participant.spin_s = spin_us * 1e-6
     sim.reset()
 
     def run(n: int) -> float:
@@ -387,20 +392,22 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
         run_inproc, close = master_loop(scenario_file(folder, fmu, {}, 1, local_steps))
         stack.callback(close)
         remote_runs = {}
-        for case, names in (("zenoh1", ["a"]), ("zenoh2", ["a", "b"]), ("zenoh2_sep", ["a", "b"])):
+        cases = [("zenoh1", ["a"]), ("zenoh2", ["a", "b"]), ("zenoh2_sep", ["a", "b"])]
+        if args.spin_us:
+            cases += [("zenoh1_spin", ["a"]), ("zenoh2_spin", ["a", "b"])]
+        for case, names in cases:
             endpoints = {name: free_endpoint() for name in names}
             procs = [serve(folder, fmu, name, ep) for name, ep in endpoints.items()]
             stack.callback(stop, procs)
             run, close = master_loop(scenario_file(folder, fmu, endpoints, len(names), remote_steps),
-                                     fanout=case != "zenoh2_sep")
+                                     fanout=case != "zenoh2_sep",
+                                     spin_us=args.spin_us if case.endswith("_spin") else 0.0)
             stack.callback(close)
             remote_runs[case] = run
         # In-process runs are short: four times the repeats cost little and find quieter moments.
         local = interleaved({"fmpy": (run_fmpy, args.steps), "inproc": (run_inproc, args.steps)},
                             4 * args.repeats, f"{label}, in-process")
-        remote = interleaved({"zenoh1": (remote_runs["zenoh1"], args.remote_steps),
-                              "zenoh2": (remote_runs["zenoh2"], args.remote_steps),
-                              "zenoh2_sep": (remote_runs["zenoh2_sep"], args.remote_steps),
+        remote = interleaved({**{case: (run, args.remote_steps) for case, run in remote_runs.items()},
                               **{case: (run, args.remote_steps) for case, run in bare.items()}},
                              args.repeats, f"{label}, over zenoh",
                              per_step=True)
@@ -458,6 +465,8 @@ def main() -> None:
     parser.add_argument("--remote-steps", type=int, default=200, help="steps per run over zenoh")
     parser.add_argument("--repeats", type=int, default=25, help="runs per figure (best and median)")
     parser.add_argument("--profile", action="store_true", help="print a profile of the in-process master")
+    parser.add_argument("--spin-us", type=float, default=0.0,
+                        help="also run the remote cases polling this long for a reply before blocking")
     parser.add_argument("--bare-server", metavar="ENDPOINT", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.bare_server:
@@ -505,10 +514,13 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
     labels = {"fmpy": "(i) fmpy loop set/doStep/get", "inproc": "(ii) master, in-process",
               "zenoh1": "(iii) master, 1 FMU over zenoh", "zenoh2": "(iii) master, 2 FMUs over zenoh",
               "zenoh2_sep": "(iii) 2 FMUs, no fan-out",
+              "zenoh1_spin": "(iii) 1 FMU, reply polled first", "zenoh2_spin": "(iii) 2 FMUs, polled first",
               "rt": "(iv) bare zenoh get round trip", "rt2": "(iv) 2 bare round trips at once",
               "ps": "(iv) bare put/put round trip", "ps2": "(iv) 2 bare put/put at once",
               "fan2": "(iv) bare fan-out to 2"}
     for case, label in labels.items():
+        if case not in results[kinds[0]]:
+            continue
         cells = ""
         for kind in kinds:
             best, median, p10 = results[kind][case]
@@ -537,6 +549,10 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
         print(f"  {what:<54}{c[case] / c[ref]:6.2f}x {m[case] / m[ref]:6.2f}x {q[case] / q[ref]:6.2f}x")
     print(f"  two bare put/put at once cost {m['ps2'] / m['ps']:.2f}x one (medians) on {os.cpu_count()} "
           f"cores, where 3 processes (master and 2 servers) each burn CPU on every round trip")
+    if "zenoh1_spin" in c:
+        print(f"  reply polled {args.spin_us:g} us before blocking, over blocking at once: 1 remote "
+              f"{m['zenoh1_spin'] / m['zenoh1']:.2f}x, 2 remotes {m['zenoh2_spin'] / m['zenoh2']:.2f}x "
+              "(medians)")
     print(f"(v) two remote participants stepping {SLOW_STEP_S * 1e3:g} ms each: Jacobi (pipelined) "
           f"{slow['jacobi'][0]:.0f} us, Gauss-Seidel (one after the other) {slow['gauss-seidel'][0]:.0f} us "
           f"per step")
@@ -555,7 +571,9 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
           f"fanout_gain_med={m['zenoh2_sep'] / m['zenoh2']:.2f} "
           f"py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} py_zenoh1_us={p['zenoh1']:.1f} "
           f"py_zenoh2_us={p['zenoh2']:.1f} slow2_jacobi_us={slow['jacobi'][0]:.0f} "
-          f"slow2_gs_us={slow['gauss-seidel'][0]:.0f} load={max(load):.1f}")
+          f"slow2_gs_us={slow['gauss-seidel'][0]:.0f} load={max(load):.1f}"
+          + (f" spin_us={args.spin_us:g} zenoh1_spin_med_ratio={m['zenoh1_spin'] / m['zenoh1']:.2f} "
+             f"zenoh2_spin_med_ratio={m['zenoh2_spin'] / m['zenoh2']:.2f}" if "zenoh1_spin" in c else ""))
 
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import threading
 import time as _time
 from collections.abc import Callable, Mapping
@@ -63,6 +64,22 @@ DEFAULT_TIMEOUT_S = 10.0
 _MATCH_POLL_S = 0.005
 _WATCH_MAX_S = 0.5  # s, the longest a watchdog sleeps between looks at a pending step
 _TIMEOUT, _GONE = "timeout", "gone"  # markers the master publishes to its own step subscriber
+SPIN_ENV = "COSIM_ZENOH_SPIN_US"
+"""Environment variable: how long (us) a master polls for a step's reply before it blocks
+(default 0: it blocks at once; README, transport, for what polling cost and gained here)."""
+
+
+def spin_s_from_env() -> float:
+    """The reply poll of :data:`SPIN_ENV` in seconds; a bad value is an error naming the variable."""
+    text = os.environ.get(SPIN_ENV, "").strip()
+    try:
+        spin_us = float(text) if text else 0.0
+    except ValueError:
+        spin_us = -1.0
+    if not 0.0 <= spin_us <= 10_000.0:
+        raise TransportError(f"{SPIN_ENV}={text!r}: give the microseconds to poll for a step's reply "
+                             "before blocking, 0 (the default) to 10000")
+    return spin_us * 1e-6
 
 
 class _TransportLike(Protocol):
@@ -129,6 +146,7 @@ class RemoteParticipant(Participant):
         self._token: Any = None
         self._link: Any = None  # a StepFanout whose session this one shares, or None
         self._slot: int | None = None  # its index in the link's fan-out layout
+        self.spin_s = spin_s_from_env()  # s, how long finish_step polls before it blocks
 
     @classmethod
     def at(cls, name: str, endpoint: str = DEFAULT_ENDPOINT, run_id: str = "default",
@@ -210,10 +228,17 @@ class RemoteParticipant(Participant):
 
     def _receive_step(self, seq: int) -> dict[str, Value]:
         """Wait for the reply to step ``seq``; older replies (of steps that timed out) are dropped."""
-        channel = self._step_sub
+        channel, spin_s = self._step_sub, self.spin_s
         self._silent = True  # until a reply proves otherwise
         while True:
-            got, ok, result = protocol.unpack(channel.recv().payload.to_bytes())
+            sample = None
+            if spin_s > 0:  # poll first: a thread that has not slept need not be woken
+                end = _time.perf_counter() + spin_s
+                while sample is None and _time.perf_counter() < end:
+                    sample = channel.try_recv()
+            if sample is None:
+                sample = channel.recv()
+            got, ok, result = protocol.unpack(sample.payload.to_bytes())
             if ok is None:  # a marker of our own
                 if result == _GONE and not self._served:
                     raise self._gone("step")

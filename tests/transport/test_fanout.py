@@ -259,3 +259,17 @@ def test_the_step_query_of_sessions_1_to_3_is_gone_and_named_so():
     finally:
         session.close()
         server.close()
+
+
+def test_a_reply_polled_before_blocking_changes_nothing_and_a_bad_setting_is_named(monkeypatch):
+    from cosim.transport.session import TransportError
+    from cosim.transport.zenoh_client import SPIN_ENV
+
+    monkeypatch.setenv(SPIN_ENV, "40")
+    assert RemoteParticipant.at("a", "tcp/127.0.0.1:1").spin_s == pytest.approx(40e-6)
+    servers = _remote_vs_local(_scenario("jacobi", [("a", "b"), ("b", "a")]), ("a", "b"))
+    assert [(s.fanned, s.own) for s in servers.values()] == [(40, 0), (40, 0)]
+    for bad in ("fast", "-5", "1e6"):
+        monkeypatch.setenv(SPIN_ENV, bad)
+        with pytest.raises(TransportError, match=rf"{SPIN_ENV}='{bad}': give the microseconds to poll"):
+            RemoteParticipant.at("a", "tcp/127.0.0.1:1")
