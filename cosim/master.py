@@ -27,6 +27,7 @@ import uuid
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from tqdm import tqdm
 
@@ -34,6 +35,9 @@ from cosim.errors import CosimError, Problem, ScenarioError, SimulationError
 from cosim.participant import Participant, Value, Variable
 from cosim.recorders import Recorder
 from cosim.scenario import Event, Scenario, SourceMap
+
+if TYPE_CHECKING:  # the transport (and zenoh) is imported only for a master with remote participants
+    from cosim.transport.fanout import StepFanout
 
 _EPS = 1e-9  # relative tolerance on the step grid
 
@@ -585,7 +589,7 @@ def _independent_runs(order: list[tuple[str, _Slot]]) -> list[list[tuple[str, _S
             [m for m in run if not _steps_elsewhere(m[1].participant)] for run in runs]
 
 
-def _fanout_group(slots: Mapping[str, _Slot]) -> object | None:
+def _fanout_group(slots: Mapping[str, _Slot]) -> StepFanout | None:
     """The fan-out group of the remote participants (``cosim.transport.fanout``), if two or more
     of them are zenoh proxies; its members are marked on their slots."""
     proxies = [s for s in slots.values() if type(s.participant).__module__ == "cosim.transport.zenoh_client"]
