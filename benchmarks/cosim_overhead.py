@@ -498,8 +498,10 @@ def main() -> None:
         load_after = os.getloadavg()[0]
         # last: it wraps functions of the master for good
         trace = zenoh_step_trace.run_trace(sys.modules[__name__], fmus["compiled"], Path(tmp))
-        trace += ("\n\nthe same with two remote participants (a, b), median offsets in their order, us:\n"
-                  + zenoh_step_trace.run_trace_two(sys.modules[__name__], fmus["compiled"], Path(tmp)))
+        for fanout, how in ((True, "one fan-out publication"), (False, "a publication each, no fan-out")):
+            trace += (f"\n\nthe same with two remote participants (a, b), {how}; median offsets in their "
+                      "order, us:\n" + zenoh_step_trace.run_trace_two(sys.modules[__name__], fmus["compiled"],
+                                                                      Path(tmp), fanout=fanout))
     report(results, slow, args, (load_before, load_after), profile, trace)
 
 

@@ -187,10 +187,10 @@ def bare_client(endpoint: str, kind: str) -> tuple[Callable[[], None], Callable[
     return one, session.close
 
 
-def run_trace_two(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
+def run_trace_two(bench: Any, fmu: Path, folder: Path, steps: int = 400, fanout: bool = True) -> str:
     """The traced timeline of a step with two remote participants (a and b), as text: each event's
     median offset from the step start, in the order of those medians. Call after :func:`run_trace`
-    (the master's functions are wrapped already)."""
+    (the master's functions are wrapped already). ``fanout=False``: a publication per participant."""
     import subprocess
 
     import yaml
@@ -199,11 +199,12 @@ def run_trace_two(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
     for name in ("a", "b"):
         spec = folder / f"trace2_{name}.yaml"
         spec.write_text(yaml.safe_dump({"name": name, "kind": "fmu", "source": str(fmu)}))
-        endpoints[name], outs[name] = bench.free_endpoint(), folder / f"trace2_{name}.json"
+        endpoints[name], outs[name] = bench.free_endpoint(), folder / f"trace2_{name}_{fanout}.json"
         cmd = [sys.executable, __file__, str(spec), endpoints[name], str(outs[name])]
         procs.append(bench._wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                                         text=True), bench.READY_PREFIX))
-    run, close = bench.master_loop(bench.scenario_file(folder, fmu, endpoints, 2, 2 * steps + 200))
+    run, close = bench.master_loop(bench.scenario_file(folder, fmu, endpoints, 2, 2 * steps + 200),
+                                   fanout=fanout)
     run(100)
     STAMPS.clear()
     for _ in range(steps):
