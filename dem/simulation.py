@@ -22,7 +22,7 @@ from dem.geometry.base import Geometry
 from dem.geometry.cylinder import Cylinder
 from dem.geometry.plane import Plane
 from dem.interaction import Interaction
-from dem.kernels import driver, forces, integrate, neighbours, sync
+from dem.kernels import clumps, driver, forces, integrate, neighbours, sync
 from dem.materials import Materials
 from dem.state import FROZEN, ParticleState
 from dem.timestep import check_timestep
@@ -95,6 +95,8 @@ class Simulation:
         self._team_sync = np.zeros(sync.SYNC_LEN, dtype=np.int64)  # the thread team's barrier counters
         self._red = np.zeros(8 * sync.MAX_TEAM)  # the team's per-chunk displacement maxima (m^2)
         self.thread_team = True  # parallel compiled steps: one region per call (driver.advance_team)
+        self._hr_live = True  # the rolling histories may be non-zero (cleared when rolling is off)
+        self._no_clumps = clumps.empty_pack()  # driver.advance's clump pack when there are none
 
     # ------------------------------------------------------------------ properties
     @property
@@ -140,6 +142,9 @@ class Simulation:
         cnt2 = np.zeros((2, cap), dtype=np.int32)
         ht2 = np.zeros((2, cap, k, 3))
         hr2 = np.zeros((2, cap, k, 3))
+        # per row, the slots that may hold a non-zero history (forces.pair_forces); all set is
+        # always correct (a zero history is zeroed again once), so restores and resizes start so
+        tm2 = np.full((2, cap), -1, dtype=np.int64)
         x0 = np.full((cap, 3), np.inf)  # +inf: the first check always rebuilds
         hwt = np.zeros((cap, nw, 3))
         hwr = np.zeros((cap, nw, 3))
@@ -154,7 +159,7 @@ class Simulation:
             hwt[:c, :w] = self._hwt[:c, :w]
             hwr[:c, :w] = self._hwr[:c, :w]
             wmask[:c] = self._wmask[:c]
-        self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0 = nbr2, cnt2, ht2, hr2, x0
+        self._nbr2, self._cnt2, self._ht2, self._hr2, self._tm2, self._x0 = nbr2, cnt2, ht2, hr2, tm2, x0
         self._hwt, self._hwr, self._wmask = hwt, hwr, wmask
         self._wref = np.full((nw, 4), np.inf)  # wall points/radii at the last build: rebuild first
         self._fbuf = np.zeros((self.nchunks, cap, 3))
@@ -290,6 +295,10 @@ class Simulation:
             self._kern = _KERNELS[self._auto_parallel]
         if self.skin is None:
             self.skin = 0.4 * float(np.max(st.radius))
+        if not self.rolling_on and self._hr_live:  # the kernels neither read nor write hr then
+            self._hr2[:] = 0.0
+            self._hwr[:] = 0.0
+        self._hr_live = self.rolling_on
         key = (self.dt, st.n, len(self._materials.types))
         if self._dt_checked != key:
             check_timestep(self.dt, st.radius, st.mtype, self._materials)
@@ -309,7 +318,7 @@ class Simulation:
         while True:
             st = self.state
             longest = self._kern.rebuild(st.x, st.radius, st.flags, st.body_id, self._nbr2, self._cnt2,
-                                         self._ht2, self._hr2, self._x0, self.ctl, self.skin,
+                                         self._ht2, self._hr2, self._tm2, self._x0, self.ctl, self.skin,
                                          self._wall_table, self._wref, self._wmask, self._hwt, self._hwr,
                                          self._bounds)
             if longest <= self._k:
@@ -322,7 +331,8 @@ class Simulation:
         pp, rolling, coh = self.pair_table, self.rolling_on, self.cohesion_on
         self._kern.pair_forces(st.x, st.v, st.omega, st.radius, st.mass, st.mtype, st.flags,
                                self._nbr2[p, :n], self._cnt2[p, :n], self._ht2[p, :n], self._hr2[p, :n],
-                               self._bounds, pp, dt, rolling, coh, self._wall_table, self._wmask[:n],
+                               self._tm2[p, :n], self._bounds, pp, dt, rolling, coh, self._wall_table,
+                               self._wmask[:n],
                                self._hwt[:n], self._hwr[:n], st.force, st.torque, self._fbuf, self._tbuf)
         self._kern.finish_forces(st.x, st.v, st.omega, st.force, st.torque, st.mass, st.inertia, st.flags,
                                  self._fbuf, self._tbuf, self._bounds, self.gravity, dt, kick, False,
@@ -363,7 +373,7 @@ class Simulation:
 
     def _compiled_clumps(self):
         """The ClumpSet if it is the only Python-side part and compiled (then the compiled loop of
-        dem/kernels/clumps.py runs it), else None."""
+        driver.advance runs it with the clumps' pack), else None."""
         from dem.bodies_clumps import ClumpSet
 
         its = self.interactions
@@ -372,25 +382,8 @@ class Simulation:
         return None if any(g.wall_row() is None for g in self.geometries) else its[0]
 
     def _clump_steps(self, n: int) -> None:
-        """n steps of the compiled loop with the clumps' update (kernels/clumps.py, the clump engineer's)."""
-        from dem.kernels import clumps
-
-        cs = self.interactions[0]
-        kern = clumps.advance_clumps if self._kern.parallel else clumps.advance_clumps_serial
-        done = 0
-        while done < n:
-            k, status = kern(n - done, *self._args(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0,
-                             self.ctl, self._wall_table, self._wref, self._wmask, self._hwt, self._hwr,
-                             self._bounds, self.pair_table, self.gravity, self.dt, self.skin, self.rolling_on,
-                             self.cohesion_on, self._fbuf, self._tbuf, cs.pack())
-            self.steps_done += k
-            done += k
-            if status == 1:  # a row overflowed after the drift: grow, rebuild, finish this step
-                self._rebuild()
-                self._forces(self.dt, kick=True)
-                cs.integrate(self, self.dt)
-                self.steps_done += 1
-                done += 1
+        """n steps of the compiled loop with the clumps' update (driver.advance's clump pack)."""
+        self._advance(n, self.interactions[0])
 
     def _compiled_meshes(self) -> list:
         """The Python-side geometries if they are all plain triangle meshes and there are no
@@ -418,7 +411,8 @@ class Simulation:
                 continue
             packed = [m._pack(self) for m in meshes]
             kern = mesh_driver.advance_meshes if self._kern.parallel else mesh_driver.advance_meshes_serial
-            steps, status = kern(k, *self._args(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0,
+            steps, status = kern(k, *self._args(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._tm2,
+                                 self._x0,
                                  self.ctl, self._wall_table, self._wref, self._wmask, self._hwt, self._hwr,
                                  self._bounds, self.pair_table, self.gravity, self.dt, self.skin,
                                  self.rolling_on, self.cohesion_on, self._fbuf, self._tbuf, tuple(packed))
@@ -453,30 +447,34 @@ class Simulation:
         self._probed_at = time.monotonic()
         return 2 * (k + 1)
 
-    def _advance(self, n: int) -> None:
-        """n steps of the compiled loop (no Python hooks)."""
+    def _advance(self, n: int, clump_set=None) -> None:
+        """n steps of the compiled loop (no Python hooks but, optionally, a compiled ClumpSet)."""
         done = 0
         team = self._kern.advance_team is not None and self.thread_team and \
             1 < self.nchunks <= sync.MAX_TEAM and numba.get_num_threads() >= self.nchunks
+        pack = clump_set.pack() if clump_set is not None else self._no_clumps
         while done < n:
             if team:
-                k, status = self._kern.advance_team(*self._advance_args(n - done), self._team_sync, self._red)
+                k, status = self._kern.advance_team(*self._advance_args(n - done, pack), self._team_sync,
+                                                    self._red)
             else:
-                k, status = self._kern.advance(*self._advance_args(n - done))
+                k, status = self._kern.advance(*self._advance_args(n - done, pack))
             self.steps_done += k
             done += k
             if status == 1:  # a row overflowed after the drift: grow, rebuild, finish this step
                 self._rebuild()
                 self._forces(self.dt, kick=True)
+                if clump_set is not None:
+                    clump_set.integrate(self, self.dt)
                 self.steps_done += 1
                 done += 1
 
-    def _advance_args(self, n: int) -> tuple:
-        """The arguments of driver.advance for n steps."""
-        return (n, *self._args(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0, self.ctl,
+    def _advance_args(self, n: int, pack: tuple | None = None) -> tuple:
+        """The arguments of driver.advance for n steps (pack: the clumps', by default none)."""
+        return (n, *self._args(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._tm2, self._x0, self.ctl,
                 self._wall_table, self._wref, self._wmask, self._hwt, self._hwr, self._bounds,
                 self.pair_table, self.gravity, self.dt, self.skin, self.rolling_on, self.cohesion_on,
-                self._fbuf, self._tbuf)
+                self._fbuf, self._tbuf, self._no_clumps if pack is None else pack)
 
     def team_wait_fraction(self) -> list[float]:
         """Per chunk, the fraction of the last thread-team call (driver.advance_team) spent waiting
@@ -563,6 +561,7 @@ class Simulation:
             raise DemError("sort_particles: a touching pair is missing from the new neighbour list")
         self._ht2[p, lo, slot] = sign * ht
         self._hr2[p, lo, slot] = sign * hr
+        self._tm2[:] = -1  # histories written here: every slot may hold one
         return order
 
     # ------------------------------------------------------------------ queries
@@ -581,7 +580,8 @@ class Simulation:
 
     def memory_bytes(self) -> int:
         """Bytes held by the particle, neighbour, history and force buffers (at capacity)."""
-        arrays = [*self.state._buf.values(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._x0,
+        arrays = [*self.state._buf.values(), self._nbr2, self._cnt2, self._ht2, self._hr2, self._tm2,
+                  self._x0,
                   self._hwt, self._hwr, self._fbuf, self._tbuf]
         return int(sum(a.nbytes for a in arrays))
 

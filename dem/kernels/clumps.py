@@ -13,9 +13,9 @@ ang_mom (B,3) kg m^2/s space frame, omega (B,3) rad/s, mass (B,) kg, inertia (B,
 principal, fixed (B,) uint8, first (B+1,) int64, members (M,) int64 particle indices, offsets
 (M,3) m body frame, started (1,) int64).
 
-``advance_clumps`` is the compiled step loop of dem/kernels/driver.py with this update between
-the closing half kick and the next step's drift (the members' new positions enter the
-displacement test of the neighbour list).
+dem/kernels/driver.py's step loops (serial, two regions per step, the thread team) take a pack
+and run this update between the closing half kick and the next step's drift (the members' new
+positions enter the displacement test of the neighbour list); an empty pack skips it.
 """
 
 from __future__ import annotations
@@ -25,15 +25,6 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from dem.kernels.driver import C_PARITY, C_REQUEST, rebuild, rebuild_serial
-from dem.kernels.forces import (
-    finish_forces,
-    finish_forces_serial,
-    pair_forces,
-    pair_forces_serial,
-    wall_shift,
-)
-from dem.kernels.integrate import kick_drift, kick_drift_serial, move_walls
 from dem.kernels.rigid import q_rot, q_rot_inv
 from dem.kernels.variants import serial_copy
 
@@ -157,37 +148,14 @@ def clumps_step(pack, x, v, omega, force, torque, pmass, gravity, dt):  # pragma
         started[0] = 1
 
 
-clumps_step_serial = serial_copy(clumps_step)
-
-
 @njit(cache=True, nogil=True)
-def advance_clumps(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
-                   nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt, skin,
-                   rolling, cohesion, fbuf, tbuf, pack):  # pragma: no cover - compiled
-    """driver.advance with the clumps' update after the closing half kick; returns (steps
-    completed, status): status 1 means a neighbour row overflowed in step ``steps completed``
-    after its drift (the caller grows K and finishes that step)."""
-    n = x.shape[0]
-    half2 = 0.25 * skin * skin
-    d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
-    for s in range(nsteps):
-        move_walls(walls, dt)
-        moved = d2 > half2 or wall_shift(walls, wref) > 0.5 * skin
-        if (moved or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl,
-                                                 skin, walls, wref, wmask, hwt, hwr, bounds) > nbr2.shape[2]:
-            return s, 1
-        p = ctl[C_PARITY]
-        pair_forces(x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n], hr2[p, :n],
-                    bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n], hwr[:n], force, torque,
-                    fbuf, tbuf)
-        finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
-                      True, False, x0[:n])
-        clumps_step(pack, x, v, omega, force, torque, mass, gravity, dt)
-        if s + 1 < nsteps:
-            d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
-    return nsteps, 0
+def bodies_range(lo, hi, pack, x, v, omega, force, torque, pmass, gravity, hk, dt):  # pragma: no cover
+    """The update of bodies lo..hi-1 of ``pack`` with kick hk (the thread team's share of
+    clumps_step; the caller sets pack's ``started`` flag)."""
+    pos, quat, vel, ang_mom, bomega, mass, inertia, fixed, first, members, offsets, started = pack
+    for b in range(lo, hi):
+        _one_body(b, pos, quat, vel, ang_mom, bomega, mass, inertia, fixed, first, members, offsets,
+                  x, v, omega, force, torque, pmass, gravity, hk, dt)
 
 
-advance_clumps_serial = serial_copy(advance_clumps, {
-    "kick_drift": kick_drift_serial, "rebuild": rebuild_serial, "pair_forces": pair_forces_serial,
-    "finish_forces": finish_forces_serial, "clumps_step": clumps_step_serial})
+clumps_step_serial = serial_copy(clumps_step)

@@ -1,4 +1,5 @@
-"""The step loop in compiled code, for simulations without Python-side geometries or interactions.
+"""The step loop in compiled code, for simulations without Python-side geometries or interactions
+other than compiled clumps (kernels/clumps.py: their ``pack``; an empty pack has no bodies).
 
 Control array ``ctl`` (int64): [parity of the double buffers, rebuild count, longest row of the
 last build, rebuild requested]. Status returned with the number of steps done: 0 done,
@@ -7,8 +8,10 @@ last build, rebuild requested]. Status returned with the number of steps done: 0
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit, prange
 
+from dem.kernels.clumps import bodies_range, clumps_step, clumps_step_serial
 from dem.kernels.forces import (
     W_P,
     W_R,
@@ -19,11 +22,19 @@ from dem.kernels.forces import (
     pair_forces,
     pair_forces_serial,
     wall_candidates,
+    wall_candidates_range,
     wall_candidates_serial,
     wall_shift,
 )
-from dem.kernels.integrate import kick_drift, kick_drift_serial, move_walls
-from dem.kernels.neighbours import bin_particles, build_rows, build_rows_serial, chunk_bounds
+from dem.kernels.integrate import kick_drift, kick_drift_range, kick_drift_serial, move_walls
+from dem.kernels.neighbours import (
+    bin_into,
+    bin_particles,
+    build_range,
+    build_rows,
+    build_rows_serial,
+    chunk_bounds,
+)
 from dem.kernels.sync import RESULT, WAITED, barrier, cycles, join
 from dem.kernels.variants import serial_copy
 
@@ -31,29 +42,44 @@ C_PARITY, C_NBUILD, C_LONGEST, C_REQUEST = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True)
-def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin, walls, wref, wmask, hwt,
-            hwr, bounds):  # pragma: no cover - compiled
+def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, tm2, x0, ctl, skin, walls, wref, wmask,
+            hwt, hwr, bounds):  # pragma: no cover - compiled
     """Bin, fill the other buffer's rows carrying history over, swap, mark the walls near each
     particle, cut the chunks (bounds); returns the longest row."""
     n = x.shape[0]
-    rmax = 0.0
-    for i in range(n):
-        rmax = max(rmax, radius[i])
-    _, _, dims, start, order, cell_of = bin_particles(x, 2.0 * rmax + skin, 8 * n + 1000)
+    _, _, dims, start, order, cell_of = bin_particles(x, cell_size(radius, skin), 8 * n + 1000)
     old = ctl[C_PARITY]
     new = 1 - old
     longest = build_rows(x, radius, flags, body_id, skin, dims, start, order, cell_of,
-                         nbr2[old, :n], cnt2[old, :n], ht2[old, :n], hr2[old, :n],
-                         nbr2[new, :n], cnt2[new, :n], ht2[new, :n], hr2[new, :n])
+                         nbr2[old, :n], cnt2[old, :n], ht2[old, :n], hr2[old, :n], tm2[old, :n],
+                         nbr2[new, :n], cnt2[new, :n], ht2[new, :n], hr2[new, :n], tm2[new, :n])
+    wall_candidates(x, radius, walls, skin, wmask[:n], hwt[:n], hwr[:n])
+    x0[:n] = x
+    return swap_lists(longest, x0, radius, nbr2, cnt2, ctl, walls, wref, bounds)
+
+
+@njit(cache=True, nogil=True)
+def cell_size(radius, skin):  # pragma: no cover - compiled
+    """The linked cells' size: the largest pair cut-off (m)."""
+    rmax = 0.0
+    for i in range(radius.shape[0]):
+        rmax = max(rmax, radius[i])
+    return 2.0 * rmax + skin
+
+
+@njit(cache=True, nogil=True)
+def swap_lists(longest, x0, radius, nbr2, cnt2, ctl, walls, wref, bounds):  # pragma: no cover - compiled
+    """After the rows are built: make the new buffer current (unless a row overflowed: then the
+    old stays), cut the chunks and note the walls' positions; returns longest."""
+    n = radius.shape[0]
     ctl[C_LONGEST] = longest
     if longest > nbr2.shape[2]:
         return longest  # the new rows are truncated: keep the old buffer current
+    new = 1 - ctl[C_PARITY]
     ctl[C_PARITY] = new
     ctl[C_NBUILD] += 1
     ctl[C_REQUEST] = 0
-    x0[:n] = x
     chunk_bounds(x0[:n], radius, nbr2[new, :n], cnt2[new, :n], bounds)
-    wall_candidates(x, radius, walls, skin, wmask[:n], hwt[:n], hwr[:n])
     for w in range(walls.shape[0]):
         for d in range(3):
             wref[w, d] = walls[w, W_P + d]
@@ -63,25 +89,33 @@ def rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin, wall
 
 @njit(cache=True, nogil=True)
 def advance(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
-            nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt, skin,
-            rolling, cohesion, fbuf, tbuf):  # pragma: no cover - compiled
-    """Run up to nsteps velocity-Verlet steps; returns (steps completed, status)."""
+            nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt,
+            skin, rolling, cohesion, fbuf, tbuf, pack):  # pragma: no cover - compiled
+    """Run up to nsteps velocity-Verlet steps; returns (steps completed, status). pack: the
+    compiled clumps (kernels/clumps.py), updated after each closing half kick."""
     n = x.shape[0]
     half2 = 0.25 * skin * skin
+    bodies = pack[0].shape[0] > 0
     d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
     for s in range(nsteps):
         move_walls(walls, dt)  # walls at t + dt too, before the forces
         moved = d2 > half2 or wall_shift(walls, wref) > 0.5 * skin
-        if (moved or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl,
-                                                 skin, walls, wref, wmask, hwt, hwr, bounds) > nbr2.shape[2]:
+        if (moved or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, tm2, x0,
+                                                 ctl, skin, walls, wref, wmask, hwt, hwr,
+                                                 bounds) > nbr2.shape[2]:
             return s, 1
         p = ctl[C_PARITY]
-        pair_forces(x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n], hr2[p, :n],
-                    bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n], hwr[:n], force, torque,
-                    fbuf, tbuf)
+        pair_forces(x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n],
+                    hr2[p, :n], tm2[p, :n], bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n],
+                    hwr[:n], force, torque, fbuf, tbuf)
+        more = s + 1 < nsteps
         # the closing half kick, and (but after the last step) the next step's kick and drift
         d2 = finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
-                           True, s + 1 < nsteps, x0[:n])
+                           True, more and not bodies, x0[:n])
+        if bodies:
+            clumps_step(pack, x, v, omega, force, torque, mass, gravity, dt)
+            if more:
+                d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
     return nsteps, 0
 
 
@@ -89,38 +123,47 @@ rebuild_serial = serial_copy(rebuild, {"build_rows": build_rows_serial,
                                        "wall_candidates": wall_candidates_serial})
 advance_serial = serial_copy(advance, {"kick_drift": kick_drift_serial, "rebuild": rebuild_serial,
                                        "pair_forces": pair_forces_serial,
-                                       "finish_forces": finish_forces_serial})
+                                       "finish_forces": finish_forces_serial,
+                                       "clumps_step": clumps_step_serial})
 
 
 @njit(parallel=True, cache=True, nogil=True)
 def advance_team(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
-                 nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt, skin,
-                 rolling, cohesion, fbuf, tbuf, sync, red):  # pragma: no cover - compiled
+                 nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity,
+                 dt, skin, rolling, cohesion, fbuf, tbuf, pack, sync, red):  # pragma: no cover - compiled
     """advance in ONE parallel region: chunk t of the prange runs every step on its particles and
-    the chunks meet at spin-then-sleep barriers (kernels/sync.py), two per step (four with a
-    rebuild) instead of two OpenMP fork/joins. The same arithmetic, chunks and summation order
-    as advance, so the results are bitwise equal. sync: int64[SYNC_LEN], red: float64[8 nchunks]."""
+    the chunks meet at spin-then-sleep barriers (kernels/sync.py), two per step (two more with
+    clumps, four more on a rebuild step) instead of two OpenMP fork/joins. The same arithmetic,
+    chunks and summation order as advance, so the results are bitwise equal.
+    sync: int64[SYNC_LEN], red: float64[8 nchunks]."""
     for q in range(sync.shape[0]):
         sync[q] = 0
+    n = x.shape[0]
+    # the rebuild's shared cell grid: chunk 0 bins, every chunk builds its own rows from it
+    grid = (np.empty(8 * n + 1001, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
+            np.empty(3, dtype=np.int64))
     for t in prange(fbuf.shape[0]):
         team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
-                   nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt, skin,
-                   rolling, cohesion, fbuf, tbuf, sync, red)
+                   nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt,
+                   skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid)
     return sync[RESULT], sync[RESULT + 1]
 
 
 @njit(cache=True, nogil=True)
 def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
-               nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt, skin,
-               rolling, cohesion, fbuf, tbuf, sync, red):  # pragma: no cover - compiled
+               nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt,
+               skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid):  # pragma: no cover - compiled
     """Chunk t's share of advance_team. Chunk 0 alone moves the walls (after its finish pass,
-    which does not read them) and rebuilds; both take the rebuild decision from the same data."""
+    which does not read them); the chunks take the rebuild decision from the same data."""
     nt = fbuf.shape[0]
+    nb = pack[0].shape[0]
+    started = pack[11][0]  # read before the first barrier: chunk 0 sets it after its first update
     if not join(sync, t, nt):
         if t == 0:  # the partners never started (fewer threads than chunks): run it all here
             k, status = advance_serial(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype,
-                                       flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt,
-                                       hwr, bounds, pp, gravity, dt, skin, rolling, cohesion, fbuf, tbuf)
+                                       flags, body_id, nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask,
+                                       hwt, hwr, bounds, pp, gravity, dt, skin, rolling, cohesion, fbuf, tbuf,
+                                       pack)
             sync[RESULT], sync[RESULT + 1] = k, status
         return
     n = x.shape[0]
@@ -139,14 +182,9 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
         for u in range(nt):
             d2 = max(d2, red[8 * u])
         if d2 > half2 or wall_shift(walls, wref) > 0.5 * skin or ctl[C_REQUEST]:
-            b += 1
-            waited += barrier(sync, t, nt, b)  # both decided before the rebuild changes ctl and wref
-            if t == 0:
-                longest = rebuild_serial(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl, skin,
-                                         walls, wref, wmask, hwt, hwr, bounds)
-                sync[RESULT + 1] = 1 if longest > nbr2.shape[2] else 0
-            b += 1
-            waited += barrier(sync, t, nt, b)
+            b, w = team_rebuild(t, nt, b, x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, tm2, x0, ctl, skin,
+                                walls, wref, wmask, hwt, hwr, bounds, sync, red, grid)
+            waited += w
             if sync[RESULT + 1] == 1:
                 if t == 0:
                     sync[RESULT] = s
@@ -154,15 +192,63 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
                 return
         p = ctl[C_PARITY]
         pair_chunk(t, x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n],
-                   hr2[p, :n], bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n], hwr[:n], force,
-                   torque, fbuf, tbuf)
+                   hr2[p, :n], tm2[p, :n], bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n],
+                   hwr[:n], force, torque, fbuf, tbuf)
         b += 1
         waited += barrier(sync, t, nt, b)  # every force written
         more = s + 1 < nsteps
-        red[8 * t] = finish_range(bounds[t], bounds[t + 1], x, v, omega, force, torque, mass, inertia, flags,
-                                  fbuf, tbuf, bounds, gravity, dt, True, more, x0[:n])
+        lo, hi = bounds[t], bounds[t + 1]
+        red[8 * t] = finish_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf,
+                                  bounds,
+                                  gravity, dt, True, more and nb == 0, x0[:n])
+        if nb > 0:
+            b += 1
+            waited += barrier(sync, t, nt, b)  # every member's force final and kicked
+            hk = dt if started or s > 0 else 0.5 * dt  # leapfrog, as clumps_step
+            bodies_range(nb * t // nt, nb * (t + 1) // nt, pack, x, v, omega, force, torque, mass, gravity,
+                         hk, dt)
+            if t == 0:
+                pack[11][0] = 1
+            b += 1
+            waited += barrier(sync, t, nt, b)  # every member placed
+            if more:
+                red[8 * t] = kick_drift_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags,
+                                              x0[:n], dt)
         if t == 0 and more:
             move_walls(walls, dt)
     if t == 0:
         sync[RESULT] = nsteps
     sync[WAITED + 8 * t], sync[WAITED + 8 * t + 1] = waited, cycles() - start
+
+
+@njit(cache=True, nogil=True)
+def team_rebuild(t, nt, b, x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, tm2, x0, ctl, skin, walls, wref,
+                 wmask, hwt, hwr, bounds, sync, red, grid):  # pragma: no cover - compiled
+    """rebuild inside the team: chunk 0 bins, each chunk builds the rows (and wall candidates) of
+    its own particles, chunk 0 swaps the lists and recuts the chunks; four barriers. The rows
+    are those of rebuild (per-row arithmetic), so the results stay bitwise equal. Returns the
+    barrier count and the cycles waited; sync[RESULT + 1] = 1 if a row overflowed."""
+    n = x.shape[0]
+    start, order, cell_of, dims = grid
+    waited = barrier(sync, t, nt, b + 1)  # both decided before the rebuild changes ctl and wref
+    if t == 0:
+        _, _, d3, _ = bin_into(x, cell_size(radius, skin), start, order, cell_of)
+        dims[:] = d3
+    waited += barrier(sync, t, nt, b + 2)  # the grid is there
+    old = ctl[C_PARITY]
+    new = 1 - old
+    lo, hi = bounds[t], bounds[t + 1]
+    red[8 * t + 1] = build_range(lo, hi, x, radius, flags, body_id, skin, dims, start, order, cell_of,
+                                 nbr2[old, :n], cnt2[old, :n], ht2[old, :n], hr2[old, :n], tm2[old, :n],
+                                 nbr2[new, :n], cnt2[new, :n], ht2[new, :n], hr2[new, :n], tm2[new, :n])
+    wall_candidates_range(lo, hi, x, radius, walls, skin, wmask[:n], hwt[:n], hwr[:n])
+    x0[lo:hi] = x[lo:hi]
+    waited += barrier(sync, t, nt, b + 3)  # every row built
+    if t == 0:
+        longest = 0
+        for u in range(nt):
+            longest = max(longest, int(red[8 * u + 1]))
+        swap_lists(longest, x0, radius, nbr2, cnt2, ctl, walls, wref, bounds)
+        sync[RESULT + 1] = 1 if longest > nbr2.shape[2] else 0
+    waited += barrier(sync, t, nt, b + 4)  # lists swapped, chunks recut
+    return b + 4, waited

@@ -26,7 +26,8 @@ FROZEN, BODY_MEMBER = 1, 2
 
 
 @njit(parallel=True, cache=True, nogil=True)
-def pair_forces(x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bounds, pp, dt, rolling, cohesion,
+def pair_forces(x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm, bounds, pp, dt, rolling,
+                cohesion,
                 walls, wmask, hwt, hwr, force, torque, fbuf, tbuf):  # pragma: no cover - compiled
     """Contact forces of every listed pair and of the built-in walls near each particle.
 
@@ -34,15 +35,21 @@ def pair_forces(x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bound
     own particles into force/torque and those of partners beyond its range into fbuf[c]/tbuf[c]
     (rows >= bounds[c+1]); finish_forces adds the buffers of the earlier chunks. Updates the
     pair history (ht, hr) and the wall history (hwt, hwr) of the walls in wmask[i].
+
+    tm[i]: bit k set if slot k of row i may hold a non-zero history (it touched at the last pass;
+    slots >= 63 have no bit and are always treated so). A slot that does not touch is zeroed
+    only then: rewriting the zeros of every non-touching slot each step streamed the whole
+    history (2 x 1.4 MB for the 5k bed) through the cache, ~90 us of a ~550 us step. hr is
+    neither read nor written while rolling is off (Simulation keeps it zero then).
     """
     for c in prange(fbuf.shape[0]):
-        pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bounds, pp, dt, rolling,
+        pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm, bounds, pp, dt, rolling,
                    cohesion, walls, wmask, hwt, hwr, force, torque, fbuf, tbuf)
 
 
 # error_model="numpy": no zero test before each division (a distance is never 0 for a listed pair)
 @njit(cache=True, nogil=True, fastmath=True, error_model="numpy")
-def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bounds, pp, dt, rolling,
+def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm, bounds, pp, dt, rolling,
                cohesion, walls, wmask, hwt, hwr, force, torque, fbuf, tbuf):  # pragma: no cover - compiled
     """The pair and wall forces of chunk c (see pair_forces); one call per chunk and step.
 
@@ -71,6 +78,8 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bou
         ti = mtype[i]
         fx = fy = fz = 0.0
         tx = ty = tz = 0.0
+        was = tm[i]
+        now = 0
         for k in range(cnt[i]):
             j = nbr[i, k]
             dx = xi - x[j, 0]
@@ -80,10 +89,15 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bou
             rsum = ri + rj
             d2 = dx * dx + dy * dy + dz * dz
             if d2 >= rsum * rsum:
-                for e in range(3):
-                    ht[i, k, e] = 0.0
-                    hr[i, k, e] = 0.0
+                if k >= 63 or (was >> k) & 1:  # the contact broke: its history goes
+                    for e in range(3):
+                        ht[i, k, e] = 0.0
+                    if rolling:
+                        for e in range(3):
+                            hr[i, k, e] = 0.0
                 continue
+            if k < 63:
+                now |= 1 << k
             dist = math.sqrt(d2)
             inv = 1.0 / dist
             nx, ny, nz = dx * inv, dy * inv, dz * inv
@@ -112,7 +126,8 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bou
                 pp[ti, tj, P_MUR], pp[ti, tj, P_CED], area, ht[i, k, 0], ht[i, k, 1], ht[i, k, 2],
                 q0, q1, q2, dt, rolling)
             ht[i, k, 0], ht[i, k, 1], ht[i, k, 2] = s0, s1, s2
-            hr[i, k, 0], hr[i, k, 1], hr[i, k, 2] = q0, q1, q2  # zeros while rolling is off
+            if rolling:
+                hr[i, k, 0], hr[i, k, 1], hr[i, k, 2] = q0, q1, q2
             gx = fn * nx + ftx
             gy = fn * ny + fty
             gz = fn * nz + ftz
@@ -143,6 +158,7 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, bou
                 tb[j, 0] += ux
                 tb[j, 1] += uy
                 tb[j, 2] += uz
+        tm[i] = now
         mask = wmask[i]
         if (mask != 0 or nw > 63) and not (flags[i] & FROZEN):
             for w in range(nw):
@@ -359,7 +375,15 @@ def add_wall_forces(x, v, omega, force, torque, radius, mass, mtype, flags, wall
 @njit(parallel=True, cache=True, nogil=True)
 def wall_candidates(x, radius, walls, skin, wmask, hwt, hwr):  # pragma: no cover - compiled
     """wmask[i] = bits of the walls within skin of particle i (history of the others zeroed)."""
-    for i in prange(x.shape[0]):
+    n = x.shape[0]
+    for c in prange(16):
+        wall_candidates_range(c * n // 16, (c + 1) * n // 16, x, radius, walls, skin, wmask, hwt, hwr)
+
+
+@njit(cache=True, nogil=True)
+def wall_candidates_range(lo, hi, x, radius, walls, skin, wmask, hwt, hwr):  # pragma: no cover - compiled
+    """wall_candidates for particles lo..hi-1."""
+    for i in range(lo, hi):
         mask = 0
         for w in range(min(walls.shape[0], 63)):
             near, _, _, _, _ = wall_gap(i, w, x, radius[i] + skin, walls)  # inactive walls too

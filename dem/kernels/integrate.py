@@ -17,8 +17,19 @@ W_P, W_V = 2, 8
 @njit(parallel=True, cache=True, nogil=True)
 def kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0, dt):  # pragma: no cover
     """Half kick and drift; returns the largest squared displacement since the last list build."""
+    n = x.shape[0]
     dmax = 0.0
-    for i in prange(x.shape[0]):
+    for c in prange(16):
+        dmax = max(dmax, kick_drift_range(c * n // 16, (c + 1) * n // 16, x, v, omega, force, torque, mass,
+                                          inertia, flags, x0, dt))
+    return dmax
+
+
+@njit(cache=True, nogil=True)
+def kick_drift_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags, x0, dt):  # pragma: no cover
+    """kick_drift for particles lo..hi-1 (the same arithmetic per particle)."""
+    dmax = 0.0
+    for i in range(lo, hi):
         if not (flags[i] & SKIP):
             h = 0.5 * dt / mass[i]
             hw = 0.5 * dt / inertia[i]

@@ -62,8 +62,8 @@ def mesh_pose_step(pose, q, motion, dt):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def advance_meshes(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
-                   nbr2, cnt2, ht2, hr2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt, skin,
-                   rolling, cohesion, fbuf, tbuf, meshes):  # pragma: no cover - compiled
+                   nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity,
+                   dt, skin, rolling, cohesion, fbuf, tbuf, meshes):  # pragma: no cover - compiled
     """Run up to nsteps steps; returns (steps completed, status): status 1 means a neighbour row
     overflowed in step ``steps completed`` after its drift and pose update (the caller grows K
     and finishes that step in Python)."""
@@ -76,13 +76,14 @@ def advance_meshes(nsteps, x, v, omega, force, torque, radius, mass, inertia, mt
         for m in meshes:
             mesh_pose_step(m[9], m[11], m[10], dt)
         moved = d2 > half2 or wall_shift(walls, wref) > 0.5 * skin
-        if (moved or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, x0, ctl,
-                                                 skin, walls, wref, wmask, hwt, hwr, bounds) > nbr2.shape[2]:
+        if (moved or ctl[C_REQUEST]) and rebuild(x, radius, flags, body_id, nbr2, cnt2, ht2, hr2, tm2, x0,
+                                                 ctl, skin, walls, wref, wmask, hwt, hwr,
+                                                 bounds) > nbr2.shape[2]:
             return s, 1
         p = ctl[0]
         pair_forces(x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n], hr2[p, :n],
-                    bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n], hwr[:n], force, torque,
-                    fbuf, tbuf)
+                    tm2[p, :n], bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n], hwr[:n],
+                    force, torque, fbuf, tbuf)
         finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
                       False, False, x0[:n])
         for m in meshes:

@@ -23,6 +23,19 @@ FROZEN = 1
 def bin_particles(x, cell_size, max_cells):  # pragma: no cover - compiled
     """Counting sort of particles into cells of the bounding box; returns the grid and order."""
     n = x.shape[0]
+    start = np.empty(max_cells + 1, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    cell_of = np.empty(n, dtype=np.int64)
+    lo, cell_size, dims, total = bin_into(x, cell_size, start, order, cell_of)
+    return lo, cell_size, dims, start[:total + 1], order, cell_of
+
+
+@njit(cache=True, nogil=True)
+def bin_into(x, cell_size, start, order, cell_of):  # pragma: no cover - compiled
+    """bin_particles into given arrays (start: at least max_cells + 1 long, max_cells = len - 1);
+    returns (lo, cell size, dims, number of cells)."""
+    n = x.shape[0]
+    max_cells = start.shape[0] - 1
     lo = np.empty(3)
     hi = np.empty(3)
     for d in range(3):
@@ -41,8 +54,7 @@ def bin_particles(x, cell_size, max_cells):  # pragma: no cover - compiled
         if total <= max_cells:
             break
         cell_size *= 1.26  # a far-flung particle: coarser cells rather than a huge grid
-    cell_of = np.empty(n, dtype=np.int64)
-    start = np.zeros(total + 1, dtype=np.int64)
+    start[:total + 1] = 0
     inv = 1.0 / cell_size
     for i in range(n):
         cx = min(int((x[i, 0] - lo[0]) * inv), dims[0] - 1)
@@ -53,26 +65,44 @@ def bin_particles(x, cell_size, max_cells):  # pragma: no cover - compiled
         start[c + 1] += 1
     for c in range(total):
         start[c + 1] += start[c]
-    cursor = start[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
+    cursor = start[:total].copy()
     for i in range(n):
         c = cell_of[i]
         order[cursor[c]] = i
         cursor[c] += 1
-    return lo, cell_size, dims, start, order, cell_of
+    return lo, cell_size, dims, total
+
+
+ROW_BLOCKS = 64  # build_rows: rows per prange iteration = n / ROW_BLOCKS (one call each)
 
 
 @njit(parallel=True, cache=True, nogil=True)
 def build_rows(x, radius, flags, body_id, skin, dims, start, order, cell_of,
-               nbr_old, cnt_old, ht_old, hr_old, nbr, cnt, ht, hr):  # pragma: no cover - compiled
+               nbr_old, cnt_old, ht_old, hr_old, tm_old, nbr, cnt, ht, hr, tm):  # pragma: no cover - compiled
     """Fill the new rows (race-free: row i is written by i only); returns the largest row length.
 
-    A row longer than K = nbr.shape[1] is truncated; the caller grows K and rebuilds.
+    A row longer than K = nbr.shape[1] is truncated; the caller grows K and rebuilds. tm: the
+    bits of the slots that may hold a non-zero history (forces.pair_forces), carried over.
+    Rows in ROW_BLOCKS ranges of build_range (the thread team calls it on its chunks' ranges).
     """
     n = x.shape[0]
+    longest = 0
+    for c in prange(ROW_BLOCKS):
+        longest = max(longest, build_range(c * n // ROW_BLOCKS, (c + 1) * n // ROW_BLOCKS, x, radius, flags,
+                                           body_id, skin, dims, start, order, cell_of, nbr_old, cnt_old,
+                                           ht_old,
+                                           hr_old, tm_old, nbr, cnt, ht, hr, tm))
+    return longest
+
+
+@njit(cache=True, nogil=True)
+def build_range(lo, hi, x, radius, flags, body_id, skin, dims, start, order, cell_of,
+                nbr_old, cnt_old, ht_old, hr_old, tm_old, nbr, cnt, ht, hr,
+                tm):  # pragma: no cover - compiled
+    """build_rows for rows lo..hi-1; returns their largest row length."""
     kmax = nbr.shape[1]
     longest = 0
-    for i in prange(n):
+    for i in range(lo, hi):
         c = cell_of[i]
         cx = c % dims[0]
         cy = (c // dims[0]) % dims[1]
@@ -82,6 +112,8 @@ def build_rows(x, radius, flags, body_id, skin, dims, start, order, cell_of,
         bi = body_id[i]
         m = 0
         tmask = 0  # slots whose pair touches now: moved to the front of the row below
+        held = 0  # slots whose history may be non-zero (the old slot's bit)
+        was = tm_old[i]
         for oz in range(max(cz - 1, 0), min(cz + 2, dims[2])):
             for oy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
                 for ox in range(max(cx - 1, 0), min(cx + 2, dims[0])):
@@ -110,6 +142,8 @@ def build_rows(x, radius, flags, body_id, skin, dims, start, order, cell_of,
                             for d in range(3):
                                 ht[i, m, d] = ht_old[i, found, d] if found >= 0 else 0.0
                                 hr[i, m, d] = hr_old[i, found, d] if found >= 0 else 0.0
+                            if found >= 0 and m < 63 and (found >= 63 or (was >> found) & 1):
+                                held |= 1 << m
                         m += 1
         cnt[i] = min(m, kmax)
         longest = max(longest, m)
@@ -121,6 +155,8 @@ def build_rows(x, radius, flags, body_id, skin, dims, start, order, cell_of,
                     jq = nbr[i, q]
                     nbr[i, q] = nbr[i, front]
                     nbr[i, front] = jq
+                    bq, bf = (held >> q) & 1, (held >> front) & 1
+                    held = held & ~((1 << q) | (1 << front)) | (bq << front) | (bf << q)
                     for d in range(3):
                         a = ht[i, q, d]
                         ht[i, q, d] = ht[i, front, d]
@@ -129,6 +165,7 @@ def build_rows(x, radius, flags, body_id, skin, dims, start, order, cell_of,
                         hr[i, q, d] = hr[i, front, d]
                         hr[i, front, d] = a
                 front += 1
+        tm[i] = held
     return longest
 
 

@@ -81,3 +81,44 @@ def test_team_runs_alone_when_its_partner_never_starts(serial_run):
     assert (k, status) == (399, 0)
     assert sim._team_sync[sync.GATE] == -1  # the solo path was taken
     _same(sim, serial_run)
+
+
+def _pellets(parallel: bool, team: bool = True, threads: int = 2) -> tuple[dem.Simulation, object]:
+    """40 four-sphere wood pellets thrown into a box (kernels/clumps.py inside the step loop)."""
+    from dem.bodies_clumps import ClumpSet, ClumpTemplate
+
+    m = Materials(default_cof=0.4, default_cor=0.4, default_corf=0.3)
+    m.add_type("p", 5e6, 0.3, 1000.0)
+    sim = dem.Simulation(dt=2e-5, materials=m, parallel=parallel, threads=threads)
+    sim.thread_team = team
+    sim.add_box((-0.03, -0.03, 0.0), (0.03, 0.03, 0.2), "p")
+    tpl = ClumpTemplate.wood_pellet(radius_m=2e-3, density_kg_m3=1000.0)
+    cs = ClumpSet()
+    rng = np.random.default_rng(11)
+    for k in range(40):
+        q = rng.normal(size=4)
+        p = np.array([((k % 4) - 1.5) * 0.012, (((k // 4) % 4) - 1.5) * 0.012, 0.006 + 0.011 * (k // 16)])
+        cs.add(sim, tpl, p, 0, quat=q / np.linalg.norm(q), velocity=rng.normal(0, 0.3, 3),
+               omega=rng.normal(0, 5, 3))
+    sim.add_interaction(cs)
+    return sim, cs
+
+
+def test_clumps_in_the_team_equal_the_serial_loop_bitwise():
+    """The clumps' body update runs in the team (each chunk a share of the bodies, between two
+    more barriers per step) and gives bitwise the serial loop's particles and bodies."""
+    ref, cref = _pellets(parallel=False, threads=2)
+    ref.step(300)
+    ref.step(500)
+    team, cteam = _pellets(parallel=True, team=True)
+    regions, creg = _pellets(parallel=True, team=False)
+    for sim in (team, regions):
+        sim.step(300)
+        sim.step(500)
+        _same(sim, ref)
+    for c in (cteam, creg):
+        assert np.array_equal(c.bodies.quat, cref.bodies.quat)
+        assert np.array_equal(c.bodies.ang_mom, cref.bodies.ang_mom)
+    assert int(team.ctl[driver.C_NBUILD]) >= 3  # rebuilt inside the team's region
+    assert np.max(np.abs(cteam.bodies.vel)) > 1e-2  # the bodies moved
+    assert team._team_sync[sync.GATE] == 1  # both chunks ran as a team (not the solo path)
