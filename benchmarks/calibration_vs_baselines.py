@@ -5,6 +5,11 @@ it had simulated (a state asked twice is simulated once) until the first state w
 median over --starts random starts (seeds). MORL-A2C is pre-trained on the proxy's table first
 (that costs no evaluations of the material, as in the reference); the baselines start cold.
 
+Methods: morl (the reference's procedure, 5.3.1: one grid step per DEM evaluation), morl_model
+(MORL-A2C planning in a response model, agents.calibration_model), proxy_bo (the same model, no
+agent: the state most likely in tolerance anywhere on the grid; a baseline that uses the same prior
+knowledge as MORL), cma, tpe (cold: no prior knowledge).
+
 --mode synthetic (default, minutes): the proxy is an analytic response surface, the 'material'
 the same surface shifted by --shift deg (a different material with the same trends).
 --mode live: the material's live DEM scenes, MORL pre-trained on agents/data/pretraining_proxy.csv
@@ -24,6 +29,7 @@ import numpy as np
 
 import agents.calibration_live  # noqa: F401  (first: its code version is that of the engine imported here)
 from agents.calibration import GRID, CachedEvaluator, CalibConfig, MorlA2C, Target, calibrate, pretrain
+from agents.calibration_model import calibrate_planned
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
 
@@ -87,6 +93,27 @@ def run_tpe(evaluate, target: Target, budget: int, seed: int) -> int:
     return hit["n"]
 
 
+def run_proxy_bo(evaluate, target: Target, prior, budget: int, seed: int) -> int:
+    """Bayesian optimisation on the grid: the model of agents.calibration_model (proxy prior plus a
+    GP on the run's own residuals); next state = the most probable hit not yet simulated."""
+    from agents.calibration_model import ResponseModel
+
+    ev = CachedEvaluator(evaluate)
+    model = ResponseModel(*prior)
+    idx = GRID.random(np.random.default_rng(seed))
+    while True:
+        angles, new = ev(idx)
+        if new:
+            model.add(idx, angles)
+        if target.hit(*angles):
+            return ev.calls
+        if ev.calls >= budget:
+            return budget + 1
+        p = model.hit_probability(target)
+        p[list(ev.cache)] = -1.0
+        idx = GRID.unflat(int(np.argmax(p)))
+
+
 def _scenes_live(material: str, cache_dir: Path):
     """The live scenes of the calibration (dem.scenes.*.live_config), density adjusted, cached on disk."""
     from agents.calibration_live import LiveEvaluator
@@ -100,6 +127,17 @@ def _scenes_live(material: str, cache_dir: Path):
     bulk, _ = adjust_density(table_5_1(material), sc, cache_dir)
     return LiveEvaluator(LiftingCylinder(bulk, sc, cache_dir), RotatingDrum(bulk, dc, cache_dir), cache_dir,
                          run_id=f"baselines-{material}")
+
+
+def _proxy_arrays(mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """The proxy's (static, dynamic) arrays over the grid: the analytic surface or the table."""
+    if mode == "synthetic":
+        from calibration.surfaces import surface_table
+
+        return surface_table()
+    from agents.pretraining import load_table
+
+    return load_table()
 
 
 def _plot(counts: dict[str, list[int]], budget: int, path: Path, title: str) -> None:
@@ -129,6 +167,8 @@ def main() -> None:
     ap.add_argument("--live", action="store_true", help="same as --mode live")
     ap.add_argument("--material", default="plastic_granulate")
     ap.add_argument("--starts", type=int, default=10)
+    ap.add_argument("--first", type=int, default=0,
+                    help="index of the first start (split a run over processes)")
     ap.add_argument("--budget", type=int, default=100)
     ap.add_argument("--shift", type=float, default=2.0)
     ap.add_argument("--pretrain-episodes", type=int, default=3000)
@@ -163,30 +203,50 @@ def main() -> None:
         args.out.mkdir(parents=True, exist_ok=True)
         if ckpt.exists():
             done = json.loads(ckpt.read_text())
-            if done.get("budget") != args.budget or done.get("cache") != str(material.path):
+            if (done.get("budget"), done.get("cache"), done.get("first", 0)) != \
+                    (args.budget, str(material.path), args.first):
                 print(f"{ckpt}: made with another budget or scene/code version; starting afresh", flush=True)
                 done = {}
         print(f"live: {material.static.n_particles if material.static.n_particles else ''} cache "
               f"{material.path} ({len(material)} states there already)", flush=True)
     methods = args.methods.split(",")
+    unknown = set(methods) - {"morl", "morl_model", "proxy_bo", "cma", "tpe"}
+    if unknown:
+        ap.error(f"--methods: unknown {sorted(unknown)}; choose from morl, morl_model, proxy_bo, cma, tpe")
     agent = MorlA2C(CalibConfig(seed=0))
     if "morl" in methods:  # the baselines start cold: no pre-training for them
         pretrain(agent, proxy, target, args.pretrain_episodes, target_jitter_deg=args.jitter)
+    prior = None
+    model_agent = MorlA2C(CalibConfig(seed=0))
+    if {"morl_model", "proxy_bo"} & set(methods):
+        from agents.calibration import table_evaluator
+        from agents.calibration_model import smooth_table
+
+        prior = smooth_table(*_proxy_arrays(args.mode))[:2]
+        if "morl_model" in methods:
+            pretrain(model_agent, table_evaluator(*prior), target, args.pretrain_episodes,
+                     target_jitter_deg=args.jitter)
     counts: dict[str, list[int]] = {m: list(done.get("counts", {}).get(m, [])) for m in methods}
     runners = {"morl": lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(
                    calibrate(copy.deepcopy(agent), material, target, args.budget, seed=1000 + k,
                              mask_off_grid=args.mode == "live")),
+               "morl_model": lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(
+                   calibrate_planned(copy.deepcopy(model_agent), material, target, prior, args.budget,
+                                     seed=1000 + k)),
+               "proxy_bo": lambda k: run_proxy_bo(material, target, prior, args.budget, 1000 + k),
                "cma": lambda k: run_cma(material, target, args.budget, k),
                "tpe": lambda k: run_tpe(material, target, args.budget, k)}
-    todo = [(k, m) for k in range(args.starts) for m in methods if len(counts[m]) <= k]
+    todo = [(k, m) for k in range(args.first, args.first + args.starts) for m in methods
+            if len(counts[m]) <= k - args.first]
     for k, m in tqdm(todo, desc=f"{args.material} starts x methods", unit="run"):
-        if len(counts[m]) != k:
+        if len(counts[m]) != k - args.first:
             continue  # an earlier start of this method is missing (another --methods): keep order
         counts[m].append(int(runners[m](k)))
         print(f"start {k}: {m} {counts[m][-1]} evaluations", flush=True)
         if args.mode == "live":
             sim = material.simulated
-            ckpt.write_text(json.dumps({"budget": args.budget, "cache": str(material.path), "counts": counts,
+            ckpt.write_text(json.dumps({"budget": args.budget, "first": args.first,
+                                        "cache": str(material.path), "counts": counts,
                                         "target": target.__dict__, "simulated_by_last_process": sim},
                                        indent=1))
             _plot(counts, args.budget, args.out / f"baselines_{args.material}_live.png",

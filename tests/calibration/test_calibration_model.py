@@ -1,0 +1,105 @@
+"""The response model and the model-based MORL calibration (agents.calibration_model)."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+from calibration.surfaces import surface, surface_table
+
+from agents.calibration import GRID, CalibConfig, MorlA2C, Target, calibrate, pretrain, table_evaluator
+from agents.calibration_model import PlanConfig, ResponseModel, calibrate_planned, smooth_table
+
+TGT = Target(30.0, 34.0, 1.0)
+
+
+def _flat_states(n: int, seed: int) -> list[tuple[int, ...]]:
+    rng = np.random.default_rng(seed)
+    return [GRID.random(rng) for _ in range(n)]
+
+
+def test_model_without_data_is_the_prior_with_its_spread():
+    s, d = surface_table()
+    m = ResponseModel(s, d, PlanConfig(linear_sd_deg=0.0, residual_sd_deg=6.0, noise_sd_deg=1.5))
+    assert np.allclose(m.mean[:, 0], s.ravel()) and np.allclose(m.mean[:, 1], d.ravel())
+    assert np.allclose(m.sd, math.hypot(6.0, 1.5))
+
+
+def test_model_learns_a_global_offset_from_a_few_states():
+    """A material 5 deg steeper (static) and 3 deg steeper (dynamic) than the proxy everywhere: after
+    six simulated states the linear part carries the offset to states far from them."""
+    s, d = surface_table()
+    rms = {}
+    for lin in (0.0, 4.0):
+        m = ResponseModel(s, d, PlanConfig(noise_sd_deg=0.5, linear_sd_deg=lin))
+        for idx in _flat_states(6, 1):
+            a, b = surface(GRID.params(idx))
+            m.add(idx, (a + 5.0, b + 3.0))
+        err = m.mean - np.stack([s.ravel() + 5.0, d.ravel() + 3.0], axis=1)
+        rms[lin] = np.sqrt(np.mean(err ** 2, axis=0))
+        if lin:
+            assert np.median(np.abs(err), axis=0).max() < 1.0  # within the tolerance of Table 5.1
+    assert (rms[4.0] < 0.4 * rms[0.0]).all()  # the RBF part alone forgets the offset away from the data
+
+
+def test_model_interpolates_its_data_within_the_noise_and_is_surer_there():
+    s, d = surface_table()
+    m = ResponseModel(np.zeros_like(s), np.zeros_like(d), PlanConfig(noise_sd_deg=0.5))
+    states = _flat_states(8, 2)
+    for idx in states:
+        m.add(idx, surface(GRID.params(idx)))
+    for idx in states:
+        k = GRID.flat(idx)
+        assert m.mean[k] == pytest.approx(np.array(surface(GRID.params(idx))), abs=1.0)
+    seen = [GRID.flat(i) for i in states]
+    assert m.sd[seen].max() < np.median(m.sd)
+
+
+def test_hit_probability_is_a_probability_and_peaks_in_tolerance():
+    s, d = surface_table()
+    m = ResponseModel(s, d)
+    p = m.hit_probability(TGT)
+    assert p.min() >= 0.0 and p.max() <= 1.0
+    best = int(np.argmax(p))
+    assert abs(s.ravel()[best] - TGT.static_deg) < 2.0 and abs(d.ravel()[best] - TGT.dynamic_deg) < 2.0
+
+
+def test_smooth_table_keeps_trends_and_refuses_gaps():
+    s, d = surface_table()
+    noisy = s + np.random.default_rng(0).normal(0.0, 3.0, s.shape)
+    ss, _, info = smooth_table(noisy, d)
+    assert np.sqrt(np.mean((ss - s) ** 2)) < 1.5  # the noise (3 deg sd) is mostly removed
+    assert info["degree"] >= 1
+    s_gap = s.copy()
+    s_gap[0, 0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="complete table"):
+        smooth_table(s_gap, d)
+
+
+@pytest.fixture(scope="module")
+def model_agent():
+    s, d = surface_table()
+    agent = MorlA2C(CalibConfig(seed=0))
+    pretrain(agent, table_evaluator(s, d), TGT, 300, target_jitter_deg=3.0)
+    return agent
+
+
+def test_planning_calibrates_a_shifted_material_in_fewer_evaluations(model_agent):
+    """The material is the proxy shifted by 4 deg: the planned calibration hits in a few DEM
+    evaluations from every start (7 in the median when written), fewer than one grid step per
+    evaluation."""
+    prior = surface_table()
+    material = lambda p: surface(p, 4.0)  # noqa: E731
+    planned, stepped = [], []
+    for k in range(5):
+        r = calibrate_planned(copy.deepcopy(model_agent), material, TGT, prior, max_evaluations=40,
+                              seed=100 + k,
+                              cfg=PlanConfig(retrain_episodes=5))
+        assert r.success and TGT.hit(*r.angles)
+        planned.append(r.evaluations)
+        s = calibrate(copy.deepcopy(model_agent), material, TGT, 40, seed=100 + k, mask_off_grid=True)
+        stepped.append(s.evaluations if s.success else 41)
+    assert np.median(planned) <= 10, planned  # the issue's goal for the live median
+    assert np.median(planned) < np.median(stepped), (planned, stepped)
