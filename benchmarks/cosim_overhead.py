@@ -173,16 +173,18 @@ def master_loop(path: Path, fanout: bool = True, spin_us: float = 0.0
     return run, sim.close
 
 
-def serve(folder: Path, fmu: Path, name: str, endpoint: str) -> subprocess.Popen:
-    """`cosim serve` of one lag FMU in another process; returns once it is ready."""
-    return serve_spec(folder, {"name": name, "kind": "fmu", "source": str(fmu)}, endpoint)
+def serve(folder: Path, fmu: Path, name: str, endpoint: str, cpu: int | None = None) -> subprocess.Popen:
+    """`cosim serve` of one lag FMU in another process (on CPU ``cpu``, if given); returns once it
+    is ready."""
+    return serve_spec(folder, {"name": name, "kind": "fmu", "source": str(fmu)}, endpoint, cpu)
 
 
-def serve_spec(folder: Path, spec: dict, endpoint: str) -> subprocess.Popen:
+def serve_spec(folder: Path, spec: dict, endpoint: str, cpu: int | None = None) -> subprocess.Popen:
     """`cosim serve` of one participant spec in another process; returns once it is ready."""
     path = folder / f"serve_{spec['name']}.yaml"
     path.write_text(yaml.safe_dump(spec))
     cmd = [sys.executable, "-m", "cosim.cli", "serve", str(path), "--endpoint", endpoint]
+    cmd += ["--cpu", str(cpu)] if cpu is not None else []
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     return _wait_ready(proc, READY_PREFIX)
 
@@ -207,6 +209,19 @@ def stop(procs: list[subprocess.Popen]) -> None:
 
 
 # -- (iv) the bare round trip -------------------------------------------------------------
+
+
+def pinned_cpus() -> list[int]:
+    """Two CPUs to put two servers on (``cosim serve --cpu``), or none on a one-CPU machine."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return cpus[:2] if len(cpus) > 1 else []
+
+
+def start_bare_server(endpoint: str, cpu: int | None = None) -> subprocess.Popen:
+    """A bare server (:func:`bare_server`) in another process, on CPU ``cpu`` if given."""
+    cmd = [sys.executable, __file__, "--bare-server", endpoint]
+    cmd += ["--bare-cpu", str(cpu)] if cpu is not None else []
+    return _wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True), "bare: ready")
 
 
 def bare_server(endpoint: str) -> None:
@@ -393,11 +408,14 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
         stack.callback(close)
         remote_runs = {}
         cases = [("zenoh1", ["a"]), ("zenoh2", ["a", "b"]), ("zenoh2_sep", ["a", "b"])]
+        cases += [("zenoh2_pin", ["a", "b"])] if pinned_cpus() else []
         if args.spin_us:
             cases += [("zenoh1_spin", ["a"]), ("zenoh2_spin", ["a", "b"])]
         for case, names in cases:
             endpoints = {name: free_endpoint() for name in names}
-            procs = [serve(folder, fmu, name, ep) for name, ep in endpoints.items()]
+            cpus = pinned_cpus() if case.endswith("_pin") else [None] * len(names)
+            procs = [serve(folder, fmu, name, ep, cpu)
+                     for (name, ep), cpu in zip(endpoints.items(), cpus, strict=True)]
             stack.callback(stop, procs)
             run, close = master_loop(scenario_file(folder, fmu, endpoints, len(names), remote_steps),
                                      fanout=case != "zenoh2_sep",
@@ -468,8 +486,11 @@ def main() -> None:
     parser.add_argument("--spin-us", type=float, default=0.0,
                         help="also run the remote cases polling this long for a reply before blocking")
     parser.add_argument("--bare-server", metavar="ENDPOINT", help=argparse.SUPPRESS)
+    parser.add_argument("--bare-cpu", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.bare_server:
+        if args.bare_cpu is not None:  # as `cosim serve --cpu` does, before zenoh starts its threads
+            os.sched_setaffinity(0, {args.bare_cpu})
         bare_server(args.bare_server)
         return
 
@@ -481,14 +502,18 @@ def main() -> None:
     results: dict[str, dict[str, Figure]] = {}
     with tempfile.TemporaryDirectory(prefix="cosim_overhead_") as tmp, contextlib.ExitStack() as stack:
         endpoints = [free_endpoint(), free_endpoint()]
-        procs = [_wait_ready(subprocess.Popen([sys.executable, __file__, "--bare-server", endpoint],
-                                              stdout=subprocess.PIPE, text=True), "bare: ready")
-                 for endpoint in endpoints]
+        pinned = {cpu: free_endpoint() for cpu in pinned_cpus()}  # bare servers on one CPU each
+        procs = [start_bare_server(endpoint) for endpoint in endpoints]
+        procs += [start_bare_server(endpoint, cpu) for cpu, endpoint in pinned.items()]
         stack.callback(stop, procs)
         bare = {}
-        for case, eps, kind in (("rt", endpoints[:1], "get"), ("rt2", endpoints, "get"),
-                                ("ps", endpoints[:1], "pubsub"), ("ps2", endpoints, "pubsub"),
-                                ("fan2", endpoints, "fanout")):
+        bare_cases = [("rt", endpoints[:1], "get"), ("rt2", endpoints, "get"),
+                      ("ps", endpoints[:1], "pubsub"), ("ps2", endpoints, "pubsub"),
+                      ("fan2", endpoints, "fanout")]
+        if pinned:  # the reference is the fastest get: pinned or not
+            bare_cases += [(f"rt_pin{k}", [ep], "get") for k, ep in enumerate(pinned.values())]
+            bare_cases += [("fan2_pin", list(pinned.values()), "fanout")]
+        for case, eps, kind in bare_cases:
             bare[case], close = bare_loop(eps, kind)
             stack.callback(close)
         for kind, fmu in fmus.items():
@@ -519,7 +544,9 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
               "zenoh1_spin": "(iii) 1 FMU, reply polled first", "zenoh2_spin": "(iii) 2 FMUs, polled first",
               "rt": "(iv) bare zenoh get round trip", "rt2": "(iv) 2 bare round trips at once",
               "ps": "(iv) bare put/put round trip", "ps2": "(iv) 2 bare put/put at once",
-              "fan2": "(iv) bare fan-out to 2"}
+              "fan2": "(iv) bare fan-out to 2",
+              "zenoh2_pin": "(iii) 2 FMUs, servers on 2 CPUs", "rt_pin0": "(iv) bare get, server on CPU 0",
+              "rt_pin1": "(iv) bare get, server on CPU 1", "fan2_pin": "(iv) bare fan-out, 2 CPUs"}
     for case, label in labels.items():
         if case not in results[kinds[0]]:
             continue
@@ -533,6 +560,10 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
     c = {case: v[0] for case, v in results["compiled"].items()}
     m = {case: v[1] for case, v in results["compiled"].items()}
     q = {case: v[2] for case, v in results["compiled"].items()}
+    for figures in (c, m, q):  # the reference: the fastest bare get, its server pinned or not
+        figures["rt_unpinned"] = figures["rt"]
+        figures["rt"] = min(v for case, v in figures.items() if case == "rt" or case.startswith("rt_pin"))
+    pin = "zenoh2_pin" if "zenoh2_pin" in c else "zenoh2"
     p = {case: v[0] for case, v in results["pythonfmu"].items()}
     inproc_ratio = c["inproc"] / c["fmpy"]
     zenoh_ratio = max(c["zenoh1"], c["zenoh2"]) / c["rt"]
@@ -540,14 +571,16 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
     zenoh_ratio_med = max(m["zenoh1"], m["zenoh2"]) / m["rt"]
     print(f"\nin-process / fmpy loop: compiled {inproc_ratio:.2f}x, pythonfmu {p['inproc'] / p['fmpy']:.2f}x "
           f"(goal <= 1.5x); master overhead {c['inproc'] - c['fmpy']:.2f} us/step")
-    print("over zenoh (compiled), best run / median run / 10th percentiles:")
+    print("over zenoh (compiled), best run / median run / 10th percentiles; the bare get is the fastest "
+          f"of its server pinned to a CPU or not ({c['rt']:.1f} us best; unpinned {c['rt_unpinned']:.1f}):")
     for case, ref, what in (("zenoh1", "rt", "1 remote over the bare get (the goal, <= 1.3x)"),
                             ("zenoh2", "rt", "2 remotes over the bare get (the goal, <= 1.3x)"),
                             ("zenoh1", "ps", "1 remote over the bare put/put (what a step takes)"),
                             ("zenoh2", "rt2", "2 remotes over 2 bare gets at once"),
                             ("zenoh2", "ps2", "2 remotes over 2 bare put/put at once"),
                             ("zenoh2", "fan2", "2 remotes over the bare fan-out (their floor)"),
-                            ("zenoh2_sep", "zenoh2", "2 remotes without the fan-out over with it")):
+                            ("zenoh2_sep", "zenoh2", "2 remotes without the fan-out over with it"),
+                            (pin, "rt", "2 remotes, servers on 2 CPUs, over the bare get")):
         print(f"  {what:<54}{c[case] / c[ref]:6.2f}x {m[case] / m[ref]:6.2f}x {q[case] / q[ref]:6.2f}x")
     print(f"  two bare put/put at once cost {m['ps2'] / m['ps']:.2f}x one (medians) on {os.cpu_count()} "
           f"cores, where 3 processes (master and 2 servers) each burn CPU on every round trip")
@@ -571,6 +604,9 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
           f"zenoh2_over_ps2={c['zenoh2'] / c['ps2']:.2f} zenoh2_sep_us={c['zenoh2_sep']:.1f} "
           f"zenoh_fan2_us={c['fan2']:.1f} zenoh2_over_fan2={c['zenoh2'] / c['fan2']:.2f} "
           f"fanout_gain_med={m['zenoh2_sep'] / m['zenoh2']:.2f} "
+          f"zenoh2_pin_us={c[pin]:.1f} zenoh_ratio_pinned={max(c['zenoh1'], c[pin]) / c['rt']:.2f} "
+          f"zenoh_ratio_pinned_med={max(m['zenoh1'], m[pin]) / m['rt']:.2f} "
+          f"zenoh_rt_unpinned_us={c['rt_unpinned']:.1f} "
           f"py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} py_zenoh1_us={p['zenoh1']:.1f} "
           f"py_zenoh2_us={p['zenoh2']:.1f} slow2_jacobi_us={slow['jacobi'][0]:.0f} "
           f"slow2_gs_us={slow['gauss-seidel'][0]:.0f} load={max(load):.1f}"

@@ -30,10 +30,32 @@ def register(app: typer.Typer) -> None:
             help="Answer only the master of this run id (default: any run).")] = None,
         once: Annotated[bool, typer.Option(
             help="Exit after the first run ends (terminated, or its master died).")] = False,
+        cpu: Annotated[str | None, typer.Option(
+            help="Run only on these CPUs, e.g. 1 or 0,2 (default: any). Serving two participants "
+            "from two processes on a busy host, give each its own CPU: a server woken on the "
+            "master's CPU otherwise waits there for the other (README, transport).")] = None,
     ) -> None:
         """Serve one participant to a master in another process or on another host."""
+        if cpu is not None:
+            pin_to_cpus(cpu)
         serve_file(participant_yaml, endpoint=endpoint, run=run, once=once)
         _exit_without_finalising()
+
+
+def pin_to_cpus(text: str) -> set[int]:
+    """Restrict this process (and the threads it starts from now on) to the CPUs ``text`` lists
+    (``"1"``, ``"0,2"``); a CPU this process may not use is refused naming ``--cpu``."""
+    allowed = os.sched_getaffinity(0)
+    try:
+        cpus = {int(part) for part in text.split(",") if part.strip()}
+    except ValueError:
+        cpus = set()
+    if not cpus or not cpus <= allowed:
+        raise typer.BadParameter(f"'{text}' is not a list of CPUs this process may use: give one or "
+                                 f"more of {','.join(map(str, sorted(allowed)))}, comma-separated",
+                                 param_hint="--cpu")
+    os.sched_setaffinity(0, cpus)  # before zenoh starts its threads, which inherit it
+    return cpus
 
 
 def _exit_without_finalising() -> None:

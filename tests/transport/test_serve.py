@@ -165,6 +165,29 @@ def test_serve_a_bad_endpoint_says_how_to_write_one(tmp_path):
     assert "'127.0.0.1:7447' is not a zenoh locator" in proc.stderr and "tcp/HOST:PORT" in proc.stderr
 
 
+def test_serve_runs_on_the_cpu_it_is_given_and_refuses_one_it_may_not_use(tmp_path, serve, endpoint):
+    import os
+    from pathlib import Path
+
+    cpu = max(os.sched_getaffinity(0))
+    served = serve(lag_python_yaml(tmp_path), endpoint, "--cpu", str(cpu))
+    remote = RemoteParticipant.at("lag", endpoint, run_id="pin", timeout_s=20.0)
+    try:
+        remote.setup(0.0, {})
+        remote.step(0.0, 0.1)
+        assert remote.get_outputs()["n_steps"] == 1
+        tasks = Path(f"/proc/{served.proc.pid}/task")
+        allowed = {line.split(":")[1].strip() for tid in tasks.iterdir()
+                   for line in (tid / "status").read_text().splitlines()
+                   if line.startswith("Cpus_allowed_list")}
+        assert allowed == {str(cpu)}  # zenoh's threads too: they started after the pin
+    finally:
+        remote.terminate()
+    bad = _serve_fails(*serve_command(lag_python_yaml(tmp_path, "other"), endpoint)[3:], "--cpu", "999")
+    assert bad.returncode == 2
+    assert "--cpu" in bad.stderr and "'999' is not a list of CPUs this process may use" in bad.stderr
+
+
 def test_serve_on_a_port_in_use_says_so(tmp_path, serve, endpoint):
     serve(lag_python_yaml(tmp_path), endpoint)
     proc = _serve_fails(*serve_command(lag_python_yaml(tmp_path, "other"), endpoint)[3:])
