@@ -2,7 +2,9 @@
 
 Steps: the material of Table 5.1 -> density adjusted by the cylinder fill -> MORL-A2C pre-trained
 on the proxy table with the material's targets -> re-trained against the live DEM scenes (every
-iteration printed; a fresh random state after 30 iterations without success) -> the calibrated
+iteration printed; a fresh random state after 30 iterations without success; by default the agent
+plans in a response model and only its proposals are simulated, ``method: model``, see
+agents.calibration_model; ``method: steps`` is 5.3.1 literally) -> the calibrated
 set, written with its provenance (coarse-graining factor included) and plots like Figs. 5.15,
 5.18, 5.20 (angles and reward per iteration) and 5.14 (pre-training returns).
 """
@@ -13,11 +15,11 @@ import json
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 
 class SceneSizes(BaseModel):
@@ -46,6 +48,10 @@ class CalibrationConfig(BaseModel):
     pretrain_max_steps: int = Field(100, ge=1, description="Steps per pre-training episode (5.5: 100).")
     pretrain_target_jitter_deg: float = Field(3.0, ge=0, description="Targets drawn within +-this of the "
                                               "material's per pre-training episode (generalisation).")
+    method: Literal["model", "steps"] = Field(
+        "model", description="'model': the agent plans in a response model (proxy + GP on this run's live "
+        "residuals) and only its proposals are simulated (agents.calibration_model); 'steps': the "
+        "reference's 5.3.1 literally, one grid step per DEM evaluation.")
     max_evaluations: int = Field(60, ge=1, description="Live DEM evaluations before giving up.")
     restart_after: int = Field(30, ge=1, description="Iterations without success before a random restart.")
     mask_off_grid: bool = Field(True, description="Live re-training never steps off the grid (false: the "
@@ -58,6 +64,13 @@ class CalibrationConfig(BaseModel):
     eval_cache: bool = Field(True, description="Reuse live evaluations of the same state, scenes and code "
                              "version from earlier runs (saves time; they still count as evaluations).")
     output_dir: str | None = Field(None, description="Results folder; default results/calibration/MATERIAL.")
+
+    @model_validator(mode="after")
+    def _model_needs_a_table(self) -> CalibrationConfig:
+        if self.method == "model" and not self.pretrain_table:
+            raise ValueError("method 'model' needs pretrain_table (the response model's prior): set "
+                             "pretrain_table or use method: steps")
+        return self
 
 
 def load_config(path: Path) -> CalibrationConfig:
@@ -163,11 +176,21 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
          f"{bulk.upscaling}")
     agent = MorlA2C(CalibConfig(seed=cfg.seed))
     pre: dict = {"episodes": 0}
+    prior = None
+    if cfg.method == "model":
+        from agents.calibration_model import smooth_table
+        from agents.pretraining import load_table
+
+        prior = smooth_table(*load_table(Path(cfg.pretrain_table)))[:2]
     if cfg.pretrain_table and cfg.pretrain_episodes:
         from agents.pretraining import load_table, surrogate_evaluator
 
         s_tab, d_tab = load_table(Path(cfg.pretrain_table))
         table, fit = surrogate_evaluator(s_tab, d_tab)
+        if prior is not None:  # the agent learns the trends of the model it will plan in
+            from agents.calibration import table_evaluator
+
+            table = table_evaluator(*prior)
         t0 = time.perf_counter()
         returns = pretrain(agent, table, target, cfg.pretrain_episodes, cfg.pretrain_max_steps, cfg.seed,
                            cfg.pretrain_target_jitter_deg)
@@ -202,11 +225,18 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
              f"reward {st.reward:+.3f}  evals {st.evaluations}{_note(st)}{src}")
 
     t0 = time.perf_counter()
-    res = calibrate(agent, live, target, cfg.max_evaluations, cfg.restart_after, seed=cfg.seed + 1,
-                    on_step=show, mask_off_grid=cfg.mask_off_grid)
+    if cfg.method == "model":
+        from agents.calibration_model import calibrate_planned
+
+        res = calibrate_planned(agent, live, target, prior, cfg.max_evaluations, cfg.restart_after,
+                                seed=cfg.seed + 1, on_step=show)
+    else:
+        res = calibrate(agent, live, target, cfg.max_evaluations, cfg.restart_after, seed=cfg.seed + 1,
+                        on_step=show, mask_off_grid=cfg.mask_off_grid)
     summary = {"material": bulk.provenance(), "target": target.__dict__, "success": res.success,
                "params": res.params, "angles_deg": res.angles, "evaluations": res.evaluations,
-               "iterations": res.iterations, "live_wall_s": round(time.perf_counter() - t0, 1),
+               "iterations": res.iterations, "method": cfg.method,
+               "live_wall_s": round(time.perf_counter() - t0, 1),
                "pretraining": pre, "static_scene": asdict(static.cfg), "dynamic_scene": asdict(drum.cfg),
                "particles": {"static": static.n_particles, "dynamic": drum.n_particles},
                "simulated": live.simulated, "from_disk_cache": live.from_disk,

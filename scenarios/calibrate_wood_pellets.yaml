@@ -6,6 +6,7 @@ adjust_density: true    # cylinder-fill density adjustment (5.2.1): ~1328 kg/m^3
 pretrain_table: agents/data/pretraining_proxy.csv   # a sphere proxy, as in the reference (5.4: pre-trained on spheres)
 pretrain_episodes: 3000
 pretrain_max_steps: 100
+method: model           # plan in a response model (proxy + GP on live residuals), simulate the proposals; "steps": 5.3.1 literally
 max_evaluations: 60
 restart_after: 30       # 5.4: a random restart after 30 iterations without success
 seed: 0

@@ -31,7 +31,7 @@ RUNNER = textwrap.dedent("""
 
 
 def _config(tmp_path: Path, **over) -> Path:
-    cfg = {"material": "plastic_granulate", "adjust_density": True, "pretrain_table": None,
+    cfg = {"material": "plastic_granulate", "adjust_density": True, "pretrain_episodes": 20,
            "max_evaluations": 2, "validate_draw_down": False,
            "static_deg": 45.0, "dynamic_deg": 45.0, "tolerance_deg": 44.0,
            "scenes": {"static": {"diameter_m": 0.06, "fill_height_m": 0.02, "lift_speed_m_s": 0.06,
@@ -50,7 +50,7 @@ def test_calibrate_cli_on_a_tiny_scene(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "iter   0" in proc.stdout and "calibrated plastic_granulate" in proc.stdout
     res = json.loads((tmp_path / "out" / "result.json").read_text())
-    assert res["success"] and res["evaluations"] == 1
+    assert res["success"] and res["evaluations"] == 1 and res["method"] == "model"
     s, d = res["angles_deg"]
     assert 1.0 < s < 89.0 and 1.0 < d < 89.0
     assert res["material"]["upscaling"] == 1.3  # the coarse-graining factor travels with the result
@@ -92,6 +92,9 @@ def test_config_errors_name_file_and_field(tmp_path):
         load_config(bad)
     msg = str(e.value)
     assert "calibrate_tiny.yaml: max_evaluations" in msg and "colour" in msg
+    with pytest.raises(typer.BadParameter, match="method 'model' needs pretrain_table"):
+        load_config(_config(tmp_path, pretrain_table=None))
+    assert load_config(_config(tmp_path, pretrain_table=None, method="steps")).method == "steps"
 
 
 def test_shipped_scenarios_validate():
