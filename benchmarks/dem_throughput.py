@@ -36,6 +36,7 @@ sys.path.insert(0, str(ROOT))
 import dem  # noqa: E402
 from dem.errors import DemWarning  # noqa: E402
 from dem.insertion import random_in_box  # noqa: E402
+from dem.kernels import driver  # noqa: E402
 from dem.kernels import sync as team_sync  # noqa: E402
 from dem.materials import Materials  # noqa: E402
 
@@ -95,16 +96,19 @@ def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: in
     if full:
         sim._materials = materials(True)
     sim.step(70)  # compile, warm up and (parallel=None) time serial against parallel
+    builds = int(sim.ctl[driver.C_NBUILD])
     t0, c0 = time.perf_counter(), time.process_time()
     sim.step(steps)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    builds = int(sim.ctl[driver.C_NBUILD]) - builds
     team_on = sim._kern.parallel and team
     alone = team_on and sim._team_sync[team_sync.GATE] == -1  # the partner never started: chunk 0 ran all
     label = ("thread team" + (" (partner never started: ran alone)" if alone else "")) if team_on else \
         "parallel, 2 regions/step"
     return {"psps": sim.n * steps / wall, "psps_cpu": sim.n * steps / cpu, "bpp": sim.memory_bytes() // sim.n,
             "kernels": label if sim._kern.parallel else "serial",
-            "wait": max(sim.team_wait_fraction()) if team_on else 0.0, "alone": alone}
+            "wait": max(sim.team_wait_fraction()) if team_on else 0.0, "alone": alone,
+            "steps_per_build": steps / max(builds, 1)}
 
 
 def start_burners(k: int) -> list[subprocess.Popen]:
@@ -206,7 +210,8 @@ def main() -> None:
             r = best[key]
             wait = f", waits {100 * r['wait']:.0f}% at barriers" if r["wait"] else ""
             print(f"{label} {r['psps']:.3e} particle-steps/s wall ({r['kernels']}{wait}), "
-                  f"{r['psps_cpu']:.3e} per CPU second")
+                  f"{r['psps_cpu']:.3e} per CPU second, a list rebuild every {r['steps_per_build']:.0f} "
+                  "steps")
     two, regions = best["5k_2t"]["psps"], best["5k_2t_regions"]["psps"]
     print(f"2 threads / 1 thread (5k, wall): thread team {two / best['5k_1t']['psps']:.2f}, "
           f"two regions per step {regions / best['5k_1t']['psps']:.2f}")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
 from dem.kernels.contact_law import contact_law_pre
@@ -69,19 +70,21 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm,
         for d in range(3):
             fb[i, d] = 0.0
             tb[i, d] = 0.0
-    for i in range(lo, hi):
+    for i0 in range(lo, hi):
+        i = np.uint32(i0)  # unsigned indices: no negative-index fix-up per access
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         vix, viy, viz = v[i, 0], v[i, 1], v[i, 2]
         wix, wiy, wiz = omega[i, 0], omega[i, 1], omega[i, 2]
         ri = radius[i]
         mi = mass[i]
-        ti = mtype[i]
+        ti = np.uint32(mtype[i])
         fx = fy = fz = 0.0
         tx = ty = tz = 0.0
         was = tm[i]
         now = 0
-        for k in range(cnt[i]):
-            j = nbr[i, k]
+        for k0 in range(cnt[i]):
+            k = np.uint32(k0)
+            j = np.uint32(nbr[i, k])
             dx = xi - x[j, 0]
             dy = yi - x[j, 1]
             dz = zi - x[j, 2]
@@ -89,15 +92,15 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm,
             rsum = ri + rj
             d2 = dx * dx + dy * dy + dz * dz
             if d2 >= rsum * rsum:
-                if k >= 63 or (was >> k) & 1:  # the contact broke: its history goes
+                if k0 >= 63 or (was >> k0) & 1:  # the contact broke: its history goes
                     for e in range(3):
                         ht[i, k, e] = 0.0
                     if rolling:
                         for e in range(3):
                             hr[i, k, e] = 0.0
                 continue
-            if k < 63:
-                now |= 1 << k
+            if k0 < 63:
+                now |= 1 << k0
             dist = math.sqrt(d2)
             inv = 1.0 / dist
             nx, ny, nz = dx * inv, dy * inv, dz * inv
@@ -110,7 +113,7 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm,
             vry = viy - v[j, 1] - (cz * nx - cx * nz)
             vrz = viz - v[j, 2] - (cx * ny - cy * nx)
             mj = mass[j]
-            tj = mtype[j]
+            tj = np.uint32(mtype[j])
             area = 0.0
             if cohesion:
                 # overlap-circle radius^2 = (4 d^2 r_i^2 - (d^2 - r_j^2 + r_i^2)^2) / (4 d^2)
@@ -176,7 +179,7 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm,
                         hwt[i, w, e] = 0.0
                         hwr[i, w, e] = 0.0
                     continue
-                tw = int(walls[w, W_MTYPE])
+                tw = np.uint32(walls[w, W_MTYPE])
                 q0 = q1 = q2 = 0.0
                 if rolling:
                     q0, q1, q2 = hwr[i, w, 0], hwr[i, w, 1], hwr[i, w, 2]
@@ -317,7 +320,8 @@ def finish_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags, fbuf,
     """finish_forces for particles lo..hi-1; returns their largest squared displacement (drift)."""
     dmax = 0.0
     nch = fbuf.shape[0]
-    for i in range(lo, hi):
+    for i0 in range(lo, hi):
+        i = np.uint32(i0)  # unsigned indices: no negative-index fix-up per access
         fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
         tx, ty, tz = torque[i, 0], torque[i, 1], torque[i, 2]
         for c in range(nch - 1):

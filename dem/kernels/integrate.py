@@ -6,6 +6,7 @@ kick: the closing half kick (after the forces). FROZEN and BODY_MEMBER particles
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit, prange
 
 from dem.kernels.variants import serial_copy
@@ -29,7 +30,8 @@ def kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0, dt):  # pra
 def kick_drift_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags, x0, dt):  # pragma: no cover
     """kick_drift for particles lo..hi-1 (the same arithmetic per particle)."""
     dmax = 0.0
-    for i in range(lo, hi):
+    for i0 in range(lo, hi):
+        i = np.uint32(i0)  # unsigned indices: no negative-index fix-up per access
         if not (flags[i] & SKIP):
             h = 0.5 * dt / mass[i]
             hw = 0.5 * dt / inertia[i]
