@@ -102,7 +102,8 @@ def build_range(lo, hi, x, radius, flags, body_id, skin, dims, start, order, cel
     """build_rows for rows lo..hi-1; returns their largest row length."""
     kmax = nbr.shape[1]
     longest = 0
-    for i in range(lo, hi):
+    for i0 in range(lo, hi):
+        i = np.uint32(i0)  # unsigned indices: no negative-index fix-up per access
         c = cell_of[i]
         cx = c % dims[0]
         cy = (c // dims[0]) % dims[1]
@@ -117,9 +118,9 @@ def build_range(lo, hi, x, radius, flags, body_id, skin, dims, start, order, cel
         for oz in range(max(cz - 1, 0), min(cz + 2, dims[2])):
             for oy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
                 for ox in range(max(cx - 1, 0), min(cx + 2, dims[0])):
-                    cc = ox + dims[0] * (oy + dims[1] * oz)
+                    cc = np.uint32(ox + dims[0] * (oy + dims[1] * oz))
                     for p in range(start[cc], start[cc + 1]):
-                        j = order[p]
+                        j = np.uint32(order[np.uint32(p)])
                         if j <= i or (fi and (flags[j] & FROZEN)) or (bi >= 0 and body_id[j] == bi):
                             continue
                         dx = xi - x[j, 0]
@@ -136,7 +137,7 @@ def build_range(lo, hi, x, radius, flags, body_id, skin, dims, start, order, cel
                             nbr[i, m] = j
                             found = -1
                             for kk in range(cnt_old[i]):
-                                if nbr_old[i, kk] == j:
+                                if nbr_old[i, np.uint32(kk)] == j:
                                     found = kk
                                     break
                             for d in range(3):
