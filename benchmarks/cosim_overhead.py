@@ -10,7 +10,8 @@ communication step for:
   (iii) our master with that FMU served by `cosim serve` in another process (zenoh1), and
         with two such FMUs in two processes, coupled both ways under Jacobi (zenoh2: both steps
         in ONE fan-out publication, cosim.transport.fanout), and the same without the fan-out
-        (zenoh2_sep: a publication per participant, as in session 3), for the gain in one run;
+        (zenoh2_sep: a publication per participant, as in session 3), for the gain in one run,
+        and with the two servers on two CPUs (zenoh2_pin: `cosim serve --cpu 0` / `--cpu 1`);
   (iv)  bare zenoh round trips to another process, with payloads of a step's size, on the
         low-latency transport our steps take, answered in zenoh's network thread: a querier's
         get (rt, the issue's reference) and a publication answered by a publication (ps, what
@@ -18,6 +19,9 @@ communication step for:
         requests out before either reply is awaited, as the master does): the floor of zenoh2,
         as on 2 cores the master and both servers burn CPU on every round trip; and one
         publication to two servers over one session, answered by two (fan2: the bare fan-out);
+        the bare get also with its server pinned to each CPU (rt_pin0, rt_pin1) and the bare
+        fan-out to pinned servers (fan2_pin): the reference get is the fastest of rt, rt_pin0
+        and rt_pin1 (pinning must not buy our case a slower reference);
   (v)   two served Python participants whose steps sleep 1 ms each, coupled both ways: under
         Jacobi the master overlaps their steps (~1 ms + a round trip), under Gauss-Seidel it
         cannot (~2 ms + two round trips).
@@ -31,10 +35,15 @@ the load average are printed too). Ends with
 zenoh_ratio=...`` (compiled FMU; zenoh_ratio: the slower remote case over the bare get, of best
 runs; _p10 and _med of 10th percentiles and medians), then zenoh_rt2_us, zenoh1_ratio,
 zenoh2_over_rt2, the put/put references (zenoh_ps_us, zenoh_ps2_us, zenoh1_over_ps,
-zenoh2_over_ps2) and the rest. Before it: one step traced end to end on both sides
-(benchmarks/zenoh_step_trace.py), next to the two bare round trips.
+zenoh2_over_ps2), the fan-out's (zenoh2_sep_us, zenoh_fan2_us, zenoh2_over_fan2,
+fanout_gain_med: zenoh2_sep over zenoh2, medians), the pinned case's (zenoh2_pin_us,
+zenoh_ratio_pinned, zenoh_ratio_pinned_med, zenoh_rt_unpinned_us) and the rest. Before it: one
+step traced end to end on both sides (benchmarks/zenoh_step_trace.py), next to the two bare round
+trips, and the two-remote step traced with and without the fan-out. ``--spin-us N`` adds the
+remote cases with the reply polled N us before blocking (COSIM_ZENOH_SPIN_US).
 
     .venv/bin/python benchmarks/cosim_overhead.py [--steps 2000] [--remote-steps 200] [--repeats 25]
+        [--spin-us 30]
 """
 
 from __future__ import annotations
