@@ -334,7 +334,8 @@ class Simulation:
                                self._tm2[p, :n], self._bounds, pp, dt, rolling, coh, self._wall_table,
                                self._wmask[:n],
                                self._hwt[:n], self._hwr[:n], st.force, st.torque, self._fbuf, self._tbuf)
-        self._kern.finish_forces(st.x, st.v, st.omega, st.force, st.torque, st.mass, st.inertia, st.flags,
+        hm, hw = forces.half_kicks(st.mass, st.inertia, dt)
+        self._kern.finish_forces(st.x, st.v, st.omega, st.force, st.torque, st.mass, hm, hw, st.flags,
                                  self._fbuf, self._tbuf, self._bounds, self.gravity, dt, kick, False,
                                  self._x0[:n])
 

@@ -18,6 +18,7 @@ from dem.kernels.forces import (
     finish_forces,
     finish_forces_serial,
     finish_range,
+    half_kicks,
     pair_chunk,
     pair_forces,
     pair_forces_serial,
@@ -96,6 +97,7 @@ def advance(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, fl
     n = x.shape[0]
     half2 = 0.25 * skin * skin
     bodies = pack[0].shape[0] > 0
+    hm, hw = half_kicks(mass, inertia, dt)
     d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
     for s in range(nsteps):
         move_walls(walls, dt)  # walls at t + dt too, before the forces
@@ -110,7 +112,7 @@ def advance(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, fl
                     hwr[:n], force, torque, fbuf, tbuf)
         more = s + 1 < nsteps
         # the closing half kick, and (but after the last step) the next step's kick and drift
-        d2 = finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
+        d2 = finish_forces(x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds, gravity, dt,
                            True, more and not bodies, x0[:n])
         if bodies:
             clumps_step(pack, x, v, omega, force, torque, mass, gravity, dt)
@@ -142,17 +144,18 @@ def advance_team(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtyp
     # the rebuild's shared cell grid: chunk 0 bins, every chunk builds its own rows from it
     grid = (np.empty(8 * n + 1001, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
             np.empty(3, dtype=np.int64))
+    hm, hw = half_kicks(mass, inertia, dt)
     for t in prange(fbuf.shape[0]):
         team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
                    nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt,
-                   skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid)
+                   skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid, hm, hw)
     return sync[RESULT], sync[RESULT + 1]
 
 
 @njit(cache=True, nogil=True)
 def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
                nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt,
-               skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid):  # pragma: no cover - compiled
+               skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid, hm, hw):  # pragma: no cover
     """Chunk t's share of advance_team. Chunk 0 alone moves the walls (after its finish pass,
     which does not read them); the chunks take the rebuild decision from the same data."""
     nt = fbuf.shape[0]
@@ -198,8 +201,7 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
         waited += barrier(sync, t, nt, b)  # every force written
         more = s + 1 < nsteps
         lo, hi = bounds[t], bounds[t + 1]
-        red[8 * t] = finish_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf,
-                                  bounds,
+        red[8 * t] = finish_range(lo, hi, x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds,
                                   gravity, dt, True, more and nb == 0, x0[:n])
         if nb > 0:
             b += 1

@@ -299,25 +299,40 @@ def wall_contact(i, w, x, v, omega, radius, mass, mtype, walls, pp, ht, hr, dt, 
 
 
 @njit(parallel=True, cache=True, nogil=True)
-def finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
+def finish_forces(x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds, gravity, dt,
                   kick, drift, x0):  # pragma: no cover - compiled
     """force/torque += the buffers of the earlier chunks + m g; then, if kick, v += F dt / 2m.
 
     With ``drift`` (and kick) the next step's half kick and drift follow in the same pass (the
     same arithmetic as integrate.kick_drift); returns the largest squared displacement since
-    x0 then, else 0. One call of finish_range per chunk.
+    x0 then, else 0. hm, hw: half_kicks(mass, inertia, dt). One call of finish_range per chunk.
     """
     dmax = 0.0
     for c in prange(fbuf.shape[0]):
-        dmax = max(dmax, finish_range(bounds[c], bounds[c + 1], x, v, omega, force, torque, mass, inertia,
+        dmax = max(dmax, finish_range(bounds[c], bounds[c + 1], x, v, omega, force, torque, mass, hm, hw,
                                       flags, fbuf, tbuf, bounds, gravity, dt, kick, drift, x0))
     return dmax
 
 
+@njit(cache=True, nogil=True, error_model="numpy")  # a massless frozen particle: inf, never used
+def half_kicks(mass, inertia, dt):  # pragma: no cover - compiled
+    """(0.5 dt / m, 0.5 dt / I) per particle: the half kicks' factors, computed once per call of
+    the step loop (a loop LLVM vectorises); two divisions per particle inside the finish pass
+    cost ~20 us of a 5k step. The same expressions as before, so the kicks are bitwise equal."""
+    n = mass.shape[0]
+    hm = np.empty(n)
+    hw = np.empty(n)
+    for i in range(n):
+        hm[i] = 0.5 * dt / mass[i]
+        hw[i] = 0.5 * dt / inertia[i]
+    return hm, hw
+
+
 @njit(cache=True, nogil=True)  # no fastmath: its kicks must match integrate.py bitwise
-def finish_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
+def finish_range(lo, hi, x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds, gravity, dt,
                  kick, drift, x0):  # pragma: no cover - compiled
-    """finish_forces for particles lo..hi-1; returns their largest squared displacement (drift)."""
+    """finish_forces for particles lo..hi-1 (hm, hw: half_kicks); returns their largest squared
+    displacement (drift)."""
     dmax = 0.0
     nch = fbuf.shape[0]
     for i0 in range(lo, hi):
@@ -340,15 +355,15 @@ def finish_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags, fbuf,
         torque[i, 1] = ty
         torque[i, 2] = tz
         if kick and not (flags[i] & (FROZEN | BODY_MEMBER)):
-            h = 0.5 * dt / m
-            hw = 0.5 * dt / inertia[i]
+            h = hm[i]
+            hr = hw[i]
             for d in range(3):
                 v[i, d] += h * force[i, d]
-                omega[i, d] += hw * torque[i, d]
+                omega[i, d] += hr * torque[i, d]
             if drift:
                 for d in range(3):
                     v[i, d] += h * force[i, d]
-                    omega[i, d] += hw * torque[i, d]
+                    omega[i, d] += hr * torque[i, d]
                     x[i, d] += dt * v[i, d]
         if drift:
             dx = x[i, 0] - x0[i, 0]

@@ -22,6 +22,7 @@ from dem.kernels.driver import C_REQUEST, rebuild, rebuild_serial
 from dem.kernels.forces import (
     finish_forces,
     finish_forces_serial,
+    half_kicks,
     pair_forces,
     pair_forces_serial,
     wall_shift,
@@ -70,6 +71,7 @@ def advance_meshes(nsteps, x, v, omega, force, torque, radius, mass, inertia, mt
     n = x.shape[0]
     half2 = 0.25 * skin * skin
     nch = (n + CHUNK - 1) // CHUNK
+    hm, hw = half_kicks(mass, inertia, dt)
     for s in range(nsteps):
         d2 = kick_drift(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
         move_walls(walls, dt)
@@ -84,7 +86,7 @@ def advance_meshes(nsteps, x, v, omega, force, torque, radius, mass, inertia, mt
         pair_forces(x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n], hr2[p, :n],
                     tm2[p, :n], bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n], hwr[:n],
                     force, torque, fbuf, tbuf)
-        finish_forces(x, v, omega, force, torque, mass, inertia, flags, fbuf, tbuf, bounds, gravity, dt,
+        finish_forces(x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds, gravity, dt,
                       False, False, x0[:n])
         for m in meshes:
             scal = m[17]
