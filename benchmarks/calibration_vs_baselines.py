@@ -129,6 +129,28 @@ def _scenes_live(material: str, cache_dir: Path):
                          run_id=f"baselines-{material}")
 
 
+def steps_lower_bound(hits: list[tuple[int, ...]]) -> float:
+    """Median over uniformly random starts of the fewest DEM evaluations ONE grid step per evaluation
+    (5.3.1) can need: 1 + the L1 grid distance to the nearest known state in tolerance."""
+    if not hits:
+        return float("nan")
+    idx = np.array(np.unravel_index(np.arange(GRID.size), GRID.shape)).T
+    dist = np.min(np.abs(idx[:, None, :] - np.array(hits)[None, :, :]).sum(axis=2), axis=1)
+    return float(np.median(dist + 1))
+
+
+def _known_hits(path: Path, target: Target) -> list[tuple[int, ...]]:
+    """Grid states of a live evaluation cache whose readings are within tolerance."""
+    hits = []
+    for line in path.read_text().splitlines():
+        row = json.loads(line)
+        if "params" in row and target.hit(row["static_deg"], row["dynamic_deg"]):
+            p = row["params"]
+            hits.append(tuple(int(np.argmin(np.abs(np.array(v) - p[n]))) for n, v in
+                              zip(GRID.names, GRID.values, strict=True)))
+    return hits
+
+
 def _proxy_arrays(mode: str) -> tuple[np.ndarray, np.ndarray]:
     """The proxy's (static, dynamic) arrays over the grid: the analytic surface or the table."""
     if mode == "synthetic":
@@ -258,8 +280,15 @@ def main() -> None:
           f"+-{target.tolerance_deg}, budget {args.budget}; runs {runs}; medians {med}, over budget {fails}")
     if "morl" in med and "cma" in med and "tpe" in med:
         print(f"MORL/CMA {med['morl'] / med['cma']:.2f}, MORL/TPE {med['morl'] / med['tpe']:.2f}")
+    bound = ""
+    if args.mode == "live":
+        hits = _known_hits(material.path, target)
+        b = steps_lower_bound(hits)
+        print(f"{len(hits)} states in tolerance known in {material.path}; one grid step per evaluation "
+              f"(5.3.1) needs at least {b:g} evaluations in the median over random starts")
+        bound = f" steps_bound_median={b:g} known_hits={len(hits)}"
     print("BENCH " + " ".join(f"{k}_median={v:g}" for k, v in med.items()) +
-          f" material={args.material} mode={args.mode} starts={min(runs.values()) if runs else 0}")
+          f" material={args.material} mode={args.mode} starts={min(runs.values()) if runs else 0}{bound}")
 
 
 if __name__ == "__main__":

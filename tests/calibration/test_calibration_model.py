@@ -103,3 +103,18 @@ def test_planning_calibrates_a_shifted_material_in_fewer_evaluations(model_agent
         stepped.append(s.evaluations if s.success else 41)
     assert np.median(planned) <= 10, planned  # the issue's goal for the live median
     assert np.median(planned) < np.median(stepped), (planned, stepped)
+
+
+def test_lower_bound_of_one_grid_step_per_evaluation():
+    """1 + L1 distance to the nearest hit, median over all starts: a hit in the corner gives
+    1 + the median of a sum of four symmetric uniform indices = 1 + (10 + 7 + 10 + 10) / 2."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[2] / "benchmarks"))
+    from calibration_vs_baselines import steps_lower_bound
+
+    assert steps_lower_bound([(0, 0, 0, 0)]) == pytest.approx(19.5)
+    # hits along the whole COF axis: only the other three indices count
+    assert steps_lower_bound([(i, 0, 0, 0) for i in range(11)]) == pytest.approx(1 + (7 + 10 + 10) / 2)
+    assert math.isnan(steps_lower_bound([]))
