@@ -71,8 +71,8 @@ def _rect(x0: float, x1: float, y0: float, y1: float, z: float) -> tuple[np.ndar
     return v, np.array([[0, 1, 2], [0, 2, 3]])
 
 
-def _profile_angle(x: np.ndarray, z: np.ndarray, lo: float, hi: float, bin_m: float) -> float:
-    """Slope angle (deg) of the highest particle per bin of x in lo..hi."""
+def _profile(x: np.ndarray, z: np.ndarray, lo: float, hi: float, bin_m: float) -> tuple[np.ndarray, ...]:
+    """The highest particle (x, z) per bin of x in lo..hi (m)."""
     edges = np.arange(lo, hi + 1e-12, bin_m)
     pu, pv = [], []
     for a, b in zip(edges[:-1], edges[1:], strict=True):
@@ -81,10 +81,20 @@ def _profile_angle(x: np.ndarray, z: np.ndarray, lo: float, hi: float, bin_m: fl
             k = np.argmax(z[inb])
             pu.append(float(x[inb][k]))
             pv.append(float(z[inb][k]))
+    return np.array(pu), np.array(pv)
+
+
+def _line_angle(pu: np.ndarray, pv: np.ndarray) -> float:
+    """Angle (deg) of the robust line through the points, NaN for fewer than three."""
     if len(pu) < 3:
         return math.nan
-    slope, _, _ = robust_line(np.array(pu), np.array(pv))
+    slope, _, _ = robust_line(pu, pv)
     return math.degrees(math.atan(abs(slope)))
+
+
+def _profile_angle(x: np.ndarray, z: np.ndarray, lo: float, hi: float, bin_m: float) -> float:
+    """Slope angle (deg) of the highest particle per bin of x in lo..hi."""
+    return _line_angle(*_profile(x, z, lo, hi, bin_m))
 
 
 class DrawDown:
@@ -168,7 +178,9 @@ class DrawDown:
 
     def measure(self, sim: Simulation) -> dict[str, float]:
         """Shear angle (upper box) and angle of repose (platform), deg, with the counts: particles
-        (spheres; for clumps their members), bodies (clumps, or spheres) and where they lie."""
+        (spheres; for clumps their members), bodies (clumps, or spheres) and where they lie. The
+        shear angle fits the profile of the whole left half of the upper box (its undisturbed flat
+        top included); the platform's flanks are its halves either side of x = 0."""
         c = self.cfg
         x, r = sim.state.x, sim.state.radius
         d = 2.0 * float(np.mean(r))
@@ -218,12 +230,15 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--params", default='{"cof": 0.2, "cor": 0.4, "corf": 0.3, "cohesion_j_m3": 30000.0}')
     ap.add_argument("--cache-dir", default="results/calibration_cache")
     ap.add_argument("--no-wall-cohesion", action="store_true", help="no cohesion with the walls")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the fill")
     ap.add_argument("--out", default="", help="also write the result here (JSON)")
+    ap.add_argument("--state", default="", help="write the final positions and radii (m) here (.npz)")
     a = ap.parse_args(argv)
     bulk = table_5_1(a.material)
     bulk = bulk.with_density(a.density) if a.density > 0 else bulk
     params = json.loads(a.params)
-    dd = DrawDown(bulk, DrawDownConfig(wall_cohesion=not a.no_wall_cohesion), cache_dir=Path(a.cache_dir))
+    cfg = DrawDownConfig(wall_cohesion=not a.no_wall_cohesion, seed=a.seed)
+    dd = DrawDown(bulk, cfg, cache_dir=Path(a.cache_dir))
     t0 = time.process_time()
     sim, flap = dd.filled(params)
     top = float(np.percentile(sim.state.x[:, 2] + sim.state.radius, 95)) - dd.cfg.z_box_m
@@ -243,6 +258,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(json.dumps(out), flush=True)
     if a.out:
         Path(a.out).write_text(json.dumps(out, indent=1) + "\n")
+    if a.state:
+        np.savez_compressed(a.state, x=sim.state.x, radius=sim.state.radius)
     return out
 
 
