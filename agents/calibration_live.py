@@ -97,6 +97,13 @@ class LiveEvaluator:
             if "params" in row:
                 self._known[_key(row["params"])] = (float(row["static_deg"]), float(row["dynamic_deg"]))
 
+    def cached(self, params: dict[str, float]) -> tuple[float, float] | None:
+        """The angles of ``params`` if this cache (or another process, meanwhile) has them; None otherwise."""
+        k = _key(params)
+        if k not in self._known:
+            self._reload()
+        return self._known.get(k)
+
     def __call__(self, params: dict[str, float]) -> tuple[float, float]:
         k = _key(params)
         if k not in self._known:

@@ -114,6 +114,36 @@ def run_proxy_bo(evaluate, target: Target, prior, budget: int, seed: int) -> int
         idx = GRID.unflat(int(np.argmax(p)))
 
 
+class Traced:
+    """An ``Evaluate`` that prints every evaluation with the run it belongs to; ``cache_only``: a
+    state missing from the live cache is an error instead of a DEM run (replays a committed cache)."""
+
+    def __init__(self, inner, cache_only: bool = False):
+        self.inner, self.cache_only, self.label, self.n = inner, cache_only, "", 0
+
+    def start(self, label: str) -> None:
+        self.label, self.n = label, 0
+        if hasattr(self.inner, "run_id"):
+            self.inner.run_id = label
+
+    def __call__(self, params: dict[str, float]) -> tuple[float, float]:
+        if self.cache_only and self.inner.cached(params) is None:
+            raise RuntimeError(f"--cache-only: {params} is not in {self.inner.path}; run without "
+                               "--cache-only to simulate it")
+        s, d = self.inner(params)
+        self.n += 1
+        print(f"  {self.label} eval {self.n:2d}: COF {params['cof']:.1f} COR {params['cor']:.1f} "
+              f"CORF {params['corf']:.1f} coh {params['cohesion_j_m3']:6.0f} -> {s:6.2f} / {d:6.2f} deg",
+              flush=True)
+        return s, d
+
+    def __len__(self) -> int:
+        return len(self.inner)
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)
+
+
 def _scenes_live(material: str, cache_dir: Path):
     """The live scenes of the calibration (dem.scenes.*.live_config), density adjusted, cached on disk."""
     from agents.calibration_live import LiveEvaluator
@@ -199,6 +229,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/calibration"),
                     help="live mode: checkpoint (JSON, resumed), CSV and plot go here")
     ap.add_argument("--cache-dir", type=Path, default=Path("results/calibration_cache"))
+    ap.add_argument("--cache-only", action="store_true",
+                    help="live mode: replay the evaluation cache, never simulate (a missing state: error)")
     args = ap.parse_args()
     if args.live:
         args.mode = "live"
@@ -221,7 +253,7 @@ def main() -> None:
         from agents.pretraining import load_table, surrogate_evaluator
 
         proxy, _ = surrogate_evaluator(*load_table())
-        material = _scenes_live(args.material, args.cache_dir)
+        material = Traced(_scenes_live(args.material, args.cache_dir), args.cache_only)
         args.out.mkdir(parents=True, exist_ok=True)
         if ckpt.exists():
             done = json.loads(ckpt.read_text())
@@ -263,7 +295,15 @@ def main() -> None:
     for k, m in tqdm(todo, desc=f"{args.material} starts x methods", unit="run"):
         if len(counts[m]) != k - args.first:
             continue  # an earlier start of this method is missing (another --methods): keep order
-        counts[m].append(int(runners[m](k)))
+        if args.mode == "live":
+            material.start(f"{m}-start{k}")
+        try:
+            counts[m].append(int(runners[m](k)))
+        except RuntimeError as e:
+            if not args.cache_only:
+                raise
+            print(f"start {k}: {m} cut after {material.n} evaluations without a hit: {e}", flush=True)
+            break
         print(f"start {k}: {m} {counts[m][-1]} evaluations", flush=True)
         if args.mode == "live":
             sim = material.simulated
