@@ -28,6 +28,26 @@ def _with_overrides(scenario: Scenario, stop_time: float | None) -> Scenario:
     return with_overrides(scenario, {"stop_time": stop_time}, "--stop-time")
 
 
+def _exit_without_finalising(code: int) -> None:
+    """Exit with ``code`` now that every recorder is closed, every participant terminated and
+    run.json and the plot are written (``run_scenario`` returned).
+
+    FMUs built with pythonfmu run inside this interpreter next to zenoh's and numba's native
+    runtimes; the interpreter's own finalisation then sometimes corrupts the heap ("corrupted
+    double-linked list", exit -6, after the results were complete: seen once in a fresh-clone fast
+    suite, session 4), as it did in `cosim serve` (cosim/transport/cli.py). Only our own streams
+    are left to flush.
+    """
+    import logging
+    import os
+    import sys
+
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def run_scenario(path: Path, results: Path, quiet: bool, real_time: bool, real_time_factor: float | None,
                  stop_time: float | None) -> int:
     """Run a scenario into results/<name>/<timestamp>/; return the exit code (0 ok, 1 failed, 130 Ctrl-C)."""
@@ -193,8 +213,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Run a scenario; write results/<scenario>/<timestamp>/ (series, scenario, run.json, plot.png)."""
         code = run_scenario(scenario, results, quiet, real_time, real_time_factor, stop_time)
-        if code:
-            raise typer.Exit(code)
+        _exit_without_finalising(code)
 
     @app.command()
     def validate(
