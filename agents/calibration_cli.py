@@ -177,16 +177,14 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
     agent = MorlA2C(CalibConfig(seed=cfg.seed))
     pre: dict = {"episodes": 0}
     prior = None
+    from agents.calibration_model import smooth_table
+    from agents.pretraining import load_table, surrogate_evaluator
+
+    tables = load_table(Path(cfg.pretrain_table)) if cfg.pretrain_table else None
     if cfg.method == "model":
-        from agents.calibration_model import smooth_table
-        from agents.pretraining import load_table
-
-        prior = smooth_table(*load_table(Path(cfg.pretrain_table)))[:2]
+        prior = smooth_table(*tables)[:2]
     if cfg.pretrain_table and cfg.pretrain_episodes:
-        from agents.pretraining import load_table, surrogate_evaluator
-
-        s_tab, d_tab = load_table(Path(cfg.pretrain_table))
-        table, fit = surrogate_evaluator(s_tab, d_tab)
+        table, fit = surrogate_evaluator(*tables)
         if prior is not None:  # the agent learns the trends of the model it will plan in
             from agents.calibration import table_evaluator
 

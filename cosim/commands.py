@@ -28,15 +28,15 @@ def _with_overrides(scenario: Scenario, stop_time: float | None) -> Scenario:
     return with_overrides(scenario, {"stop_time": stop_time}, "--stop-time")
 
 
-def _exit_without_finalising(code: int) -> None:
+def exit_without_finalising(code: int = 0) -> None:
     """Exit with ``code`` now that every recorder is closed, every participant terminated and
     run.json and the plot are written (``run_scenario`` returned).
 
     FMUs built with pythonfmu run inside this interpreter next to zenoh's and numba's native
     runtimes; the interpreter's own finalisation then sometimes corrupts the heap ("corrupted
-    double-linked list", exit -6, after the results were complete: seen once in a fresh-clone fast
-    suite, session 4), as it did in `cosim serve` (cosim/transport/cli.py). Only our own streams
-    are left to flush.
+    double-linked list" or "free(): corrupted unsorted chunks", exit -6, after the work was done:
+    seen in fresh-clone fast suites, in `cosim run` and `cosim serve`). Only our own streams are
+    left to flush.
     """
     import logging
     import os
@@ -213,7 +213,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Run a scenario; write results/<scenario>/<timestamp>/ (series, scenario, run.json, plot.png)."""
         code = run_scenario(scenario, results, quiet, real_time, real_time_factor, stop_time)
-        _exit_without_finalising(code)
+        exit_without_finalising(code)
 
     @app.command()
     def validate(

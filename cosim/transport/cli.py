@@ -11,6 +11,8 @@ from typing import Annotated
 
 import typer
 
+from cosim.commands import exit_without_finalising
+
 READY_PREFIX = "cosim serve: ready"
 """The one line printed when the server answers queries (tests and scripts wait for it)."""
 
@@ -39,7 +41,7 @@ def register(app: typer.Typer) -> None:
         if cpu is not None:
             pin_to_cpus(cpu)
         serve_file(participant_yaml, endpoint=endpoint, run=run, once=once)
-        _exit_without_finalising()
+        exit_without_finalising(0)  # pythonfmu next to zenoh: see cosim.commands
 
 
 def pin_to_cpus(text: str) -> set[int]:
@@ -56,20 +58,6 @@ def pin_to_cpus(text: str) -> set[int]:
                                  param_hint="--cpu")
     os.sched_setaffinity(0, cpus)  # before zenoh starts its threads, which inherit it
     return cpus
-
-
-def _exit_without_finalising() -> None:
-    """Exit 0 now that the participant is terminated and the zenoh sessions are closed.
-
-    pythonfmu binaries run inside this interpreter next to zenoh's native runtime; the
-    interpreter's own finalisation then sometimes corrupts the heap ("free(): corrupted unsorted
-    chunks", exit -6: seen in a fresh-clone fast suite and under load). Nothing is left to flush
-    but our own streams.
-    """
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
 
 
 def serve_file(path: Path, *, endpoint: str | None = None, run: str | None = None,
