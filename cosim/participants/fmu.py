@@ -58,8 +58,8 @@ class _FmiAdapter:
 
     version: str
     prefix: str  # of the C functions: fmi2, fmi3
-    ctypes: dict[str, Any]  # variable type -> ctypes type of its values
-    cname: dict[str, str]  # variable type -> C type name (fmi2GetReal, fmi3GetFloat64, ...)
+    ctypes: dict[str, Any]  # FMI type of a variable -> ctypes type of its values
+    cname: dict[str, str]  # FMI type of a variable -> C type name (fmi2GetReal, fmi3GetFloat32, ...)
     counts_values = False  # FMI 3 get/set functions take the number of values after the values
     state_methods: tuple[str, str, str, str, str]  # fmpy: get, serialize, deserialize, set, free state
     names: dict[str, str]  # our call -> the FMI function it makes, for error messages
@@ -68,8 +68,6 @@ class _FmiAdapter:
         self.fmu = self._slave_class()(guid=md.guid, unzipDirectory=unzip_dir,
                                        modelIdentifier=md.coSimulation.modelIdentifier,
                                        instanceName=instance_name)
-        self.getters = {kind: getattr(self.fmu, f"get{c}") for kind, c in self.cname.items()}
-        self.setters = {kind: getattr(self.fmu, f"set{c}") for kind, c in self.cname.items()}
 
     @staticmethod
     def _slave_class() -> type:
@@ -111,7 +109,7 @@ class _FmiAdapter:
         return lambda: (f(*args), buf[:])
 
     def _slow_setter(self, kind: str, vrs: list[int]) -> Callable[[list[Value]], int]:
-        fn = self.setters[kind]
+        fn = getattr(self.fmu, f"set{self.cname[kind]}")
 
         def set_values(values: list[Value]) -> int:
             try:
@@ -123,7 +121,7 @@ class _FmiAdapter:
         return set_values
 
     def _slow_getter(self, kind: str, vrs: list[int]) -> Callable[[], tuple[int, list[Value]]]:
-        fn = self.getters[kind]
+        fn = getattr(self.fmu, f"get{self.cname[kind]}")
 
         def get_values() -> tuple[int, list[Value]]:
             try:
@@ -174,8 +172,10 @@ class _Fmi2(_FmiAdapter):
 
     version = "2.0"
     prefix = "fmi2"
-    ctypes = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
-    cname = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
+    ctypes = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int,
+              "Boolean": ctypes.c_int}
+    cname = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean",
+             "String": "String"}
     state_methods = ("getFMUstate", "serializeFMUstate", "deSerializeFMUstate", "setFMUstate",
                      "freeFMUstate")
     names = {"instantiate": "fmi2Instantiate", "enter_initialization": "fmi2EnterInitializationMode",
@@ -224,12 +224,16 @@ class _Fmi2(_FmiAdapter):
 
 
 class _Fmi3(_FmiAdapter):
-    """FMI 3.0: fmpy's FMU3Slave (Real is Float64, Integer Int32); doStep reports early return."""
+    """FMI 3.0: fmpy's FMU3Slave; each FMI type through its own get/set (fmi3GetFloat32, fmi3GetInt8,
+    ..., enumerations as Int64); doStep reports early return."""
 
     version = "3.0"
     prefix = "fmi3"
-    ctypes = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool}
-    cname = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+    ctypes = {"Float64": ctypes.c_double, "Float32": ctypes.c_float, "Int8": ctypes.c_int8,
+              "UInt8": ctypes.c_uint8, "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16,
+              "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64,
+              "UInt64": ctypes.c_uint64, "Enumeration": ctypes.c_int64, "Boolean": ctypes.c_bool}
+    cname = {**{fmi_type: fmi_type for fmi_type in ctypes}, "Enumeration": "Int64", "String": "String"}
     counts_values = True
     state_methods = ("getFMUState", "serializeFMUState", "deserializeFMUState", "setFMUState",
                      "freeFMUState")
@@ -334,7 +338,8 @@ class FmuParticipant(Participant):
         self.md = read_model(self.path)
         self._variables = fmu_variables(self.md)
         self._by_name = {v.name: v for v in self.md.modelVariables}
-        self._kind = {v.name: v.type for v in self._variables}
+        self._kind = {v.name: v.type for v in self._variables}  # Real, Integer, Boolean, String
+        self._fmi_type = {v.name: v.type for v in self.md.modelVariables}  # Float32, Int8, ... in FMI 3
         self._size = {v.name: v.size for v in self._variables if v.shape}  # array variables only
         self._unzip_dir: str | None = None
         self._api: _FmiAdapter | None = None
@@ -414,15 +419,15 @@ class FmuParticipant(Participant):
         self._do_step = self._api.stepper(no_set_prior=not self.can_save_state)
 
     def _groups(self, names: list[str]) -> list[tuple[str, list[int], list[str], int | None]]:
-        """One FMI get/set per type for the scalars, and one per array (``n_values``: its size)."""
+        """One FMI get/set per FMI type for the scalars, and one per array (``n_values``: its size)."""
         groups: dict[str, tuple[list[int], list[str]]] = {}
         arrays = []
         for name in names:
             vr = self._by_name[name].valueReference
             if name in self._size:
-                arrays.append((self._kind[name], [vr], [name], self._size[name]))
+                arrays.append((self._fmi_type[name], [vr], [name], self._size[name]))
                 continue
-            vrs, nms = groups.setdefault(self._kind[name], ([], []))
+            vrs, nms = groups.setdefault(self._fmi_type[name], ([], []))
             vrs.append(vr)
             nms.append(name)
         return [(kind, vrs, nms, None) for kind, (vrs, nms) in groups.items()] + arrays
@@ -457,14 +462,27 @@ class FmuParticipant(Participant):
             group = vals if len(plan) == 1 else [vals[i] for i in index]
             if key[index[0]] in self._size:
                 group = self._array_values(key[index[0]], group[0])
-            if kind != "Real":
-                group = [_CAST[kind](v) for v in group]
+            if _TYPE[kind] != "Real":
+                group = [_CAST[_TYPE[kind]](v) for v in group]
+                if _TYPE[kind] == "Integer":
+                    self._check_range(kind, group, [key[i] for i in index])
             try:
                 status = setter(group)
             except Exception as exc:
                 raise self._failure("set", exc, kind) from exc
             if status and status != 1:
                 raise self._failure("set", status, kind)
+
+    def _check_range(self, fmi_type: str, values: list[Value], names: list[str]) -> None:
+        """Refuse an integer that the variable's FMI type cannot hold (ctypes would wrap it silently)."""
+        c_type = self._api.ctypes[fmi_type]
+        bits = 8 * ctypes.sizeof(c_type)
+        low, high = (0, 2**bits - 1) if c_type(-1).value > 0 else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
+        for i, value in enumerate(values):
+            if not low <= value <= high:
+                name = names[0] if len(names) == 1 else names[i]
+                raise ParticipantError(self.name, "set", f"{value} is outside the range of '{name}' "
+                                       f"({fmi_type}: {low} to {high})", self._time)
 
     def _array_values(self, name: str, value: Any) -> list[Value]:
         """The flat values for an array variable; a wrong count is refused, naming the variable."""

@@ -40,6 +40,14 @@ def gain3_fmu(fmu_cache: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
+def wide3_fmu(fmu_cache: Path) -> Path:
+    """An FMI 3.0 FMU (pythonfmu3) with Int64 and UInt64 variables."""
+    from cosim.build import build_fmu_from_script
+
+    return build_fmu_from_script(TEST_FMUS / "cosim_test_wide3.py")
+
+
+@pytest.fixture(scope="session")
 def lag_fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The compiled first-order-lag FMU of tests/resources (gcc)."""
     from resources.lag_fmu import build_lag_fmu

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import math
 from pathlib import Path
 
@@ -27,8 +28,8 @@ def one_fmu(source, outputs, step, stop, parameters=None, start_values=None, nam
     }
 
 
-def test_built_fmus_pass_fmpy_validation(msd_fmus, gain3_fmu):
-    for path in [*msd_fmus.values(), gain3_fmu]:
+def test_built_fmus_pass_fmpy_validation(msd_fmus, gain3_fmu, wide3_fmu):
+    for path in [*msd_fmus.values(), gain3_fmu, wide3_fmu]:
         assert validate_fmu(str(path)) == []
 
 
@@ -89,6 +90,32 @@ def test_fmi3_fmu_runs_through_the_fmi3_adapter(gain3_fmu, tmp_path):
     assert out == {"y": 1.5, "z": 0.25, "count": 4, "positive": True}
     assert type(out["count"]) is int and type(out["positive"]) is bool
     p.terminate()
+
+
+def test_fmi3_64_bit_integers_go_through_their_own_calls(wide3_fmu):
+    # through fmi3GetInt32 these values would be cut to 32 bits
+    p = FmuParticipant("w", wide3_fmu)
+    assert {v.name: v.type for v in p.variables()} == {
+        "wide_in": "Integer", "wide_out": "Integer", "counter_in": "Integer", "counter_out": "Integer"}
+    p.setup(0.0, {})
+    wide, counter = -3_000_000_123, 2**63 + 5
+    p.set_inputs({"wide_in": wide, "counter_in": counter})
+    p.step(0.0, 0.1)
+    assert p.get_outputs() == {"wide_out": 2 * wide, "counter_out": counter + 1}
+    with pytest.raises(ParticipantError, match=r"-1 is outside the range of 'counter_in' \(UInt64: 0 to "):
+        p.set_inputs({"wide_in": 1, "counter_in": -1})
+    with pytest.raises(ParticipantError, match=r"'wide_in' \(Int64: -9223372036854775808 to "):
+        p.set_inputs({"wide_in": 2**63})
+    p.terminate()
+
+
+def test_fmi3_adapter_takes_each_fmi_type_through_its_own_c_type():
+    from cosim.participants.fmu import _Fmi2, _Fmi3
+
+    assert _Fmi3.ctypes["Float32"] is ctypes.c_float and _Fmi3.cname["Float32"] == "Float32"
+    assert {t: ctypes.sizeof(_Fmi3.ctypes[t]) for t in ("Int8", "UInt16", "Int32", "UInt64")} == {
+        "Int8": 1, "UInt16": 2, "Int32": 4, "UInt64": 8}
+    assert _Fmi3.cname["Enumeration"] == "Int64" and _Fmi2.cname["Enumeration"] == "Integer"
 
 
 @pytest.mark.parametrize("which", ["mass1", "gain3"])
