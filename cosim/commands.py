@@ -35,8 +35,11 @@ def exit_without_finalising(code: int = 0) -> None:
     FMUs built with pythonfmu run inside this interpreter next to zenoh's and numba's native
     runtimes; the interpreter's own finalisation then sometimes corrupts the heap ("corrupted
     double-linked list" or "free(): corrupted unsorted chunks", exit -6, after the work was done:
-    seen in fresh-clone fast suites, in `cosim run` and `cosim serve`). Only our own streams are
-    left to flush.
+    seen in fresh-clone fast suites, in `cosim run` and `cosim serve`). The same abort after a
+    finished simulation is reported upstream for pythonfmu FMUs loaded by fmpy (NTNU-IHB/PythonFMU
+    issue 228, open); a pythonfmu FMI 2 FMU alone, with or without zenoh and numba imported, exited
+    cleanly 24 times out of 24 here, so the trigger needs more than that (seen with the DEM FMU 3.0
+    and a pythonfmu3 array FMU). Only our own streams are left to flush.
     """
     import logging
     import os
