@@ -69,6 +69,26 @@ class PlanConfig:
     """Prior spread (deg per unit feature) of a GLOBAL linear correction in the proxy's angles and the
     parameters (a material whose response is a scaled, tilted proxy is learnt from a few states; the
     RBF part only learns near the simulated ones). 0: RBF only."""
+    acquisition: str = "hit"
+    """Which candidate is simulated: 'hit' (the highest probability that both readings are in
+    tolerance: session 4), 'ei' (expected improvement of the tolerance-normalised deviation
+    max(|ds|, |dd|) / tol over the best state simulated so far), 'hit_floor' (the hit probability
+    with each predictive sd at least ``sd_floor_deg``: where the model is sure of a miss it may be
+    wrong)."""
+    sd_floor_deg: float = 3.0
+    """Floor on the predictive sd for 'hit_floor' (deg)."""
+    refine_within: float = 0.0
+    """Local refinement: once a simulated state's normalised deviation is at most this, the next
+    candidates are the unsimulated states within two grid steps (L1) of the best one, ranked by the
+    same acquisition. 0: off."""
+    trust_prior: bool = False
+    """Weight the proxy prior by how well it has predicted this run's evaluations: a mixture of the
+    proxy-prior model and a flat-prior model (the proxy's grid mean, ``flat_sd_deg`` of spread),
+    weighted by their marginal likelihoods of the states simulated so far."""
+    flat_sd_deg: float | None = None
+    """Prior spread of the flat-prior model's GP (deg); None: ``residual_sd_deg``, so that the two
+    models differ in their mean only and the evidence weighs the proxy, not a kernel's scale (a
+    wider flat kernel would lose to ANY proxy by its Occam factor: a shuffled proxy table won)."""
 
 
 def smooth_table(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GRID,
@@ -133,6 +153,22 @@ class ResponseModel:
         var_f = np.maximum(prior_var - np.sum(v * v, axis=0), 0.0)
         self.sd = np.sqrt(var_f + self.cfg.noise_sd_deg ** 2)
 
+    def log_evidence(self) -> float:
+        """Log marginal likelihood of the simulated states' residuals (both angles) under this model."""
+        if not self.flats:
+            return 0.0
+        x = np.array(self.flats)
+        resid = np.array(self.values) - self.prior[self.flats]
+        k = self._kernel(x, x) + self.cfg.noise_sd_deg ** 2 * np.eye(len(x))
+        chol = np.linalg.cholesky(k)
+        z = np.linalg.solve(chol, resid)
+        return float(-0.5 * np.sum(z * z) - 2.0 * np.sum(np.log(np.diag(chol)))
+                     - len(x) * math.log(2.0 * math.pi))
+
+    def components(self) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """(weight, mean, sd) of the predictive distribution's components (one here)."""
+        return [(1.0, self.mean, np.repeat(self.sd[:, None], 2, axis=1))]
+
     def hit_probability(self, target: Target) -> np.ndarray:
         """P(both readings within tolerance) per flat state, under the predictive normals."""
         def p_in(mu: np.ndarray, t: float) -> np.ndarray:
@@ -149,6 +185,115 @@ class ResponseModel:
 
 
 _erf = np.vectorize(math.erf, otypes=[float])
+
+
+class TrustModel:
+    """A mixture of the proxy-prior model and a flat-prior one, weighted by their evidence.
+
+    The static residual live - proxy was 6.9 +- 8.1 deg in session 3: where the proxy is wrong for
+    this material, a model that trusts it steers the search away from the target. Both models see
+    the same simulated states; their weights are prior 1/2 each times the marginal likelihood of
+    those states, so the proxy keeps its say only as long as it predicts this run's evaluations."""
+
+    def __init__(self, prior_static: np.ndarray, prior_dynamic: np.ndarray, cfg: PlanConfig | None = None,
+                 grid: Grid = GRID):
+        self.cfg, self.grid = cfg or PlanConfig(), grid
+        flat_sd = self.cfg.residual_sd_deg if self.cfg.flat_sd_deg is None else self.cfg.flat_sd_deg
+        flat_cfg = PlanConfig(**{**self.cfg.__dict__, "residual_sd_deg": flat_sd})
+        flat = [np.full_like(a, float(np.mean(a))) for a in (prior_static, prior_dynamic)]
+        self.models = [ResponseModel(prior_static, prior_dynamic, self.cfg, grid),
+                       ResponseModel(*flat, flat_cfg, grid)]
+        self.weights = np.array([0.5, 0.5])
+        self.mean = self.models[0].mean.copy()
+        self._mix()
+
+    def add(self, idx, angles: tuple[float, float]) -> None:
+        for m in self.models:
+            m.add(idx, angles)
+        ev = np.array([m.log_evidence() for m in self.models])
+        w = np.exp(ev - ev.max())
+        self.weights = w / w.sum()
+        self._mix()
+
+    def _mix(self) -> None:
+        self.mean = sum(w * m.mean for w, m in zip(self.weights, self.models, strict=True))
+
+    @property
+    def flats(self) -> list[int]:
+        return self.models[0].flats
+
+    def components(self) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        return [c for w, m in zip(self.weights, self.models, strict=True)
+                for c in [(float(w), m.mean, np.repeat(m.sd[:, None], 2, axis=1))]]
+
+    def evaluator(self) -> Evaluate:
+        return table_evaluator(self.mean[:, 0].reshape(self.grid.shape),
+                               self.mean[:, 1].reshape(self.grid.shape), self.grid)
+
+
+def make_model(prior: tuple[np.ndarray, np.ndarray], cfg: PlanConfig, grid: Grid = GRID):
+    """The response model ``cfg`` asks for (``TrustModel`` if ``trust_prior``)."""
+    return TrustModel(*prior, cfg, grid) if cfg.trust_prior else ResponseModel(*prior, cfg, grid)
+
+
+def deviation(angles: tuple[float, float], target: Target) -> float:
+    """Tolerance-normalised deviation max(|ds|, |dd|) / tol: at most 1 is a hit."""
+    return max(abs(angles[0] - target.static_deg), abs(angles[1] - target.dynamic_deg)) / target.tolerance_deg
+
+
+def _p_within(mu: np.ndarray, sd: np.ndarray, centre: float, half: np.ndarray | float) -> np.ndarray:
+    r2 = math.sqrt(2.0)
+    return 0.5 * (_erf((centre + half - mu) / (sd * r2)) - _erf((centre - half - mu) / (sd * r2)))
+
+
+def acquisition(model, cand: np.ndarray, target: Target, cfg: PlanConfig, best_dev: float) -> np.ndarray:
+    """Scores of the flat states ``cand`` (higher: simulate first) under ``cfg.acquisition``."""
+    tol = target.tolerance_deg
+    score = np.zeros(len(cand))
+    for w, mean, sd in model.components():
+        mu_s, mu_d, sd_s, sd_d = mean[cand, 0], mean[cand, 1], sd[cand, 0], sd[cand, 1]
+        if cfg.acquisition == "hit_floor":
+            sd_s, sd_d = np.maximum(sd_s, cfg.sd_floor_deg), np.maximum(sd_d, cfg.sd_floor_deg)
+        if cfg.acquisition in ("hit", "hit_floor"):
+            score += w * _p_within(mu_s, sd_s, target.static_deg, tol) * \
+                _p_within(mu_d, sd_d, target.dynamic_deg, tol)
+        elif cfg.acquisition == "ei":
+            # EI of D = max(|ds|, |dd|) / tol: E[max(best - D, 0)] = integral_0^best P(D <= c) dc
+            cs = np.linspace(0.0, best_dev, 33)[:, None]
+            cdf = _p_within(mu_s[None], sd_s[None], target.static_deg, cs * tol) * \
+                _p_within(mu_d[None], sd_d[None], target.dynamic_deg, cs * tol)
+            score += w * np.trapezoid(cdf, cs[:, 0], axis=0)
+        else:
+            raise ValueError(f"PlanConfig.acquisition: unknown {cfg.acquisition!r}; "
+                             "choose hit, ei or hit_floor")
+    return score
+
+
+def _near(grid: Grid, flat: int, radius: int = 2) -> set[int]:
+    """Flat indices of the states within ``radius`` grid steps (L1) of ``flat``, itself excluded."""
+    centre = np.array(grid.unflat(flat))
+    out: set[int] = set()
+    for off in np.ndindex(*(2 * radius + 1,) * len(grid.shape)):
+        d = np.array(off) - radius
+        if 0 < np.abs(d).sum() <= radius and grid.inside(centre + d):
+            out.add(grid.flat(centre + d))
+    return out
+
+
+def choose(model, cand: set[int], target: Target, cfg: PlanConfig, simulated: dict[int, tuple[float, float]],
+           grid: Grid = GRID) -> int | None:
+    """The candidate to simulate next (None if there is none), with the local refinement of
+    ``cfg.refine_within`` around the best simulated state."""
+    best_dev = min((deviation(a, target) for a in simulated.values()), default=10.0)
+    if cfg.refine_within > 0 and simulated and best_dev <= cfg.refine_within:
+        best = min(simulated, key=lambda k: deviation(simulated[k], target))
+        local = _near(grid, best) - set(simulated)
+        if local:
+            cand = local
+    cand_arr = np.array(sorted(cand - set(simulated)), dtype=int)
+    if not len(cand_arr):
+        return None
+    return int(cand_arr[int(np.argmax(acquisition(model, cand_arr, target, cfg, min(best_dev, 10.0))))])
 
 
 def _rollout_states(agent: MorlA2C, model: ResponseModel, start, target: Target, cfg: PlanConfig,
@@ -187,7 +332,7 @@ def calibrate_planned(agent: MorlA2C, evaluate: Evaluate, target: Target,
     cfg = cfg or PlanConfig()
     rng = np.random.default_rng(seed)
     ev = CachedEvaluator(evaluate, agent.grid)
-    model = ResponseModel(*prior, cfg, agent.grid)
+    model = make_model(prior, cfg, agent.grid)
     history: list[Step] = []
     it = 0
     while True:
@@ -211,19 +356,16 @@ def calibrate_planned(agent: MorlA2C, evaluate: Evaluate, target: Target,
             if learn and cfg.retrain_episodes:
                 run_episodes(agent, CachedEvaluator(model.evaluator(), agent.grid), target,
                              cfg.retrain_episodes, 40, rng)
-            idx = _propose(agent, model, idx, target, cfg, rng, set(ev.cache))
+            idx = _propose(agent, model, idx, target, cfg, rng, ev.cache)
 
 
-def _propose(agent: MorlA2C, model: ResponseModel, idx, target: Target, cfg: PlanConfig,
-             rng: np.random.Generator, simulated: set[int]) -> tuple[int, ...]:
-    """The unsimulated state the rollouts visit with the highest hit probability (a neighbour of
+def _propose(agent: MorlA2C, model, idx, target: Target, cfg: PlanConfig,
+             rng: np.random.Generator, simulated: dict[int, tuple[float, float]]) -> tuple[int, ...]:
+    """The unsimulated state the rollouts visit with the best acquisition score (a neighbour of
     ``idx`` by the policy's own choice if the rollouts found nothing new)."""
-    cand = _rollout_states(agent, model, idx, target, cfg, rng) - simulated
+    cand = _rollout_states(agent, model, idx, target, cfg, rng) - set(simulated)
     if not cand:
         cand = {agent.grid.flat(agent.grid.step(idx, a)) for a in range(2 * len(agent.grid.names))
-                if agent.grid.inside(agent.grid.step(idx, a))} - simulated
-    if not cand:
-        return agent.grid.random(rng)
-    cand_list = sorted(cand)
-    p = model.hit_probability(target)[cand_list]
-    return agent.grid.unflat(cand_list[int(np.argmax(p))])
+                if agent.grid.inside(agent.grid.step(idx, a))} - set(simulated)
+    k = choose(model, cand, target, cfg, simulated, agent.grid) if cand else None
+    return agent.grid.random(rng) if k is None else agent.grid.unflat(k)

@@ -93,14 +93,17 @@ def run_tpe(evaluate, target: Target, budget: int, seed: int) -> int:
     return hit["n"]
 
 
-def run_proxy_bo(evaluate, target: Target, prior, budget: int, seed: int) -> int:
+def run_proxy_bo(evaluate, target: Target, prior, budget: int, seed: int, cfg=None) -> int:
     """Bayesian optimisation on the grid: the model of agents.calibration_model (proxy prior plus a
-    GP on the run's own residuals); next state = the most probable hit not yet simulated."""
-    from agents.calibration_model import ResponseModel
+    GP on the run's own residuals); next state = the best acquisition score (``cfg.acquisition``,
+    refinement and prior trust as for morl_model) of all states not yet simulated."""
+    from agents.calibration_model import PlanConfig, choose, make_model
 
+    cfg = cfg or PlanConfig()
     ev = CachedEvaluator(evaluate)
-    model = ResponseModel(*prior)
+    model = make_model(prior, cfg)
     idx = GRID.random(np.random.default_rng(seed))
+    everywhere = set(range(GRID.size))
     while True:
         angles, new = ev(idx)
         if new:
@@ -109,9 +112,7 @@ def run_proxy_bo(evaluate, target: Target, prior, budget: int, seed: int) -> int
             return ev.calls
         if ev.calls >= budget:
             return budget + 1
-        p = model.hit_probability(target)
-        p[list(ev.cache)] = -1.0
-        idx = GRID.unflat(int(np.argmax(p)))
+        idx = GRID.unflat(choose(model, everywhere, target, cfg, ev.cache))
 
 
 class Traced:

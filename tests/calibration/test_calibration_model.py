@@ -118,3 +118,78 @@ def test_lower_bound_of_one_grid_step_per_evaluation():
     # hits along the whole COF axis: only the other three indices count
     assert steps_lower_bound([(i, 0, 0, 0) for i in range(11)]) == pytest.approx(1 + (7 + 10 + 10) / 2)
     assert math.isnan(steps_lower_bound([]))
+
+
+def test_expected_improvement_matches_monte_carlo():
+    """EI of the normalised deviation D = max(|ds|, |dd|) / tol against sampled readings."""
+    from agents.calibration_model import acquisition
+
+    s, d = surface_table()
+    m = ResponseModel(s, d, PlanConfig(linear_sd_deg=0.0, residual_sd_deg=2.0, noise_sd_deg=0.5))
+    cand = np.array([GRID.flat(i) for i in _flat_states(5, 4)])
+    m.mean[cand] = np.array([TGT.static_deg, TGT.dynamic_deg]) + np.array([[0, 0], [1, 2], [3, -1], [-4, 4],
+                                                                          [0.5, 6]])
+    best = 3.0
+    ei = acquisition(m, cand, TGT, PlanConfig(acquisition="ei"), best)
+    rng = np.random.default_rng(0)
+    sd = m.sd[cand]
+    for j, k in enumerate(cand):
+        z = rng.normal(size=(200_000, 2)) * sd[j] + m.mean[k]
+        dev = np.max(np.abs(z - [TGT.static_deg, TGT.dynamic_deg]), axis=1) / TGT.tolerance_deg
+        assert ei[j] == pytest.approx(np.mean(np.maximum(best - dev, 0.0)), abs=2e-3, rel=0.02)
+    assert int(np.argmax(ei)) == 0
+
+
+def test_trust_model_drops_a_useless_prior_and_keeps_a_right_one():
+    """A proxy table whose entries are shuffled over the grid loses its weight after a few states; a
+    right proxy keeps it. (A proxy off by a constant, or with its trends reversed, is no test: the
+    linear part of the proxy model learns an offset and a negative slope in the proxy's angles.)"""
+    from agents.calibration_model import TrustModel
+
+    s, d = surface_table()
+    perm = np.random.default_rng(0).permutation(GRID.size)
+    cfg = PlanConfig(trust_prior=True)
+    useless = TrustModel(s.ravel()[perm].reshape(s.shape), d.ravel()[perm].reshape(d.shape), cfg)
+    right = TrustModel(s, d, cfg)
+    for idx in _flat_states(6, 5):
+        a = surface(GRID.params(idx))
+        useless.add(idx, a)
+        right.add(idx, a)
+    assert useless.weights[0] < 0.15, useless.weights
+    assert right.weights[0] > 0.9, right.weights
+    assert sum(w for w, *_ in right.components()) == pytest.approx(1.0)
+    mix = useless.weights @ np.array([m.mean for m in useless.models]).reshape(2, -1)
+    assert np.allclose(useless.mean.ravel(), mix)
+
+
+def test_local_refinement_stays_near_the_best_state():
+    from agents.calibration_model import _near, choose
+
+    assert len(_near(GRID, GRID.flat((5, 4, 5, 5)))) == 8 + 32  # L1 1: 8 states; L1 2: 8 + 24
+    assert len(_near(GRID, GRID.flat((0, 0, 0, 0)))) == 4 + 4 + 6
+    s, d = surface_table()
+    cfg = PlanConfig(refine_within=2.0, acquisition="ei")
+    m = ResponseModel(s, d, cfg)
+    best = (2, 3, 4, 5)
+    simulated = {GRID.flat(best): (TGT.static_deg + 1.5, TGT.dynamic_deg - 0.5),
+                 GRID.flat((9, 1, 9, 9)): (TGT.static_deg + 9.0, TGT.dynamic_deg)}
+    k = choose(m, set(range(GRID.size)), TGT, cfg, simulated)
+    assert 0 < np.abs(np.array(GRID.unflat(k)) - best).sum() <= 2
+    far = choose(m, set(range(GRID.size)), TGT, PlanConfig(acquisition="ei"), simulated)
+    assert far not in simulated
+    with pytest.raises(ValueError, match="acquisition"):
+        choose(m, {0, 1}, TGT, PlanConfig(acquisition="ucb"), {})
+
+
+@pytest.mark.parametrize("variant", [{"acquisition": "ei", "trust_prior": True, "refine_within": 2.0},
+                                     {"acquisition": "hit_floor", "trust_prior": True}])
+def test_planning_with_the_new_acquisitions_calibrates_a_shifted_material(model_agent, variant):
+    prior = surface_table()
+    material = lambda p: surface(p, 4.0)  # noqa: E731
+    counts = []
+    for k in range(3):
+        r = calibrate_planned(copy.deepcopy(model_agent), material, TGT, prior, max_evaluations=40,
+                              seed=100 + k, cfg=PlanConfig(retrain_episodes=5, **variant))
+        assert r.success and TGT.hit(*r.angles)
+        counts.append(r.evaluations)
+    assert np.median(counts) <= 12, counts
