@@ -91,6 +91,27 @@ class PlanConfig:
     wider flat kernel would lose to ANY proxy by its Occam factor: a shuffled proxy table won)."""
 
 
+OFF = {"acquisition": "hit", "trust_prior": False, "refine_within": 0.0}
+VARIANTS: dict[str, dict] = {
+    "hit": OFF,
+    "ei": {**OFF, "acquisition": "ei"},
+    "floor": {**OFF, "acquisition": "hit_floor"},
+    "hit_trust": {**OFF, "trust_prior": True},
+    "ei_trust": {**OFF, "acquisition": "ei", "trust_prior": True},
+    "ei_trust_refine": {"acquisition": "ei", "trust_prior": True, "refine_within": 2.0},
+    "floor_trust_refine": {"acquisition": "hit_floor", "trust_prior": True, "refine_within": 2.0},
+}
+"""Named acquisitions (PlanConfig fields) for the benchmarks: a method is morl_model:<variant> or
+proxy_bo:<variant>; 'hit' is session 4's."""
+
+
+def plan_config(variant: str = "") -> PlanConfig:
+    """``PlanConfig`` of a named variant ('' : the defaults)."""
+    if variant and variant not in VARIANTS:
+        raise ValueError(f"unknown acquisition variant {variant!r}; choose from {sorted(VARIANTS)}")
+    return PlanConfig(**VARIANTS.get(variant, {}))
+
+
 def smooth_table(static: np.ndarray, dynamic: np.ndarray, grid: Grid = GRID,
                  degree: int | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
     """The polynomial least-squares fit of a complete table, everywhere (also where simulated)."""

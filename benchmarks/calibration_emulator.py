@@ -32,7 +32,14 @@ import numpy as np
 from tqdm import tqdm
 
 from agents.calibration import GRID, CalibConfig, MorlA2C, Target, calibrate, pretrain, table_evaluator
-from agents.calibration_model import PlanConfig, ResponseModel, calibrate_planned, smooth_table
+from agents.calibration_model import (
+    VARIANTS,
+    PlanConfig,
+    ResponseModel,
+    calibrate_planned,
+    plan_config,
+    smooth_table,
+)
 from agents.pretraining import load_table
 
 
@@ -52,18 +59,6 @@ def live_rows(paths: list[Path]) -> list[tuple[tuple[int, ...], tuple[float, flo
                     out.append((idx, (row["static_deg"], row["dynamic_deg"])))
     return out
 
-
-VARIANTS = {
-    "hit": {},
-    "ei": {"acquisition": "ei"},
-    "floor": {"acquisition": "hit_floor"},
-    "hit_trust": {"trust_prior": True},
-    "ei_trust": {"acquisition": "ei", "trust_prior": True},
-    "ei_trust_refine": {"acquisition": "ei", "trust_prior": True, "refine_within": 2.0},
-    "floor_trust_refine": {"acquisition": "hit_floor", "trust_prior": True, "refine_within": 2.0},
-}
-"""Acquisitions of agents.calibration_model.PlanConfig by name: a method is morl_model:<variant> or
-proxy_bo:<variant> (no suffix: 'hit', session 4's)."""
 
 NOISE_DEG = (1.75, 1.04)
 """Scatter of one live reading between fills (static silhouette of 3 heaps, drum faces), measured."""
@@ -159,7 +154,7 @@ def main() -> None:
 
     def runner(name: str):
         base, _, var = name.partition(":")
-        cfg = PlanConfig(**VARIANTS[var or "hit"])
+        cfg = plan_config(var)
         mat = lambda k: materials[k % len(materials)]  # noqa: E731
         if base == "morl_model":
             return lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(

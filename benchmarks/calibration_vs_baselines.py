@@ -265,32 +265,43 @@ def main() -> None:
         print(f"live: {material.static.n_particles if material.static.n_particles else ''} cache "
               f"{material.path} ({len(material)} states there already)", flush=True)
     methods = args.methods.split(",")
-    unknown = set(methods) - {"morl", "morl_model", "proxy_bo", "cma", "tpe"}
+    from agents.calibration_model import VARIANTS, plan_config
+
+    known = {"morl", "morl_model", "proxy_bo", "cma", "tpe"}
+    unknown = {m for m in methods if m.partition(":")[0] not in known
+               or (m.partition(":")[2] and m.partition(":")[2] not in VARIANTS)}
     if unknown:
-        ap.error(f"--methods: unknown {sorted(unknown)}; choose from morl, morl_model, proxy_bo, cma, tpe")
+        ap.error(f"--methods: unknown {sorted(unknown)}; choose from morl, morl_model[:variant], "
+                 f"proxy_bo[:variant], cma, tpe (variants: {sorted(VARIANTS)})")
+    bases = {m.partition(":")[0] for m in methods}
     agent = MorlA2C(CalibConfig(seed=0))
-    if "morl" in methods:  # the baselines start cold: no pre-training for them
+    if "morl" in bases:  # the baselines start cold: no pre-training for them
         pretrain(agent, proxy, target, args.pretrain_episodes, target_jitter_deg=args.jitter)
     prior = None
     model_agent = MorlA2C(CalibConfig(seed=0))
-    if {"morl_model", "proxy_bo"} & set(methods):
+    if {"morl_model", "proxy_bo"} & bases:
         from agents.calibration import table_evaluator
         from agents.calibration_model import smooth_table
 
         prior = smooth_table(*_proxy_arrays(args.mode))[:2]
-        if "morl_model" in methods:
+        if "morl_model" in bases:
             pretrain(model_agent, table_evaluator(*prior), target, args.pretrain_episodes,
                      target_jitter_deg=args.jitter)
     counts: dict[str, list[int]] = {m: list(done.get("counts", {}).get(m, [])) for m in methods}
-    runners = {"morl": lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(
-                   calibrate(copy.deepcopy(agent), material, target, args.budget, seed=1000 + k,
-                             mask_off_grid=args.mode == "live")),
-               "morl_model": lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(
-                   calibrate_planned(copy.deepcopy(model_agent), material, target, prior, args.budget,
-                                     seed=1000 + k)),
-               "proxy_bo": lambda k: run_proxy_bo(material, target, prior, args.budget, 1000 + k),
-               "cma": lambda k: run_cma(material, target, args.budget, k),
-               "tpe": lambda k: run_tpe(material, target, args.budget, k)}
+    def runner(name: str):
+        base, _, var = name.partition(":")
+        cfg = plan_config(var)
+        return {"morl": lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(
+                    calibrate(copy.deepcopy(agent), material, target, args.budget, seed=1000 + k,
+                              mask_off_grid=args.mode == "live")),
+                "morl_model": lambda k: (lambda r: r.evaluations if r.success else args.budget + 1)(
+                    calibrate_planned(copy.deepcopy(model_agent), material, target, prior, args.budget,
+                                      seed=1000 + k, cfg=cfg)),
+                "proxy_bo": lambda k: run_proxy_bo(material, target, prior, args.budget, 1000 + k, cfg),
+                "cma": lambda k: run_cma(material, target, args.budget, k),
+                "tpe": lambda k: run_tpe(material, target, args.budget, k)}[base]
+
+    runners = {m: runner(m) for m in methods}
     todo = [(k, m) for k in range(args.first, args.first + args.starts) for m in methods
             if len(counts[m]) <= k - args.first]
     for k, m in tqdm(todo, desc=f"{args.material} starts x methods", unit="run"):
@@ -328,7 +339,7 @@ def main() -> None:
         print(f"{len(hits)} states in tolerance known in {material.path}; one grid step per evaluation "
               f"(5.3.1) needs at least {b:g} evaluations in the median over random starts")
         bound = f" steps_bound_median={b:g} known_hits={len(hits)}"
-    print("BENCH " + " ".join(f"{k}_median={v:g}" for k, v in med.items()) +
+    print("BENCH " + " ".join(f"{k.replace(':', '_')}_median={v:g}" for k, v in med.items()) +
           f" material={args.material} mode={args.mode} starts={min(runs.values()) if runs else 0}{bound}")
 
 
