@@ -1,4 +1,4 @@
-"""``cosim serve``: serve one participant over zenoh until SIGTERM or Ctrl-C."""
+"""``cosim serve``: serve one participant (or several from one process) over zenoh until SIGTERM."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from typing import Annotated
 import typer
 
 from cosim.commands import exit_without_finalising
+from cosim.errors import ScenarioError
 
 READY_PREFIX = "cosim serve: ready"
 """The one line printed when the server answers queries (tests and scripts wait for it)."""
@@ -22,8 +23,10 @@ def register(app: typer.Typer) -> None:
 
     @app.command()
     def serve(
-        participant_yaml: Annotated[Path, typer.Argument(
-            help="The participant's YAML (one participant spec).")],
+        participant_yaml: Annotated[list[Path], typer.Argument(
+            help="The participant's YAML (one participant spec); several files: serve them all from "
+            "this one process, on one endpoint (a fan-out step of the master steps them in one "
+            "callback and gets one reply).")],
         endpoint: Annotated[str | None, typer.Option(
             help="zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (default: the file's "
             "transport.endpoint, else tcp/127.0.0.1:7447). Another host needs an explicit address, "
@@ -37,10 +40,10 @@ def register(app: typer.Typer) -> None:
             "from two processes on a busy host, give each its own CPU: a server woken on the "
             "master's CPU otherwise waits there for the other (README, transport).")] = None,
     ) -> None:
-        """Serve one participant to a master in another process or on another host."""
+        """Serve one participant (or several) to a master in another process or on another host."""
         if cpu is not None:
             pin_to_cpus(cpu)
-        serve_file(participant_yaml, endpoint=endpoint, run=run, once=once)
+        serve_files(participant_yaml, endpoint=endpoint, run=run, once=once)
         exit_without_finalising(0)  # pythonfmu next to zenoh: see cosim.commands
 
 
@@ -63,18 +66,53 @@ def pin_to_cpus(text: str) -> set[int]:
 def serve_file(path: Path, *, endpoint: str | None = None, run: str | None = None,
                once: bool = False) -> None:
     """Load a participant YAML and serve it until SIGTERM/SIGINT (or the end of its first run if ``once``)."""
-    from cosim.build import BuildProblem, build_participant
-    from cosim.errors import ScenarioError
-    from cosim.scenario import load_participant_spec
+    serve_files([path], endpoint=endpoint, run=run, once=once)
+
+
+def serve_files(paths: list[Path], *, endpoint: str | None = None, run: str | None = None,
+                once: bool = False) -> None:
+    """Serve the participants of ``paths`` from this process on one endpoint (default: the first
+    file's ``transport.endpoint``) until SIGTERM/SIGINT (or, ``once``, the end of their first run)."""
+    from cosim.transport.server_group import ServerGroup
     from cosim.transport.session import DEFAULT_ENDPOINT, check_endpoint, is_loopback
-    from cosim.transport.zenoh_server import ParticipantServer
 
     _log_to_stderr()
-    path = Path(path)
+    specs = [_load_spec(Path(path), run) for path in paths]
+    names = [spec.name for spec, _ in specs]
+    for k, name in enumerate(names):
+        if name in names[:k]:
+            first = paths[names.index(name)]
+            raise ScenarioError([_problem(Path(paths[k]), f"participant '{name}' is served by {first} "
+                                          "already: give it another name", "name")])
+    endpoint = check_endpoint(endpoint or specs[0][0].transport.endpoint or DEFAULT_ENDPOINT)
+    servers = [_server(spec, builder, endpoint, run, once) for spec, builder in specs]
+    server = servers[0] if len(servers) == 1 else ServerGroup(servers, endpoint, once=once)
+    if not is_loopback(endpoint):
+        typer.secho(f"warning: listening beyond loopback on {endpoint}: anyone who reaches it can drive "
+                    f"participant{'s' if len(names) > 1 else ''} {', '.join(repr(n) for n in names)}",
+                    err=True, fg=typer.colors.YELLOW)
+    previous = {sig: signal.signal(sig, lambda *_: server.stop()) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        with server:
+            typer.echo(f"{READY_PREFIX} participant={','.join(names)} endpoint={endpoint} "
+                       f"keys={server.key_expr}")
+            sys.stdout.flush()
+            server.serve_forever()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    typer.echo(f"cosim serve: stopped participant={','.join(names)}")
+
+
+def _load_spec(path: Path, run: str | None):
+    """A participant file's spec and a builder ``run_id -> Participant`` of it; a bad file is
+    refused here, naming it (the participant is built once up front for that)."""
+    from cosim.build import BuildProblem, build_participant
+    from cosim.scenario import load_participant_spec
+
     if not path.is_file():
         raise ScenarioError([_problem(path, "file not found: give the participant's YAML file")])
     spec = load_participant_spec(path)
-    endpoint = check_endpoint(endpoint or spec.transport.endpoint or DEFAULT_ENDPOINT)
     base_dir = path.resolve().parent
 
     def build(run_id: str):
@@ -83,27 +121,19 @@ def serve_file(path: Path, *, endpoint: str | None = None, run: str | None = Non
         except BuildProblem as exc:
             raise ScenarioError([_problem(path, str(exc), exc.field)]) from None
 
-    # Built once up front, so that a bad file fails here and not at the master's first call.
-    prebuilt = [build(run or "default")]
+    prebuilt = [build(run or "default")]  # so that a bad file fails here, not at the master's first call
 
     def factory(run_id: str):
         return prebuilt.pop() if prebuilt else build(run_id)
 
+    return spec, factory
+
+
+def _server(spec, factory, endpoint: str, run: str | None, once: bool):
+    from cosim.transport.zenoh_server import ParticipantServer
+
     defaults = {**spec.parameters, **spec.start_values}
-    server = ParticipantServer(factory, spec.name, endpoint=endpoint, run=run, once=once, defaults=defaults)
-    if not is_loopback(endpoint):
-        typer.secho(f"warning: listening beyond loopback on {endpoint}: anyone who reaches it can drive "
-                    f"participant '{spec.name}'", err=True, fg=typer.colors.YELLOW)
-    previous = {sig: signal.signal(sig, lambda *_: server.stop()) for sig in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        with server:
-            typer.echo(f"{READY_PREFIX} participant={spec.name} endpoint={endpoint} keys={server.key_expr}")
-            sys.stdout.flush()
-            server.serve_forever()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    typer.echo(f"cosim serve: stopped participant={spec.name}")
+    return ParticipantServer(factory, spec.name, endpoint=endpoint, run=run, once=once, defaults=defaults)
 
 
 def _log_to_stderr() -> None:

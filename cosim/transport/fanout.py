@@ -109,5 +109,15 @@ class StepFanout:
         first = steps[0][0]
         zenoh_call(lambda: publisher.put(payload), what="publishing a fan-out step",
                    participant=first.name, call="step", time=t)
-        for member, dt in steps:
+        carriers: dict[str, RemoteParticipant] = {}
+        for member, dt in sorted(steps, key=lambda step: step[0]._slot):
             member._sent(seq, t, dt)
+            # one server of several (one endpoint) replies once, on the key of its first member
+            member._carrier = carriers.setdefault(member.endpoint, member)
+
+    def deliver(self, seq: int, others: list) -> None:
+        """Hand members the replies ``[[slot, ok, result], ...]`` to step ``seq`` that came with
+        another member's (a server of several participants, cosim.transport.server_group)."""
+        for slot, ok, result in others:
+            if 0 <= slot < len(self.members):
+                self.members[slot]._early = (seq, ok, result)

@@ -146,6 +146,8 @@ class RemoteParticipant(Participant):
         self._token: Any = None
         self._link: Any = None  # a StepFanout whose session this one shares, or None
         self._slot: int | None = None  # its index in the link's fan-out layout
+        self._carrier: RemoteParticipant | None = None  # whose reply carries this one's (co-served)
+        self._early: tuple[int, bool, Any] | None = None  # (seq, ok, result) that came with a sibling's
         self.spin_s = spin_s_from_env()  # s, how long finish_step polls before it blocks
 
     @classmethod
@@ -170,7 +172,7 @@ class RemoteParticipant(Participant):
 
     def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:
         self._time = start_time
-        self._inputs, self._pending, self._silent = {}, None, False
+        self._inputs, self._pending, self._silent, self._early = {}, None, False, None
         self._hold_token()
         self._outputs = self._query("setup", protocol.pack([start_time, dict(parameters), self.run_id,
                                                             self._slot]))
@@ -213,6 +215,7 @@ class RemoteParticipant(Participant):
         self._seq = seq
         self._deadline = (seq, _time.monotonic() + self.timeout_s)
         self._pending = (seq, t + dt)
+        self._carrier = self  # a fan-out step may name a co-served sibling instead (StepFanout.start)
 
     def finish_step(self) -> None:
         if self._pending is None:
@@ -221,13 +224,29 @@ class RemoteParticipant(Participant):
         seq, t_end = self._pending
         self._pending = None
         try:
+            carrier = self._carrier
+            if carrier is not self and carrier is not None and self._early is None:
+                carrier._take_reply(seq)  # a server of several replies once, on its first's key
             self._outputs = self._receive_step(seq)
         finally:
             self._deadline = None
         self._time = t_end
 
+    def _take_reply(self, seq: int) -> None:
+        """Receive the reply to step ``seq`` now, for this member's own ``finish_step`` later: a
+        co-served sibling's reply rides on it (cosim.transport.server_group)."""
+        if self._early is None and self._pending is not None and self._pending[0] == seq:
+            self._early = (seq, True, self._receive_step(seq))
+
     def _receive_step(self, seq: int) -> dict[str, Value]:
-        """Wait for the reply to step ``seq``; older replies (of steps that timed out) are dropped."""
+        """Wait for the reply to step ``seq``; older replies (of steps that timed out) are dropped.
+        A reply of a server of several participants also carries its siblings' (handed to them)."""
+        early, self._early = self._early, None
+        if early is not None and early[0] == seq:
+            self._silent = False
+            if early[1]:
+                return early[2]
+            raise self._remote_error("step", early[2])
         channel, spin_s = self._step_sub, self.spin_s
         self._silent = True  # until a reply proves otherwise
         while True:
@@ -238,7 +257,7 @@ class RemoteParticipant(Participant):
                     sample = channel.try_recv()
             if sample is None:
                 sample = channel.recv()
-            got, ok, result = protocol.unpack(sample.payload.to_bytes())
+            got, ok, result, *others = protocol.unpack(sample.payload.to_bytes())
             if ok is None:  # a marker of our own
                 if result == _GONE and not self._served:
                     raise self._gone("step")
@@ -246,6 +265,8 @@ class RemoteParticipant(Participant):
                     raise self._timed_out("step")
             elif got == seq:
                 self._silent = False
+                if others and self._link is not None:
+                    self._link.deliver(seq, others[0])
                 if ok:
                     return result
                 raise self._remote_error("step", result)
@@ -434,7 +455,9 @@ class RemoteParticipant(Participant):
 
     def _gone(self, op: str) -> ParticipantError:
         self._silent = True
-        return ParticipantError(self.name, op, f"no reply from the server at {self.endpoint}: it "
+        names = [m.name for m in self._link.members if m.endpoint == self.endpoint] if self._link else []
+        serving = f" (serving {', '.join(names)})" if len(names) > 1 else ""
+        return ParticipantError(self.name, op, f"no reply from the server at {self.endpoint}{serving}: it "
                                 "stopped or died (is `cosim serve` still running there?)", self._time)
 
     def _remote_error(self, op: str, err: dict[str, Any]) -> ParticipantError:

@@ -91,6 +91,7 @@ class ParticipantServer:
         self._lock = threading.Lock()
         self._stopped = threading.Event()
         self._session: zenoh.Session | None = None
+        self._shared = False  # the session is a ServerGroup's
         self._queryable: Any = None
         self._masters: Any = None
         self._publisher: zenoh.Publisher | None = None
@@ -110,15 +111,31 @@ class ParticipantServer:
         }
 
     @property
+    def finished(self) -> bool:
+        """Whether a run has ended here (terminated, or its master died)."""
+        return self._finished
+
+    def slot(self, run: str) -> int | None:
+        """This participant's slot in the fan-out steps of ``run`` (told at setup), if any."""
+        return self._slots.get(run)
+
+    @property
     def key_expr(self) -> str:
         """The key expression the queryable answers on."""
         return key(self.run, self.name, "*")
 
-    def start(self) -> ParticipantServer:
-        """Open the session (listening on the endpoint), declare the queryable, watch masters."""
+    def start(self, session: zenoh.Session | None = None, *, fanout: bool = True) -> ParticipantServer:
+        """Open the session (listening on the endpoint), declare the queryable, watch masters.
+
+        ``session``: serve on this session instead (a :class:`cosim.transport.server_group.ServerGroup`
+        of several participants in one process shares one); ``fanout=False``: leave the fan-out
+        steps ``cosim/<run>/step/in`` to that group, which steps all its participants in one callback.
+        """
         # low latency for the masters' per-step sessions; their normal sessions fall back to the
         # normal transport on the same endpoint (cosim.transport.session)
-        self._session = open_session(listen=[self.endpoint], low_latency=True)
+        self._shared = session is not None
+        self._session = session if session is not None else open_session(listen=[self.endpoint],
+                                                                           low_latency=True)
         session = self._session
         self._queryable = zenoh_call(
             lambda: session.declare_queryable(self.key_expr, self._on_query),
@@ -128,10 +145,11 @@ class ParticipantServer:
         handler = zenoh.handlers.Callback(self._on_step, indirect=False)  # no hop: see the class docstring
         self._step_in = zenoh_call(lambda: session.declare_subscriber(step_key, handler),
                                    what=f"subscribing to the steps on {step_key}")
-        fan_key = run_key(self.run, protocol.FANOUT_STEP)
-        fan_handler = zenoh.handlers.Callback(self._on_fanout_step, indirect=False)
-        self._fanout_in = zenoh_call(lambda: session.declare_subscriber(fan_key, fan_handler),
-                                     what=f"subscribing to the fan-out steps on {fan_key}")
+        if fanout:
+            fan_key = run_key(self.run, protocol.FANOUT_STEP)
+            fan_handler = zenoh.handlers.Callback(self._on_fanout_step, indirect=False)
+            self._fanout_in = zenoh_call(lambda: session.declare_subscriber(fan_key, fan_handler),
+                                         what=f"subscribing to the fan-out steps on {fan_key}")
         token_key = key(self.run, self.name, protocol.MASTER_TOKEN)
         self._masters = zenoh_call(
             lambda: session.liveliness().declare_subscriber(token_key, self._on_master_token),
@@ -153,7 +171,8 @@ class ParticipantServer:
         self._stopped.set()
         if self._session is not None:
             session, self._session = self._session, None
-            zenoh_call(session.close, what="closing the zenoh session")
+            if not self._shared:  # a group's session is the group's to close
+                zenoh_call(session.close, what="closing the zenoh session")
         with self._lock:
             self._drop_participant()
 
@@ -190,7 +209,7 @@ class ParticipantServer:
                 self._reply(query, protocol.error_payload(exc, op, self._time), error=True)
                 return
         if published is not None:  # before the reply: the next step (another thread) publishes after it
-            self._publish_outputs(published)
+            self.publish_outputs(published)
         self._reply(query, reply, error=False)
         if self.once and self._finished:
             self._stopped.set()
@@ -223,33 +242,56 @@ class ParticipantServer:
 
     def _reply_step(self, run: str, seq: int, exc: BaseException) -> None:
         log.warning("participant '%s': step failed: %s", self.name, exc)
-        out = self._step_out if run == self._run_id else None
         reply = protocol.pack([seq, False, protocol.error_fields(exc, "step", self._time)])
-        self._publish_reply(run, out, reply)
+        self.publish_reply(run, self.step_out(run), reply)
 
     def _step_and_reply(self, run: str, seq: int, t: float, dt: float, inputs: dict[str, Value]) -> None:
         """Step, then publish ``[seq, ok, result]`` on the run's reply key (and the outputs)."""
-        published = None
+        ok, result, published = self.step_result(run, t, dt, inputs)
+        reply = protocol.pack([seq, ok, result])
+        if len(reply) > LOW_LATENCY_MAX_BYTES:
+            reply, published = protocol.pack([seq, False, self.too_big_fields(len(reply))]), None
+        self.publish_reply(run, self.step_out(run), reply)
+        if published is not None:
+            self.publish_outputs(published)
+
+    def step_result(self, run: str, t: float, dt: float, inputs: dict[str, Value]
+                    ) -> tuple[bool, Any, tuple[float | None, dict[str, Any]] | None]:
+        """Step the participant of ``run`` from ``t`` by ``dt`` (s) with ``inputs``: ``(True, outputs,
+        what to publish to live subscribers or None)``, or ``(False, error fields, None)``."""
         with self._lock:
             try:
-                outputs = self._step_values(run, t, dt, inputs)
-                reply = protocol.pack([seq, True, outputs])
-                if len(reply) > LOW_LATENCY_MAX_BYTES:
-                    raise ParticipantError(
-                        self.name, "step", f"its reply takes {len(reply)} bytes, more than the "
-                        f"{LOW_LATENCY_MAX_BYTES} a step's message may carry over zenoh's low-latency "
-                        "link; give big data another way (a file, a zenoh topic of its own)", self._time)
-                if self._watched:
-                    published = (self._time, outputs)
+                participant = self._participant
+                if participant is None or not self._set_up or run != self._run_id:
+                    participant = self._require_setup("step", run)  # raises, saying why
+                self._time = t
+                if inputs:
+                    participant.set_inputs(inputs)
+                participant.step(t, dt)
+                self._time = t + dt
+                self._steps += 1
+                outputs = participant.get_outputs()
+                return True, outputs, ((self._time, outputs) if self._watched else None)
             except Exception as exc:  # noqa: BLE001 - a server outlives its participant's failures
                 log.warning("participant '%s': step failed: %s", self.name, exc)
-                reply = protocol.pack([seq, False, protocol.error_fields(exc, "step", self._time)])
-            out = self._step_out if run == self._run_id else None
-        self._publish_reply(run, out, reply)
-        if published is not None:
-            self._publish_outputs(published)
+                return False, protocol.error_fields(exc, "step", self._time), None
 
-    def _publish_reply(self, run: str, out: zenoh.Publisher | None, reply: bytes) -> None:
+    def too_big_fields(self, size: int) -> dict[str, Any]:
+        """The error of a step whose reply (``size`` bytes) does not fit one low-latency message."""
+        log.warning("participant '%s': a step's reply of %d bytes is too big for one message", self.name,
+                    size)
+        exc = ParticipantError(
+            self.name, "step", f"its reply takes {size} bytes, more than the {LOW_LATENCY_MAX_BYTES} a "
+            "step's message may carry over zenoh's low-latency link; give big data another way (a file, "
+            "a zenoh topic of its own)", self._time)
+        return protocol.error_fields(exc, "step", self._time)
+
+    def step_out(self, run: str) -> zenoh.Publisher | None:
+        """The publisher of the step replies of ``run``, if it is the run set up here."""
+        return self._step_out if run == self._run_id else None
+
+    def publish_reply(self, run: str, out: zenoh.Publisher | None, reply: bytes) -> None:
+        """Send a step's reply on ``out``, or on the run's own reply key if it is not the run set up."""
         session = self._session
         try:
             if out is not None:
@@ -260,7 +302,8 @@ class ParticipantServer:
         except TransportError as exc:  # the master is gone: nothing to tell
             log.warning("participant '%s': %s", self.name, exc)
 
-    def _publish_outputs(self, published: tuple[float | None, dict[str, Any]]) -> None:
+    def publish_outputs(self, published: tuple[float | None, dict[str, Any]]) -> None:
+        """Publish ``(t_s, outputs)`` to live subscribers (a failure is logged: they are optional)."""
         publisher = self._publisher
         if publisher is None:
             return
@@ -374,16 +417,6 @@ class ParticipantServer:
     def _set(self, run: str, payload: bytes) -> dict[str, Any]:
         participant = self._require_setup("set", run)
         participant.set_inputs(protocol.unpack(payload))
-        return participant.get_outputs()
-
-    def _step_values(self, run: str, t: float, dt: float, inputs: dict[str, Value]) -> dict[str, Any]:
-        participant = self._require_setup("step", run)
-        self._time = t
-        if inputs:
-            participant.set_inputs(inputs)
-        participant.step(t, dt)
-        self._time = t + dt
-        self._steps += 1
         return participant.get_outputs()
 
     def _save_state(self, run: str, _payload: bytes) -> bytes:
