@@ -141,6 +141,33 @@ def lammps_setup(settle: int):
     return lmp
 
 
+LAMMPS_2CORE = {"lammps_mpi2": ["mpiexec", "-n", "2", "lmp"],
+                "lammps_omp2": ["lmp", "-sf", "omp", "-pk", "omp", "2"]}
+
+
+def lammps_cli(key: str, steps: int, settle: int) -> dict | None:
+    """LAMMPS on two cores (the executables of the lammps wheel, when present) in a temp dir: 2 MPI
+    ranks, or 2 OpenMP threads; particle-steps/s from the last "Loop time of T on N procs for S
+    steps with A atoms". libgomp's default spin (our GOMP_SPINCOUNT is not passed on)."""
+    exe = {name: Path(sys.prefix) / "bin" / name for name in ("mpiexec", "lmp")}
+    if not all(p.exists() for p in exe.values()):
+        return None
+    cmd = [str(exe.get(a, a)) for a in LAMMPS_2CORE[key]]
+    env = {k: v for k, v in os.environ.items() if k != "GOMP_SPINCOUNT"}
+    with tempfile.TemporaryDirectory() as tmp:
+        args = [*cmd, "-in", str(LAMMPS_IN), "-log", "log.txt", "-screen", "none",
+                "-var", "NSTEPS", str(steps), "-var", "NSETTLE", str(settle)]
+        try:
+            subprocess.run(args, cwd=tmp, env=env, check=True, timeout=240, capture_output=True)
+            log = (Path(tmp) / "log.txt").read_text().splitlines()
+            lines = [ln for ln in log if ln.startswith("Loop time of")]
+        except (OSError, subprocess.SubprocessError) as exc:
+            print(f"  {key}: LAMMPS failed ({exc}); its figure is 0", flush=True)
+            return None
+    w = lines[-1].split()  # Loop time of T on N procs for S steps with A atoms
+    return {"psps": int(w[11]) * int(w[8]) / float(w[3]), "psps_cpu": 0.0}
+
+
 def lammps_run(lmp, steps: int) -> dict:
     t0, c0 = time.perf_counter(), time.process_time()
     lmp.command(f"run {steps}")
@@ -155,6 +182,8 @@ def main() -> None:
     ap.add_argument("--settle", type=int, default=15000)
     ap.add_argument("--settle-50k", type=int, default=15000)
     ap.add_argument("--no-50k", action="store_true")
+    ap.add_argument("--no-lammps-2core", action="store_true",
+                    help="skip LAMMPS with 2 MPI ranks and with 2 OpenMP threads (lmp, mpiexec of the wheel)")
     ap.add_argument("--kernels", choices=["auto", "serial", "parallel"], default="auto",
                     help="auto: the simulation times both and keeps the faster (the default)")
     ap.add_argument("--threads", type=int, default=2)
@@ -166,8 +195,8 @@ def main() -> None:
     print(f"threads {numba.get_num_threads()}, load average {load:.1f} on {os.cpu_count()} cores, "
           f"dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
     print(f"threading: numba layer {numba.config.THREADING_LAYER!r}, GOMP_SPINCOUNT="
-          f"{os.environ.get('GOMP_SPINCOUNT')}, thread team barrier: {team_sync.SPIN} pause spins, then "
-          f"a futex sleep; {args.burners} burner processes")
+          f"{os.environ.get('GOMP_SPINCOUNT')}, thread team: pinned, barrier spins "
+          f"{team_sync.SPIN_CYCLES} TSC cycles, then a futex sleep; {args.burners} burner processes")
     bed5 = build_bed(5000, 0.1, args.settle)
     bed50 = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k)
     bed50u = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k, sort=False)
@@ -195,6 +224,10 @@ def main() -> None:
                 r = lammps_run(lmp, args.steps)
                 if "lammps" not in best or r["psps"] > best["lammps"]["psps"]:
                     best["lammps"] = r
+            for key in LAMMPS_2CORE if not args.no_lammps_2core else ():
+                r = lammps_cli(key, args.steps, args.settle)
+                if r is not None and (key not in best or r["psps"] > best[key]["psps"]):
+                    best[key] = r
             print(f"  round {rnd + 1}: " + ", ".join(f"{k} {v['psps']:.3g}" for k, v in best.items()),
                   flush=True)
     finally:
@@ -230,6 +263,11 @@ def main() -> None:
         lmp.close()
     else:
         print("LAMMPS: the `lammps` module is not installed (pip install 'lammps[mpi]' mpi4py)")
+    lam2 = max(best.get(k, {"psps": 0.0})["psps"] for k in LAMMPS_2CORE)
+    if lam2:
+        how = ", ".join(f"{k.split('_')[1]} {best[k]['psps']:.3e}" for k in LAMMPS_2CORE if k in best)
+        print(f"LAMMPS on two cores ({how}): best {lam2:.3e} particle-steps/s wall; ours (5k, 2 threads) / "
+              f"LAMMPS's best two-core = {psps5 / lam2:.2f}")
     one = best["5k_1t"]
     lam_cpu = best["lammps"]["psps_cpu"] if lam else 0.0
     print(f"load average during the rounds: {', '.join(f'{x:.1f}' for x in loads)} (2 cores)")
@@ -241,6 +279,7 @@ def main() -> None:
           f"psps_50k_unsorted={best.get('50k_unsorted', {'psps': 0.0})['psps']:.4g} "
           f"psps_5k_2t_regions={regions:.4g} scaling_2t={two / one['psps']:.3g} "
           f"team_wait={best['5k_2t']['wait']:.3g} team_alone={int(best['5k_2t']['alone'])} "
+          f"lammps_2core_psps={lam2:.4g} ratio_lammps_2core={psps5 / lam2 if lam2 else 0:.3g} "
           f"burners={args.burners} load={max(loads):.1f}")
 
 

@@ -59,7 +59,11 @@ class Simulation:
     None picks the serial kernels below PARALLEL_MIN particles, True/False forces a choice.
     ``thread_team`` (attribute, default True): the parallel compiled loop runs each step(n) call
     as one region whose threads meet at barriers (driver.advance_team); False: two OpenMP
-    regions per step (driver.advance). Both give bitwise the same results.
+    regions per step (driver.advance). Both give bitwise the same results. ``team_pin``
+    (default True) binds the team's threads to one CPU each for the call (a woken thread is
+    otherwise often put on its partner's CPU while a background process holds the other);
+    ``team_spin_cycles`` (0: sync.SPIN_CYCLES) is how long a waiting thread spins before it
+    sleeps. Neither changes results.
     """
 
     def __init__(self, dt: float, materials: Materials, gravity: Sequence[float] = (0.0, 0.0, -9.81),
@@ -95,6 +99,11 @@ class Simulation:
         self._team_sync = np.zeros(sync.SYNC_LEN, dtype=np.int64)  # the thread team's barrier counters
         self._red = np.zeros(8 * sync.MAX_TEAM)  # the team's per-chunk displacement maxima (m^2)
         self.thread_team = True  # parallel compiled steps: one region per call (driver.advance_team)
+        # TSC stamps of the team's first steps per call (driver.T_*; a debug aid): set to an int64
+        # array (nchunks, steps, driver.TRACE_WIDTH); the default has no room and records nothing
+        self.team_trace = driver.NO_TRACE
+        self.team_pin = True
+        self.team_spin_cycles = 0
         self._hr_live = True  # the rolling histories may be non-zero (cleared when rolling is off)
         self._no_clumps = clumps.empty_pack()  # driver.advance's clump pack when there are none
 
@@ -456,8 +465,10 @@ class Simulation:
         pack = clump_set.pack() if clump_set is not None else self._no_clumps
         while done < n:
             if team:
+                self._team_sync[sync.PIN_AT] = 0 if self.team_pin else -1
+                self._team_sync[sync.SPIN_AT] = self.team_spin_cycles
                 k, status = self._kern.advance_team(*self._advance_args(n - done, pack), self._team_sync,
-                                                    self._red)
+                                                    self._red, self.team_trace)
             else:
                 k, status = self._kern.advance(*self._advance_args(n - done, pack))
             self.steps_done += k

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from dem.kernels.balance import learn, load_model, plan, save_model, stamp
 from dem.kernels.clumps import bodies_range, clumps_step, clumps_step_serial
 from dem.kernels.forces import (
     W_P,
@@ -36,10 +37,16 @@ from dem.kernels.neighbours import (
     build_rows_serial,
     chunk_bounds,
 )
-from dem.kernels.sync import RESULT, WAITED, barrier, cycles, join
+from dem.kernels.sync import PIN_AT, RESULT, SPIN_AT, WAITED, affinity, barrier, cycles, join, pin
 from dem.kernels.variants import serial_copy
 
 C_PARITY, C_NBUILD, C_LONGEST, C_REQUEST = 0, 1, 2, 3
+# advance_team's trace columns: TSC stamps of a step (arrival at / leaving the barrier after the
+# drift, start of the pair pass (after a rebuild), arrival at / leaving the barrier after the
+# forces, end of the finish pass) and the futex sleeps of the step
+T_ARRIVE1, T_LEAVE1, T_PAIR, T_ARRIVE2, T_LEAVE2, T_END, T_SLEEPS = 0, 1, 2, 3, 4, 5, 6
+TRACE_WIDTH = 8
+NO_TRACE = np.zeros((0, 0, TRACE_WIDTH), dtype=np.int64)
 
 
 @njit(cache=True, nogil=True)
@@ -132,14 +139,17 @@ advance_serial = serial_copy(advance, {"kick_drift": kick_drift_serial, "rebuild
 @njit(parallel=True, cache=True, nogil=True)
 def advance_team(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
                  nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity,
-                 dt, skin, rolling, cohesion, fbuf, tbuf, pack, sync, red):  # pragma: no cover - compiled
+                 dt, skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, trace):  # pragma: no cover
     """advance in ONE parallel region: chunk t of the prange runs every step on its particles and
     the chunks meet at spin-then-sleep barriers (kernels/sync.py), two per step (two more with
     clumps, four more on a rebuild step) instead of two OpenMP fork/joins. The same arithmetic,
     chunks and summation order as advance, so the results are bitwise equal.
-    sync: int64[SYNC_LEN], red: float64[8 nchunks]."""
+    sync: int64[SYNC_LEN] (its spin budget sync[SPIN_AT] is kept), red: float64[8 nchunks],
+    trace: int64[nchunks, steps, TRACE_WIDTH] TSC stamps of the first steps (team_steps), or a
+    zero-length array (no stamps)."""
     for q in range(sync.shape[0]):
-        sync[q] = 0
+        if q != SPIN_AT and q != PIN_AT:
+            sync[q] = 0
     n = x.shape[0]
     # the rebuild's shared cell grid: chunk 0 bins, every chunk builds its own rows from it
     grid = (np.empty(8 * n + 1001, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
@@ -148,16 +158,17 @@ def advance_team(nsteps, x, v, omega, force, torque, radius, mass, inertia, mtyp
     for t in prange(fbuf.shape[0]):
         team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
                    nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt,
-                   skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid, hm, hw)
+                   skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid, hm, hw, trace)
     return sync[RESULT], sync[RESULT + 1]
 
 
 @njit(cache=True, nogil=True)
 def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mtype, flags, body_id,
                nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wref, wmask, hwt, hwr, bounds, pp, gravity, dt,
-               skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid, hm, hw):  # pragma: no cover
+               skin, rolling, cohesion, fbuf, tbuf, pack, sync, red, grid, hm, hw, trace):  # pragma: no cover
     """Chunk t's share of advance_team. Chunk 0 alone moves the walls (after its finish pass,
-    which does not read them); the chunks take the rebuild decision from the same data."""
+    which does not read them); the chunks take the rebuild decision from the same data.
+    trace[t, s] (while s < trace.shape[1]): TSC stamps T_* of step s and its futex sleeps."""
     nt = fbuf.shape[0]
     nb = pack[0].shape[0]
     started = pack[11][0]  # read before the first barrier: chunk 0 sets it after its first update
@@ -169,6 +180,8 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
                                        pack)
             sync[RESULT], sync[RESULT + 1] = k, status
         return
+    saved = np.zeros(16, dtype=np.int64)
+    pinned = sync[PIN_AT] >= 0 and pin(t, nt, saved)  # < 0: the caller asked for no pinning
     n = x.shape[0]
     half2 = 0.25 * skin * skin
     start = cycles()
@@ -178,9 +191,22 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
         red[0] = kick_drift_serial(x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
         move_walls(walls, dt)
     b = 0
+    ntr = trace.shape[1] if trace.shape[0] > t else 0
+    bal = nt == 2 and nb == 0  # the finish pass split by measured cost (kernels/balance.py)
+    model = np.empty(4)
+    load_model(red, model)
+    e, f, b1 = 0, bounds[1], bounds[1]
     for s in range(nsteps):
+        tr = s < ntr
+        if tr:
+            trace[t, s, T_ARRIVE1] = cycles()
+            trace[t, s, T_SLEEPS] = sync[WAITED + 8 * t + 2]
         b += 1
         waited += barrier(sync, t, nt, b)  # every drift and the walls' move done
+        if tr:
+            trace[t, s, T_LEAVE1] = cycles()
+        if bal and s > 0:
+            learn(model, red, (s - 1) & 1, e, f, b1, n)
         d2 = 0.0
         for u in range(nt):
             d2 = max(d2, red[8 * u])
@@ -192,18 +218,45 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
                 if t == 0:
                     sync[RESULT] = s
                 sync[WAITED + 8 * t], sync[WAITED + 8 * t + 1] = waited, cycles() - start
+                if pinned:
+                    affinity(203, saved)
                 return
+        if bal:
+            b1 = bounds[1]
+            e, f = plan(model, b1, n)
+        more = s + 1 < nsteps
         p = ctl[C_PARITY]
+        c0 = cycles()
+        if tr:
+            trace[t, s, T_PAIR] = c0
         pair_chunk(t, x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n],
                    hr2[p, :n], tm2[p, :n], bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n],
                    hwr[:n], force, torque, fbuf, tbuf)
+        c1 = cycles()
+        d2 = 0.0
+        if bal:
+            stamp(red, t, s & 1, 0, c1 - c0)
+            if t == 0 and e > 0:  # chunk 0's particles are final: finish some while chunk 1 pairs
+                d2 = finish_range(0, e, x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds,
+                                  gravity, dt, True, more, x0[:n])
+                stamp(red, 0, s & 1, 1, cycles() - c1)
+        if tr:
+            trace[t, s, T_ARRIVE2] = cycles()
         b += 1
         waited += barrier(sync, t, nt, b)  # every force written
-        more = s + 1 < nsteps
+        c2 = cycles()
+        if tr:
+            trace[t, s, T_LEAVE2] = c2
         lo, hi = bounds[t], bounds[t + 1]
-        red[8 * t] = finish_range(lo, hi, x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds,
-                                  gravity, dt, True, more and nb == 0, x0[:n])
+        if bal:
+            lo, hi = (e, f) if t == 0 else (f, n)
+        d2 = max(d2, finish_range(lo, hi, x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds,
+                                  gravity, dt, True, more and nb == 0, x0[:n]))
+        if bal and t == 1:
+            stamp(red, 1, s & 1, 1, cycles() - c2)
+        red[8 * t] = d2
         if nb > 0:
+            lo, hi = bounds[t], bounds[t + 1]
             b += 1
             waited += barrier(sync, t, nt, b)  # every member's force final and kicked
             hk = dt if started or s > 0 else 0.5 * dt  # leapfrog, as clumps_step
@@ -218,9 +271,16 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
                                               x0[:n], dt)
         if t == 0 and more:
             move_walls(walls, dt)
+        if tr:
+            trace[t, s, T_END] = cycles()
+            trace[t, s, T_SLEEPS] = sync[WAITED + 8 * t + 2] - trace[t, s, T_SLEEPS]
+    if bal and t == 0 and nsteps > 0:
+        save_model(red, model)
     if t == 0:
         sync[RESULT] = nsteps
     sync[WAITED + 8 * t], sync[WAITED + 8 * t + 1] = waited, cycles() - start
+    if pinned:
+        affinity(203, saved)
 
 
 @njit(cache=True, nogil=True)

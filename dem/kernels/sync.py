@@ -16,22 +16,26 @@ sched_yield loop kept it runnable (0.63x one thread with two busy processes on t
 
 Sync array layout (int64): [GATE] the handshake, [EPOCH + 8 t] the barrier count of
 chunk t (a cache line apart), [RESULT], [RESULT + 1] steps done and status, [SLEEPERS] threads
-in (or about to enter) a futex wait, [WAITED + 8 t] and
-[WAITED + 8 t + 1] the TSC cycles chunk t waited at barriers and spent in the region.
+in (or about to enter) a futex wait, [SPIN_AT] the spin budget (TSC cycles; 0: SPIN_CYCLES;
+kept across calls), [WAITED + 8 t], [WAITED + 8 t + 1] the TSC cycles chunk t waited at
+barriers and spent in the region, [WAITED + 8 t + 2] its futex sleeps.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-GATE, RESULT, SLEEPERS, EPOCH = 0, 2, 4, 8
+GATE, RESULT, SLEEPERS, SPIN_AT, PIN_AT, EPOCH = 0, 2, 4, 6, 7, 8
 MAX_TEAM = 16
 WAITED = EPOCH + 8 * MAX_TEAM
 SYNC_LEN = WAITED + 8 * MAX_TEAM
-SPIN = 200  # pause iterations (~50 ns each here) before a waiting thread sleeps
+# TSC cycles (~50 us at 2.6 GHz) a waiting thread spins before it sleeps: on a quiet machine a
+# balanced team's barrier gaps are ~10-20 us, a futex wake-up costs 10-40 us on this KVM guest
+SPIN_CYCLES = 130_000
 SLEEP_US = 50  # join: polls every 50 us (+ the kernel's timer slack) for partners to start
 JOIN_CYCLES = 20_000_000  # TSC cycles (~8 ms at 2.6 GHz) chunk 0 waits for its partners to start
 
@@ -49,16 +53,6 @@ def load_acquire(typingctx, arr, idx):
         ptr = _item_ptr(context, builder, sig.args[0], args[0], args[1])
         return builder.load_atomic(ptr, "acquire", 8)
     return types.int64(arr, types.int64), codegen
-
-
-@intrinsic
-def store_release(typingctx, arr, idx, val):
-    """arr[idx] = val (int64 array) as an atomic release store."""
-    def codegen(context, builder, sig, args):
-        ptr = _item_ptr(context, builder, sig.args[0], args[0], args[1])
-        builder.store_atomic(args[2], ptr, "release", 8)
-        return context.get_dummy_value()
-    return types.void(arr, types.int64, types.int64), codegen
 
 
 @intrinsic
@@ -159,6 +153,20 @@ def os_sleep_us(typingctx, us):
 
 
 @intrinsic
+def affinity(typingctx, op, mask):
+    """Linux sched_setaffinity (op 203) / sched_getaffinity (op 204) of the calling thread with
+    mask, an int64[16] CPU bit set (1024 CPUs); returns the syscall's result (< 0: failed)."""
+    def codegen(context, builder, sig, args):
+        i64 = ir.IntType(64)
+        ary = context.make_array(sig.args[1])(context, builder, args[1])
+        ptr = builder.bitcast(ary.data, i64.as_pointer())
+        fnty = ir.FunctionType(i64, [i64], var_arg=True)
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "syscall")
+        return builder.call(fn, [args[0], ir.Constant(i64, 0), ir.Constant(i64, 128), ptr])
+    return types.int64(types.int64, mask), codegen
+
+
+@intrinsic
 def cycles(typingctx):
     """The CPU's time-stamp counter (cycles; for timeouts only)."""
     def codegen(context, builder, sig, args):
@@ -171,21 +179,24 @@ def cycles(typingctx):
 @njit(cache=True, nogil=True)
 def barrier(sync, t, nt, b):  # pragma: no cover - compiled
     """Chunk t of nt arrives at barrier number b (1, 2, ...) and waits for the others; returns
-    the TSC cycles it waited (the load imbalance the benchmark reports)."""
+    the TSC cycles it waited (the load imbalance the benchmark reports). It spins for up to
+    sync[SPIN_AT] TSC cycles (SPIN_CYCLES when 0), then sleeps on a futex; each sleep counts
+    in sync[WAITED + 8 t + 2]."""
     store_seq_cst(sync, EPOCH + 8 * t, b)
     if load_acquire(sync, SLEEPERS) > 0:
         futex_wake(sync, EPOCH + 8 * t)
+    budget = sync[SPIN_AT]
+    if budget <= 0:
+        budget = SPIN_CYCLES
     t0 = cycles()
     for u in range(nt):
         if u == t:
             continue
-        k = 0
         while True:
             e = load_acquire(sync, EPOCH + 8 * u)
             if e >= b:
                 break
-            k += 1
-            if k < SPIN:
+            if cycles() - t0 < budget:
                 cpu_pause()
                 continue
             # announce the sleep, then look again: either the arriving chunk sees SLEEPERS > 0 and
@@ -193,9 +204,32 @@ def barrier(sync, t, nt, b):  # pragma: no cover - compiled
             fetch_add(sync, SLEEPERS, 1)
             e = load_acquire(sync, EPOCH + 8 * u)
             if e < b:
+                sync[WAITED + 8 * t + 2] += 1
                 futex_wait(sync, EPOCH + 8 * u, e)  # returns at once if the epoch moved meanwhile
             fetch_add(sync, SLEEPERS, -1)
     return cycles() - t0
+
+
+@njit(cache=True, nogil=True)
+def pin(t, nt, saved):  # pragma: no cover - compiled
+    """Bind the calling thread (chunk t of nt) to the t-th CPU it may use, saving its mask in
+    saved (int64[16]); False (nothing changed) when it may use fewer than nt CPUs."""
+    if affinity(204, saved) < 0:
+        return False
+    k = 0
+    for w in range(16 * 64):
+        if (saved[w >> 6] >> (w & 63)) & 1:
+            if k == t:
+                one = np.zeros(16, dtype=np.int64)
+                one[w >> 6] = 1 << (w & 63)
+                for u in range(w + 1, 16 * 64):  # enough CPUs for the team?
+                    if (saved[u >> 6] >> (u & 63)) & 1:
+                        k += 1
+                if k + 1 < nt:
+                    return False
+                return affinity(203, one) >= 0
+            k += 1
+    return False
 
 
 @njit(cache=True, nogil=True)
@@ -219,7 +253,7 @@ def join(sync, t, nt):  # pragma: no cover - compiled
         if g == 0 and cycles() - t0 > JOIN_CYCLES and compare_swap(sync, GATE, 0, -1) == 0:
             return False
         k += 1
-        if k < SPIN:
+        if k < 200:
             cpu_pause()
         else:
             os_sleep_us(SLEEP_US)

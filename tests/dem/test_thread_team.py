@@ -74,7 +74,8 @@ def test_team_runs_alone_when_its_partner_never_starts(serial_run):
     was = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        k, status = driver.advance_team(*sim._advance_args(399), sim._team_sync, sim._red)
+        k, status = driver.advance_team(*sim._advance_args(399), sim._team_sync, sim._red,
+                                        driver.NO_TRACE)
     finally:
         numba.set_num_threads(was)
     sim.steps_done += k
@@ -122,3 +123,86 @@ def test_clumps_in_the_team_equal_the_serial_loop_bitwise():
     assert int(team.ctl[driver.C_NBUILD]) >= 3  # rebuilt inside the team's region
     assert np.max(np.abs(cteam.bodies.vel)) > 1e-2  # the bodies moved
     assert team._team_sync[sync.GATE] == 1  # both chunks ran as a team (not the solo path)
+
+
+@pytest.mark.parametrize("model", [(0.0, 1e9, 20.0, 40.0), (1e9, 0.0, 20.0, 40.0), (0.0, 0.0, 1.0, 1e6)])
+def test_finish_split_of_any_plan_stays_bitwise(serial_run, model):
+    """kernels/balance.py: chunk 0 pre-finishes 0..e-1 before the barrier after the forces and the
+    rest is cut at f. Forcing the cost model to extremes before every call (e = bounds[1] or 0,
+    f at either end) moves whole ranges between the threads; the results stay the serial ones."""
+    from dem.kernels.balance import BAL, plan
+
+    sim = _scene(parallel=True, team=True)
+    plans = set()
+    for _ in range(80):
+        sim._red[BAL:BAL + 5] = (*model, 1.0)
+        plans.add(plan(np.array(model), int(sim._bounds[1]), sim.n))
+        sim.step(5)
+    _same(sim, serial_run)
+    b1 = int(sim._bounds[1])
+    e, f = plan(np.array(model), b1, sim.n)
+    assert 0 <= e <= b1 and e <= f <= sim.n
+    if model[1] > model[0]:
+        assert e == b1  # chunk 1's pair pass is "much longer": chunk 0 pre-finishes all of its own
+    else:
+        assert e == 0
+    assert len(plans) >= 1 and sim._team_sync[sync.GATE] == 1
+
+
+def test_plan_balances_the_predicted_arrival_times():
+    """plan(): with pair passes P0 < P1 and per-particle finish costs a (chunk 0) and b (chunk 1),
+    both threads are predicted to reach the next barrier within one particle's cost."""
+    from dem.kernels.balance import plan
+
+    def cost(lo, hi, a, b, b1):  # cycles to finish particles lo..hi-1
+        return a * max(min(hi, b1) - lo, 0) + b * max(hi - max(lo, b1), 0)
+
+    cases = ((100e3, 150e3, 20.0, 40.0, 2500, 5000), (150e3, 100e3, 20.0, 40.0, 2500, 5000),
+             (100e3, 104e3, 25.0, 30.0, 1000, 5000))
+    for p0, p1, a, b, b1, n in cases:
+        e, f = plan(np.array([p0, p1, a, b]), b1, n)
+        t0 = max(p0 + a * e, p1) + cost(e, f, a, b, b1)
+        t1 = max(p0 + a * e, p1) + cost(f, n, a, b, b1)
+        assert abs(t0 - t1) <= 2 * b, (p0, p1, e, f, t0, t1)
+        assert e == (int((p1 - p0) / a) if p1 > p0 else 0)
+
+
+def test_pin_binds_the_thread_to_one_cpu_and_the_mask_comes_back():
+    """sync.pin: chunk t gets the t-th CPU it may use; the saved mask restores the old set."""
+    import os
+
+    from numba import njit
+
+    @njit
+    def pin_and_read(t, nt, saved, now):
+        ok = sync.pin(t, nt, saved)
+        sync.affinity(204, now)
+        sync.affinity(203, saved)
+        return ok
+
+    before = os.sched_getaffinity(0)
+    saved, now = np.zeros(16, dtype=np.int64), np.zeros(16, dtype=np.int64)
+    ok = pin_and_read(1, 2, saved, now)
+    assert os.sched_getaffinity(0) == before
+    cpus = {w for w in range(1024) if (int(now[w >> 6]) >> (w & 63)) & 1}
+    if len(before) >= 2:
+        assert ok and cpus == {sorted(before)[1]}
+    else:
+        assert not ok and cpus == before
+
+
+def test_team_trace_shows_the_barriers_hold():
+    """With team_trace set, each thread stamps its steps (TSC); a barrier holds if no thread left
+    it before its partner arrived, and every step's phases are in order."""
+    sim = _scene(parallel=True, team=True)
+    sim.step(2)
+    sim.team_trace = np.zeros((2, 120, driver.TRACE_WIDTH), dtype=np.int64)
+    sim.step(150)
+    tr = sim.team_trace
+    assert sim._team_sync[sync.GATE] == 1
+    cols = [driver.T_ARRIVE1, driver.T_LEAVE1, driver.T_PAIR, driver.T_ARRIVE2, driver.T_LEAVE2, driver.T_END]
+    assert np.all(np.diff(tr[:, :, cols], axis=2) >= 0)
+    assert np.all(tr[:, 1:, driver.T_ARRIVE1] >= tr[:, :-1, driver.T_END])
+    for a, lv in ((driver.T_ARRIVE1, driver.T_LEAVE1), (driver.T_ARRIVE2, driver.T_LEAVE2)):
+        assert np.all(tr[0, :, lv] >= tr[1, :, a]) and np.all(tr[1, :, lv] >= tr[0, :, a])
+    assert np.all(tr[:, :, driver.T_SLEEPS] >= 0)
