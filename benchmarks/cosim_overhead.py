@@ -12,13 +12,21 @@ communication step for:
         in ONE fan-out publication, cosim.transport.fanout), and the same without the fan-out
         (zenoh2_sep: a publication per participant, as in session 3), for the gain in one run,
         and with the two servers on two CPUs (zenoh2_pin: `cosim serve --cpu 0` / `--cpu 1`);
+        both FMUs served by ONE process (zenoh2_oneproc: `cosim serve a.yaml b.yaml`, one
+        callback and one reply per step, cosim.transport.server_group; an extra figure, not part
+        of zenoh_ratio); and one FMU with its server on each CPU (zenoh1_pin0, zenoh1_pin1), the
+        placements of the reference get's servers (zenoh1_any: the fastest of zenoh1 and these,
+        over the reference, the fastest of its placements: like for like);
   (iv)  bare zenoh round trips to another process, with payloads of a step's size, on the
         low-latency transport our steps take, answered in zenoh's network thread: a querier's
         get (rt, the issue's reference) and a publication answered by a publication (ps, what
         our steps take since session 3); and two at once to two processes (rt2, ps2: both
         requests out before either reply is awaited, as the master does): the floor of zenoh2,
         as on 2 cores the master and both servers burn CPU on every round trip; and one
-        publication to two servers over one session, answered by two (fan2: the bare fan-out);
+        publication to two servers over one session, answered by two (fan2: the bare fan-out),
+        the same with both replies from one channel (fan2_1ch), and one get both servers'
+        queryables answer (fan2_get): the floor of two remotes is the fastest of these three
+        (zenoh_floor2_us; zenoh_floor2_ratio: over the reference get);
         the bare get also with its server pinned to each CPU (rt_pin0, rt_pin1) and the bare
         fan-out to pinned servers (fan2_pin): the reference get is the fastest of rt, rt_pin0
         and rt_pin1 (pinning must not buy our case a slower reference);
@@ -37,7 +45,10 @@ runs; _p10 and _med of 10th percentiles and medians), then zenoh_rt2_us, zenoh1_
 zenoh2_over_rt2, the put/put references (zenoh_ps_us, zenoh_ps2_us, zenoh1_over_ps,
 zenoh2_over_ps2), the fan-out's (zenoh2_sep_us, zenoh_fan2_us, zenoh2_over_fan2,
 fanout_gain_med: zenoh2_sep over zenoh2, medians), the pinned case's (zenoh2_pin_us,
-zenoh_ratio_pinned, zenoh_ratio_pinned_med, zenoh_rt_unpinned_us) and the rest. Before it: one
+zenoh_ratio_pinned, zenoh_ratio_pinned_med, zenoh_rt_unpinned_us), the like-for-like one
+remote (zenoh1_any_us, zenoh1_any_ratio, _med), the two-remote floor (zenoh_floor2_us,
+zenoh_floor2_ratio, _med, zenoh2_over_floor2, _med), one server process for two
+(zenoh2_oneproc_us, zenoh2_oneproc_ratio, _med) and the rest. Before it: one
 step traced end to end on both sides (benchmarks/zenoh_step_trace.py), next to the two bare round
 trips, and the two-remote step traced with and without the fan-out. ``--spin-us N`` adds the
 remote cases with the reply polled N us before blocking (COSIM_ZENOH_SPIN_US).
@@ -188,6 +199,17 @@ def serve(folder: Path, fmu: Path, name: str, endpoint: str, cpu: int | None = N
     return serve_spec(folder, {"name": name, "kind": "fmu", "source": str(fmu)}, endpoint, cpu)
 
 
+def serve_several(folder: Path, fmu: Path, names: list[str], endpoint: str) -> subprocess.Popen:
+    """ONE `cosim serve a.yaml b.yaml` of a lag FMU per name (cosim.transport.server_group)."""
+    paths = []
+    for name in names:
+        paths.append(folder / f"serve_one_{name}.yaml")
+        paths[-1].write_text(yaml.safe_dump({"name": name, "kind": "fmu", "source": str(fmu)}))
+    cmd = [sys.executable, "-m", "cosim.cli", "serve", *map(str, paths), "--endpoint", endpoint]
+    return _wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True),
+                       READY_PREFIX)
+
+
 def serve_spec(folder: Path, spec: dict, endpoint: str, cpu: int | None = None) -> subprocess.Popen:
     """`cosim serve` of one participant spec in another process; returns once it is ready."""
     path = folder / f"serve_{spec['name']}.yaml"
@@ -287,7 +309,7 @@ def bare_loop(endpoints: list[str], kind: str = "get") -> tuple[Callable[[int], 
     from cosim.transport import protocol
     from cosim.transport.session import open_session
 
-    if kind == "fanout":
+    if kind in ("fanout", "fanout1", "getfan"):
         sessions = [open_session(connect=endpoints, low_latency=True)]
     else:
         sessions = [open_session(connect=[endpoint], low_latency=True) for endpoint in endpoints]
@@ -304,6 +326,27 @@ def bare_loop(endpoints: list[str], kind: str = "get") -> tuple[Callable[[int], 
             publisher.put(payload)
             for subscriber in replies:
                 protocol.unpack(subscriber.recv().payload.to_bytes())
+    elif kind == "fanout1":  # the same, both replies from ONE subscriber's channel, in arrival order
+        session, client = sessions[0], f"{os.getpid()}-{id(sessions[0])}-1"
+        channel = session.declare_subscriber(fan_keys(client, "*")[1])
+        publisher = session.declare_publisher(fan_keys(client, "*")[0])
+        _wait_matching([publisher])
+        _first_reply(publisher, channel, payload)
+
+        def one() -> None:
+            publisher.put(payload)
+            for _ in endpoints:
+                protocol.unpack(channel.recv().payload.to_bytes())
+    elif kind == "getfan":  # one get on the key every server's queryable answers: a reply from each
+        querier = sessions[0].declare_querier(BARE_KEY, consolidation=zenoh.ConsolidationMode.NONE,
+                                              timeout=30.0)
+        _wait_matching([querier])
+        time.sleep(0.2)  # the matching status turns true at the first server; wait for the others too
+
+        def one() -> None:
+            replies = querier.get(payload=payload)
+            for _ in endpoints:
+                protocol.unpack(replies.recv().ok.payload.to_bytes())
     elif kind == "get":
         queriers = [s.declare_querier(BARE_KEY, consolidation=zenoh.ConsolidationMode.NONE, timeout=30.0)
                     for s in sessions]
@@ -417,14 +460,23 @@ def measure_fmu(fmu: Path, folder: Path, args: argparse.Namespace, label: str,
         stack.callback(close)
         remote_runs = {}
         cases = [("zenoh1", ["a"]), ("zenoh2", ["a", "b"]), ("zenoh2_sep", ["a", "b"])]
-        cases += [("zenoh2_pin", ["a", "b"])] if pinned_cpus() else []
+        cases += [("zenoh2_oneproc", ["a", "b"])]
+        if pinned_cpus():
+            cases += [("zenoh2_pin", ["a", "b"])]
+            cases += [(f"zenoh1_pin{k}", ["a"]) for k in range(len(pinned_cpus()))]
         if args.spin_us:
             cases += [("zenoh1_spin", ["a"]), ("zenoh2_spin", ["a", "b"])]
         for case, names in cases:
-            endpoints = {name: free_endpoint() for name in names}
-            cpus = pinned_cpus() if case.endswith("_pin") else [None] * len(names)
-            procs = [serve(folder, fmu, name, ep, cpu)
-                     for (name, ep), cpu in zip(endpoints.items(), cpus, strict=True)]
+            if case == "zenoh2_oneproc":  # both from ONE `cosim serve a.yaml b.yaml`, one endpoint
+                endpoint = free_endpoint()
+                endpoints = dict.fromkeys(names, endpoint)
+                procs = [serve_several(folder, fmu, names, endpoint)]
+            else:
+                endpoints = {name: free_endpoint() for name in names}
+                cpus = (pinned_cpus() if case.endswith("_pin") else [pinned_cpus()[int(case[-1])]]
+                        if case.startswith("zenoh1_pin") else [None] * len(names))
+                procs = [serve(folder, fmu, name, ep, cpu)
+                         for (name, ep), cpu in zip(endpoints.items(), cpus, strict=True)]
             stack.callback(stop, procs)
             run, close = master_loop(scenario_file(folder, fmu, endpoints, len(names), remote_steps),
                                      fanout=case != "zenoh2_sep",
@@ -518,7 +570,8 @@ def main() -> None:
         bare = {}
         bare_cases = [("rt", endpoints[:1], "get"), ("rt2", endpoints, "get"),
                       ("ps", endpoints[:1], "pubsub"), ("ps2", endpoints, "pubsub"),
-                      ("fan2", endpoints, "fanout")]
+                      ("fan2", endpoints, "fanout"), ("fan2_1ch", endpoints, "fanout1"),
+                      ("fan2_get", endpoints, "getfan")]
         if pinned:  # the reference is the fastest get: pinned or not
             bare_cases += [(f"rt_pin{k}", [ep], "get") for k, ep in enumerate(pinned.values())]
             bare_cases += [("fan2_pin", list(pinned.values()), "fanout")]
@@ -554,6 +607,9 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
               "rt": "(iv) bare zenoh get round trip", "rt2": "(iv) 2 bare round trips at once",
               "ps": "(iv) bare put/put round trip", "ps2": "(iv) 2 bare put/put at once",
               "fan2": "(iv) bare fan-out to 2",
+              "fan2_1ch": "(iv) bare fan-out, 1 reply channel", "fan2_get": "(iv) bare fan-out, 1 get",
+              "zenoh2_oneproc": "(iii) 2 FMUs, ONE server process",
+              "zenoh1_pin0": "(iii) 1 FMU, server on CPU 0", "zenoh1_pin1": "(iii) 1 FMU, server on CPU 1",
               "zenoh2_pin": "(iii) 2 FMUs, servers on 2 CPUs", "rt_pin0": "(iv) bare get, server on CPU 0",
               "rt_pin1": "(iv) bare get, server on CPU 1", "fan2_pin": "(iv) bare fan-out, 2 CPUs"}
     for case, label in labels.items():
@@ -572,6 +628,11 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
     for figures in (c, m, q):  # the reference: the fastest bare get, its server pinned or not
         figures["rt_unpinned"] = figures["rt"]
         figures["rt"] = min(v for case, v in figures.items() if case == "rt" or case.startswith("rt_pin"))
+        # ours over the same placements as that reference: unpinned, or its server on either CPU
+        figures["zenoh1_any"] = min(v for case, v in figures.items() if case == "zenoh1" or
+                                    case.startswith("zenoh1_pin"))
+        # the floor of two remotes: the fastest bare pattern of one request to two server processes
+        figures["floor2"] = min(figures[case] for case in ("fan2", "fan2_1ch", "fan2_get"))
     pin = "zenoh2_pin" if "zenoh2_pin" in c else "zenoh2"
     p = {case: v[0] for case, v in results["pythonfmu"].items()}
     inproc_ratio = c["inproc"] / c["fmpy"]
@@ -589,8 +650,19 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
                             ("zenoh2", "ps2", "2 remotes over 2 bare put/put at once"),
                             ("zenoh2", "fan2", "2 remotes over the bare fan-out (their floor)"),
                             ("zenoh2_sep", "zenoh2", "2 remotes without the fan-out over with it"),
-                            (pin, "rt", "2 remotes, servers on 2 CPUs, over the bare get")):
+                            (pin, "rt", "2 remotes, servers on 2 CPUs, over the bare get"),
+                            ("zenoh1_any", "rt", "1 remote (fastest placement) over the bare get (same)"),
+                            ("floor2", "rt", "the two-remote floor over one bare get"),
+                            ("zenoh2", "floor2", "2 remotes (2 processes) over their floor"),
+                            ("zenoh2_oneproc", "rt", "2 remotes in ONE server process over the bare get"),
+                            ("zenoh2_oneproc", "zenoh2", "2 remotes in one process over in two")):
         print(f"  {what:<54}{c[case] / c[ref]:6.2f}x {m[case] / m[ref]:6.2f}x {q[case] / q[ref]:6.2f}x")
+    floor = min(("fan2", "fan2_1ch", "fan2_get"), key=lambda case: m[case])
+    print(f"  the two-remote floor: one request to two bare server processes, no framework, the fastest of "
+          f"one put answered on a channel per server, one put answered on one channel, one get both answer "
+          f"(by median: {labels[floor][5:]}): {c['floor2']:.1f} / {m['floor2']:.1f} / {q['floor2']:.1f} us "
+          f"= {c['floor2'] / c['rt']:.2f}x / {m['floor2'] / m['rt']:.2f}x / {q['floor2'] / q['rt']:.2f}x "
+          "one bare get (goal of two remotes: 1.3x)")
     print(f"  two bare put/put at once cost {m['ps2'] / m['ps']:.2f}x one (medians) on {os.cpu_count()} "
           f"cores, where 3 processes (master and 2 servers) each burn CPU on every round trip")
     if "zenoh1_spin" in c:
@@ -616,6 +688,16 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
           f"zenoh2_pin_us={c[pin]:.1f} zenoh_ratio_pinned={max(c['zenoh1'], c[pin]) / c['rt']:.2f} "
           f"zenoh_ratio_pinned_med={max(m['zenoh1'], m[pin]) / m['rt']:.2f} "
           f"zenoh_rt_unpinned_us={c['rt_unpinned']:.1f} "
+          f"zenoh1_ratio_med={m['zenoh1'] / m['rt']:.2f} zenoh1_any_us={c['zenoh1_any']:.1f} "
+          f"zenoh1_any_ratio={c['zenoh1_any'] / c['rt']:.2f} "
+          f"zenoh1_any_ratio_med={m['zenoh1_any'] / m['rt']:.2f} "
+          f"zenoh_floor2_us={c['floor2']:.1f} zenoh_floor2_ratio={c['floor2'] / c['rt']:.2f} "
+          f"zenoh_floor2_ratio_med={m['floor2'] / m['rt']:.2f} "
+          f"zenoh2_over_floor2={c['zenoh2'] / c['floor2']:.2f} "
+          f"zenoh2_over_floor2_med={m['zenoh2'] / m['floor2']:.2f} "
+          f"zenoh2_oneproc_us={c['zenoh2_oneproc']:.1f} "
+          f"zenoh2_oneproc_ratio={c['zenoh2_oneproc'] / c['rt']:.2f} "
+          f"zenoh2_oneproc_ratio_med={m['zenoh2_oneproc'] / m['rt']:.2f} "
           f"py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} py_zenoh1_us={p['zenoh1']:.1f} "
           f"py_zenoh2_us={p['zenoh2']:.1f} slow2_jacobi_us={slow['jacobi'][0]:.0f} "
           f"slow2_gs_us={slow['gauss-seidel'][0]:.0f} load={max(load):.1f}"
