@@ -85,6 +85,9 @@ class PlanConfig:
     """Weight the proxy prior by how well it has predicted this run's evaluations: a mixture of the
     proxy-prior model and a flat-prior model (the proxy's grid mean, ``flat_sd_deg`` of spread),
     weighted by their marginal likelihoods of the states simulated so far."""
+    use_proxy: bool = True
+    """False: the model's prior mean is the proxy's grid mean everywhere (the proxy's trends unused;
+    the agent is still pre-trained on the proxy): how much the proxy's shape is worth."""
     flat_sd_deg: float | None = None
     """Prior spread of the flat-prior model's GP (deg); None: ``residual_sd_deg``, so that the two
     models differ in their mean only and the evidence weighs the proxy, not a kernel's scale (a
@@ -100,6 +103,8 @@ VARIANTS: dict[str, dict] = {
     "ei_trust": {**OFF, "acquisition": "ei", "trust_prior": True},
     "ei_trust_refine": {"acquisition": "ei", "trust_prior": True, "refine_within": 2.0},
     "floor_trust_refine": {"acquisition": "hit_floor", "trust_prior": True, "refine_within": 2.0},
+    "ei_flat": {**OFF, "acquisition": "ei", "use_proxy": False},
+    "hit_flat": {**OFF, "use_proxy": False},
 }
 """Named acquisitions (PlanConfig fields) for the benchmarks: a method is morl_model:<variant> or
 proxy_bo:<variant>; 'hit' is session 4's."""
@@ -253,7 +258,10 @@ class TrustModel:
 
 
 def make_model(prior: tuple[np.ndarray, np.ndarray], cfg: PlanConfig, grid: Grid = GRID):
-    """The response model ``cfg`` asks for (``TrustModel`` if ``trust_prior``)."""
+    """The response model ``cfg`` asks for (``TrustModel`` if ``trust_prior``, a flat prior if not
+    ``use_proxy``)."""
+    if not cfg.use_proxy:
+        prior = tuple(np.full_like(a, float(np.mean(a))) for a in prior)
     return TrustModel(*prior, cfg, grid) if cfg.trust_prior else ResponseModel(*prior, cfg, grid)
 
 

@@ -193,3 +193,14 @@ def test_planning_with_the_new_acquisitions_calibrates_a_shifted_material(model_
         assert r.success and TGT.hit(*r.angles)
         counts.append(r.evaluations)
     assert np.median(counts) <= 12, counts
+
+
+def test_named_variants_and_a_flat_prior():
+    from agents.calibration_model import VARIANTS, make_model, plan_config
+
+    s, d = surface_table()
+    flat = make_model((s, d), plan_config("ei_flat"))
+    assert np.allclose(flat.mean[:, 0], s.mean()) and np.allclose(flat.mean[:, 1], d.mean())
+    assert plan_config("hit") == PlanConfig(**VARIANTS["hit"]) and plan_config("ei").acquisition == "ei"
+    with pytest.raises(ValueError, match="variant"):
+        plan_config("nope")
