@@ -21,7 +21,9 @@ together (a Jacobi step, or a Gauss-Seidel group without mutual dependency) take
 on ``cosim/<run>/step/in`` (:data:`FANOUT_STEP`): ``[seq, t_s, [[dt_s, inputs] | None, ...]]``,
 one entry per slot of the layout agreed at setup (None: that participant does not step now).
 Either way the server publishes ``[seq, True, outputs]`` (or ``[seq, False, error]``,
-:func:`error_fields`) on ``cosim/<run>/<participant>/step/out``. A zenoh get costs a timeout task
+:func:`error_fields`) on ``cosim/<run>/<participant>/step/out``; a server of several participants
+answers a fan-out step ONCE, on the key of the first of them that stepped, ``[seq, ok, result,
+[[slot, ok, result], ...]]`` (the others' replies after its own). A zenoh get costs a timeout task
 on zenoh's timer thread and a second (final) message per query; a pair of publications does
 neither, and its round trip costs about half (README, transport). ``seq`` counts the steps of a
 master, so a late reply to a step that timed out is recognised and dropped. (The ``step`` query

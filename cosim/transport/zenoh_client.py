@@ -8,7 +8,10 @@ reply on ``.../step/out``, which carries the outputs, cached for ``get_outputs``
 starts the steps of every participant of a Jacobi group before it finishes any, so remote
 round trips overlap. The other ops are zenoh queries. A master with several remote
 participants puts them in one :class:`cosim.transport.fanout.StepFanout`: they share one
-low-latency session, and the steps that start together go out as ONE publication.
+low-latency session, and the steps that start together go out as ONE publication. A server
+of several participants (``cosim serve a.yaml b.yaml``, one endpoint) answers such a step once,
+on the key of the first of them: that member hands the others their replies, and a member
+finished before it first takes that reply (``_take_reply``).
 
 A step is a pair of publications, not a query, because a query costs more than the round trip
 itself: zenoh starts a timeout task on its timer thread for every query and answers it with

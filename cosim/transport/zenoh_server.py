@@ -13,6 +13,10 @@ step (and setup, load_state) the outputs are also published on
 master nothing; setup's and load_state's before theirs, so that they come before the first
 step's; and only while a subscriber listens, so that no one listening costs nothing).
 
+Several participants of one process (``cosim serve a.yaml b.yaml``) each get a
+ParticipantServer on ONE session (``start(session, fanout=False)``), and their
+:class:`cosim.transport.server_group.ServerGroup` takes the fan-out steps for all of them.
+
 The participant itself comes from a factory ``run_id -> Participant``: a ``terminate``
 drops it and the next ``setup`` builds a fresh one, so a server outlives many runs. It
 serves one run at a time: a second run's ``setup`` takes the participant over, and the

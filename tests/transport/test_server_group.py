@@ -155,3 +155,22 @@ def test_cosim_serve_refuses_two_files_of_one_name_naming_the_second(tmp_path):
                            _endpoint()], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert "two.yaml" in proc.stderr and f"participant 'lag' is served by {first} already" in proc.stderr
+
+
+def test_cosim_serve_of_two_files_once_exits_when_the_run_has_terminated_both(tmp_path, serve):
+    endpoint = _endpoint()
+    paths = [write_yaml(tmp_path / f"{n}.yaml", {"name": n, "kind": "python", "options": {"name": n},
+                                                 "source": f"{LAG_PARTICIPANT}:make_lag"}) for n in "ab"]
+    served = serve(paths[0], endpoint, str(paths[1]), "--once")
+    a, b = (RemoteParticipant.at(n, endpoint, timeout_s=10.0) for n in "ab")
+    for p in (a, b):
+        p.setup(0.0, {})
+        p.step(0.0, 0.1)
+    a.terminate()
+    with pytest.raises(subprocess.TimeoutExpired):  # b is still set up: the server serves on
+        served.proc.wait(timeout=1.0)
+    b.terminate()
+    assert served.proc.wait(timeout=20) == 0  # exited by itself, no signal
+    served.stop()
+    log = "\n".join(served.lines)
+    assert all(f"participant '{n}' terminated after 1 steps" in log for n in "ab")
