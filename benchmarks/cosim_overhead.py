@@ -46,7 +46,8 @@ zenoh2_over_rt2, the put/put references (zenoh_ps_us, zenoh_ps2_us, zenoh1_over_
 zenoh2_over_ps2), the fan-out's (zenoh2_sep_us, zenoh_fan2_us, zenoh2_over_fan2,
 fanout_gain_med: zenoh2_sep over zenoh2, medians), the pinned case's (zenoh2_pin_us,
 zenoh_ratio_pinned, zenoh_ratio_pinned_med, zenoh_rt_unpinned_us), the like-for-like one
-remote (zenoh1_any_us, zenoh1_any_ratio, _med), the two-remote floor (zenoh_floor2_us,
+remote (zenoh1_any_us, zenoh1_any_ratio, _med; zenoh_ratio_any, _med: zenoh_ratio with each case
+at its fastest placement, as the reference is), the two-remote floor (zenoh_floor2_us,
 zenoh_floor2_ratio, _med, zenoh2_over_floor2, _med), one server process for two
 (zenoh2_oneproc_us, zenoh2_oneproc_ratio, _med) and the rest. Before it: one
 step traced end to end on both sides (benchmarks/zenoh_step_trace.py), next to the two bare round
@@ -690,6 +691,8 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
           f"zenoh_rt_unpinned_us={c['rt_unpinned']:.1f} "
           f"zenoh1_ratio_med={m['zenoh1'] / m['rt']:.2f} zenoh1_any_us={c['zenoh1_any']:.1f} "
           f"zenoh1_any_ratio={c['zenoh1_any'] / c['rt']:.2f} "
+          f"zenoh_ratio_any={max(c['zenoh1_any'], min(c['zenoh2'], c[pin])) / c['rt']:.2f} "
+          f"zenoh_ratio_any_med={max(m['zenoh1_any'], min(m['zenoh2'], m[pin])) / m['rt']:.2f} "
           f"zenoh1_any_ratio_med={m['zenoh1_any'] / m['rt']:.2f} "
           f"zenoh_floor2_us={c['floor2']:.1f} zenoh_floor2_ratio={c['floor2'] / c['rt']:.2f} "
           f"zenoh_floor2_ratio_med={m['floor2'] / m['rt']:.2f} "

@@ -452,19 +452,24 @@ class RemoteParticipant(Participant):
             raise self._timed_out(op)
         raise self._remote_error(op, err)
 
+    def _serving(self) -> str:
+        """`` (serving a, b)`` when this member's server serves other members of its link too."""
+        names = [m.name for m in self._link.members if m.endpoint == self.endpoint] if self._link else []
+        return f" (serving {', '.join(names)})" if len(names) > 1 else ""
+
     def _timed_out(self, op: str) -> ParticipantError:
         return ParticipantError(
             self.name, op,
-            f"no reply from the server at {self.endpoint} within timeout_s={self.timeout_s:g} s: "
-            f"it is hung or stopped, or the call needs longer (raise transport.timeout_s)", self._time,
+            f"no reply from the server at {self.endpoint}{self._serving()} within "
+            f"timeout_s={self.timeout_s:g} s: it is hung or stopped, or the call needs longer "
+            "(raise transport.timeout_s)", self._time,
         )
 
     def _gone(self, op: str) -> ParticipantError:
         self._silent = True
-        names = [m.name for m in self._link.members if m.endpoint == self.endpoint] if self._link else []
-        serving = f" (serving {', '.join(names)})" if len(names) > 1 else ""
-        return ParticipantError(self.name, op, f"no reply from the server at {self.endpoint}{serving}: it "
-                                "stopped or died (is `cosim serve` still running there?)", self._time)
+        return ParticipantError(self.name, op, f"no reply from the server at {self.endpoint}"
+                                f"{self._serving()}: it stopped or died (is `cosim serve` still running "
+                                "there?)", self._time)
 
     def _remote_error(self, op: str, err: dict[str, Any]) -> ParticipantError:
         remote_time = err.get("time")

@@ -19,6 +19,7 @@ import pytest
 from transport.lag_participant import PyLag
 from transport.served import LAG_PARTICIPANT, write_yaml
 
+from cosim.errors import ParticipantError
 from cosim.master import Cosimulation
 from cosim.recorders import MemoryRecorder
 from cosim.scenario import Scenario
@@ -106,6 +107,21 @@ def test_multi_rate_steps_alone_on_their_own_keys_and_together_with_one_reply():
     servers = _grouped_vs_local(scenario, ("a", "b"))
     assert (servers["a"].replies, servers["a"].own) == (40, 20)
     assert (servers["b"].replies, servers["b"].own) == (0, 0)
+
+
+def test_a_silent_group_times_out_naming_the_participants_it_serves():
+    """b's step at t >= 0.05 s hangs 1.5 s, so the one reply (a's and b's) is late past timeout_s."""
+    endpoint = _endpoint()
+    slow = {"a": {}, "b": {"sleep_at_s": 0.05, "sleep_s": 1.5}}
+    servers = [ParticipantServer(lambda run, n=n: PyLag(n, **slow[n]), n, endpoint=endpoint) for n in "ab"]
+    with ServerGroup(servers, endpoint):
+        remotes = {n: RemoteParticipant.at(n, endpoint, run_id="group-2", timeout_s=0.4) for n in "ab"}
+        sim = Cosimulation(_scenario("jacobi", [("a", "b"), ("b", "a")]), remotes)
+        with pytest.raises(ParticipantError, match=r"participant 'a': step failed at t=0\.05 s: no "
+                           r"reply from the server at tcp/127\.0\.0\.1:\d+ \(serving a, b\) within "
+                           r"timeout_s=0\.4 s"):
+            sim.run()
+        assert (sim.summary.status, sim.summary.steps) == ("failed", 5)
 
 
 def test_a_group_refuses_a_participant_name_given_twice():
