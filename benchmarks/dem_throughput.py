@@ -11,8 +11,14 @@ The load average of each round is printed (2 cores shared by a team: wall rates 
 2-thread runs drop first). The beds are renumbered in cell order (Simulation.sort_particles, as LAMMPS
 sorts its atoms by default); the 50,000 bed also runs unsorted, to show what order costs.
 Settled beds are cached under results/bench_cache/ (checkpoints, computed once).
+The 2-thread 5k run is traced (TSC stamps of each thread's phases: Simulation.team_trace) and
+printed as the barriers' gaps (load imbalance) and wake-up latencies; it also runs with the
+team's threads not pinned. When the lammps wheel's executables are there, LAMMPS also runs on
+two cores (2 MPI ranks; 2 OpenMP threads, -sf omp) as subprocesses, and its best two-core
+figure is the peer of our 2-thread figure (lammps_2core_psps, ratio_lammps_2core).
 
     .venv/bin/python benchmarks/dem_throughput.py [--steps 2000] [--repeats 3] [--no-50k]
+        [--burners K] [--no-lammps-2core]
 """
 
 from __future__ import annotations
@@ -84,31 +90,75 @@ def build_bed(n: int, side_m: float, settle_steps: int, sort: bool = True) -> Pa
     return path
 
 
-def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: int, team: bool = True) -> dict:
+def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: int, team: bool = True,
+          pin: bool = True, trace: bool = False) -> dict:
     """One timed run on the cached bed: particle-steps per second (wall clock, process CPU time).
-    ``team``: the parallel loop as one region per call (driver.advance_team) or two per step."""
+    ``team``: the parallel loop as one region per call (driver.advance_team) or two per step;
+    ``pin``: the team's threads bound to a CPU each; ``trace``: TSC stamps of the team's steps."""
     with warnings.catch_warnings():  # a bed saved with 2 chunks, run with 1: fine for timing
         warnings.simplefilter("ignore", DemWarning)
         sim = dem.Simulation.load(path, threads=abs(threads))
     # 1 thread: the serial kernels; -2: the parallel ones on 2 threads whatever the load
     sim.parallel = False if threads == 1 else (True if threads < 0 else parallel)
     sim.thread_team = team
+    sim.team_pin = pin
     if full:
         sim._materials = materials(True)
     sim.step(70)  # compile, warm up and (parallel=None) time serial against parallel
     builds = int(sim.ctl[driver.C_NBUILD])
+    if trace:
+        sim.team_trace = np.zeros((sim.nchunks, steps, driver.TRACE_WIDTH), dtype=np.int64)
     t0, c0 = time.perf_counter(), time.process_time()
     sim.step(steps)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     builds = int(sim.ctl[driver.C_NBUILD]) - builds
     team_on = sim._kern.parallel and team
     alone = team_on and sim._team_sync[team_sync.GATE] == -1  # the partner never started: chunk 0 ran all
-    label = ("thread team" + (" (partner never started: ran alone)" if alone else "")) if team_on else \
+    label = ("thread team" + ("" if pin else ", not pinned") + (" (partner never started: ran alone)"
+                                                                 if alone else "")) if team_on else \
         "parallel, 2 regions/step"
     return {"psps": sim.n * steps / wall, "psps_cpu": sim.n * steps / cpu, "bpp": sim.memory_bytes() // sim.n,
             "kernels": label if sim._kern.parallel else "serial",
             "wait": max(sim.team_wait_fraction()) if team_on else 0.0, "alone": alone,
-            "steps_per_build": steps / max(builds, 1)}
+            "steps_per_build": steps / max(builds, 1),
+            "trace": sim.team_trace.copy() if trace and team_on and not alone else None}
+
+
+@numba.njit
+def _tsc() -> int:
+    return team_sync.cycles()
+
+
+def tsc_hz() -> float:
+    """The time-stamp counter's rate (Hz), against perf_counter over 0.2 s."""
+    a, t0 = _tsc(), time.perf_counter()
+    time.sleep(0.2)
+    return (_tsc() - a) / (time.perf_counter() - t0)
+
+
+def team_breakdown(tr: np.ndarray, hz: float) -> dict:
+    """Where a 2-thread team's step goes (driver.T_* stamps, us): the median step; per barrier the
+    gap between the two arrivals (load imbalance) and the early thread's delay after the late
+    one arrived (wake-up latency: ~0.2 us spinning, 10-50 us from a futex sleep); futex sleeps
+    per step; the time of the rebuild steps beyond a median step, per step."""
+    us = 1e6 / hz
+    a1, l1, pa, a2, l2 = (tr[:2, :, k] for k in (driver.T_ARRIVE1, driver.T_LEAVE1, driver.T_PAIR,
+                                                   driver.T_ARRIVE2, driver.T_LEAVE2))
+    steps = tr.shape[1]
+    period = np.diff(a1[0]) * us
+    rebuild = (pa - l1).max(axis=0) * us > 100.0
+    sleeps = float(tr[:2, :, driver.T_SLEEPS].sum(axis=0).mean())
+    out = {"step_us": float(np.median(period)), "sleeps": sleeps}
+    for name, a, lv in (("b1", a1, l1), ("b2", a2, l2)):
+        late, early = a.max(axis=0), a.argmin(axis=0)
+        m = ~rebuild
+        out[f"{name}_gap_us"] = float(np.median((late - a.min(axis=0))[m]) * us)
+        lat = (lv[early, np.arange(steps)] - late)[m] * us
+        out[f"{name}_wake_us"] = float(np.median(lat))
+        out[f"{name}_wake_p90_us"] = float(np.percentile(lat, 90))
+    extra = period[rebuild[:-1]] - out["step_us"]
+    out["rebuild_us_per_step"] = float(extra.sum() / max(len(period), 1))
+    return out
 
 
 def start_burners(k: int) -> list[subprocess.Popen]:
@@ -212,12 +262,14 @@ def main() -> None:
             nt = args.threads
             runs = {"5k": (bed5, False, args.steps, nt, True), "5k_full": (bed5, True, args.steps, nt, True),
                     "5k_1t": (bed5, False, args.steps, 1, True), "5k_2t": (bed5, False, args.steps, -2, True),
-                    "5k_2t_regions": (bed5, False, args.steps, -2, False)}
+                    "5k_2t_regions": (bed5, False, args.steps, -2, False),
+                    "5k_2t_unpinned": (bed5, False, args.steps, -2, "unpinned")}
             if bed50 is not None:
                 runs["50k"] = (bed50, False, args.steps // 2, nt, True)
                 runs["50k_unsorted"] = (bed50u, False, args.steps // 4, nt, True)
             for key, (bed, full, steps, threads, team) in runs.items():
-                r = timed(bed, full, steps, par, threads, team)
+                r = timed(bed, full, steps, par, threads, bool(team), pin=team != "unpinned",
+                          trace=key == "5k_2t")
                 if key not in best or r["psps"] > best[key]["psps"]:
                     best[key] = r
             if lmp is not None:
@@ -236,6 +288,7 @@ def main() -> None:
     labels = {"5k": "5k  Hertz-Mindlin + history ", "5k_full": "5k  + EPSD2 rolling + SJKR  ",
               "5k_1t": "5k  Hertz-Mindlin, 1 thread ", "5k_2t": "5k  Hertz-Mindlin, 2 threads",
               "5k_2t_regions": "5k  2 threads, 2 regions/step",
+              "5k_2t_unpinned": "5k  2 threads, team not pinned",
               "50k": "50k Hertz-Mindlin + history ",
               "50k_unsorted": "50k, particles not sorted   "}
     for key, label in labels.items():
@@ -246,8 +299,18 @@ def main() -> None:
                   f"{r['psps_cpu']:.3e} per CPU second, a list rebuild every {r['steps_per_build']:.0f} "
                   "steps")
     two, regions = best["5k_2t"]["psps"], best["5k_2t_regions"]["psps"]
+    unpinned = best["5k_2t_unpinned"]["psps"]
     print(f"2 threads / 1 thread (5k, wall): thread team {two / best['5k_1t']['psps']:.2f}, "
+          f"team not pinned {unpinned / best['5k_1t']['psps']:.2f}, "
           f"two regions per step {regions / best['5k_1t']['psps']:.2f}")
+    tb = team_breakdown(best["5k_2t"]["trace"], tsc_hz()) if best["5k_2t"]["trace"] is not None else None
+    if tb:
+        print(f"team trace (5k, 2 threads, best round): median step {tb['step_us']:.0f} us; barrier after "
+              f"the drift: arrivals {tb['b1_gap_us']:.1f} us apart, the early thread leaves "
+              f"{tb['b1_wake_us']:.2f} us (p90 {tb['b1_wake_p90_us']:.1f}) after the late one arrives; after "
+              f"the forces: {tb['b2_gap_us']:.1f} us apart, {tb['b2_wake_us']:.2f} us (p90 "
+              f"{tb['b2_wake_p90_us']:.1f}); {tb['sleeps']:.2f} futex sleeps per step; rebuilds "
+              f"{tb['rebuild_us_per_step']:.1f} us per step")
     psps5, psps5f = best["5k"]["psps"], best["5k_full"]["psps"]
     psps50 = best["50k"]["psps"] if "50k" in best else 0.0
     bpp = best["50k" if "50k" in best else "5k"]["bpp"]
@@ -280,6 +343,10 @@ def main() -> None:
           f"psps_5k_2t_regions={regions:.4g} scaling_2t={two / one['psps']:.3g} "
           f"team_wait={best['5k_2t']['wait']:.3g} team_alone={int(best['5k_2t']['alone'])} "
           f"lammps_2core_psps={lam2:.4g} ratio_lammps_2core={psps5 / lam2 if lam2 else 0:.3g} "
+          f"psps_5k_2t_unpinned={unpinned:.4g} team_step_us={tb['step_us'] if tb else 0:.4g} "
+          f"team_gap_us={tb['b1_gap_us'] + tb['b2_gap_us'] if tb else 0:.3g} "
+          f"team_wake_us={tb['b1_wake_us'] + tb['b2_wake_us'] if tb else 0:.3g} "
+          f"team_sleeps={tb['sleeps'] if tb else 0:.3g} "
           f"burners={args.burners} load={max(loads):.1f}")
 
 

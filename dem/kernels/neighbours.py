@@ -119,9 +119,16 @@ def build_range(lo, hi, x, radius, flags, body_id, skin, dims, start, order, cel
             for oy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
                 for ox in range(max(cx - 1, 0), min(cx + 2, dims[0])):
                     cc = np.uint32(ox + dims[0] * (oy + dims[1] * oz))
-                    for p in range(start[cc], start[cc + 1]):
+                    p0, p1 = np.uint32(start[cc]), np.uint32(start[cc + 1])
+                    # a cell lists its particles by increasing index (bin_into): skip those <= i
+                    # without a test each (a branch that mispredicted at random)
+                    if p1 == p0 or order[p1 - 1] <= i:
+                        continue
+                    while order[p0] <= i:
+                        p0 += 1
+                    for p in range(p0, p1):
                         j = np.uint32(order[np.uint32(p)])
-                        if j <= i or (fi and (flags[j] & FROZEN)) or (bi >= 0 and body_id[j] == bi):
+                        if (fi and (flags[j] & FROZEN)) or (bi >= 0 and body_id[j] == bi):
                             continue
                         dx = xi - x[j, 0]
                         dy = yi - x[j, 1]
