@@ -539,6 +539,12 @@ def profile_master(fmu: Path, folder: Path, steps: int) -> str:
     return "\n".join(line for line in text.getvalue().splitlines() if line.strip())[:4000]
 
 
+def uptime_text() -> str:
+    """The clock and the 1, 5 and 15 min load averages, as `uptime` prints them."""
+    one, five, fifteen = os.getloadavg()
+    return f"{time.strftime('%H:%M:%S')} load average {one:.2f}, {five:.2f}, {fifteen:.2f}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=2000, help="steps per in-process run")
@@ -561,6 +567,7 @@ def main() -> None:
     fmus = {"compiled": build_lag_fmu(CACHE),
             "pythonfmu": build_fmu_from_script(REPO / "tests" / "resources" / "pylag.py")}
     load_before = os.getloadavg()[0]
+    uptime_before = uptime_text()
     results: dict[str, dict[str, Figure]] = {}
     with tempfile.TemporaryDirectory(prefix="cosim_overhead_") as tmp, contextlib.ExitStack() as stack:
         endpoints = [free_endpoint(), free_endpoint()]
@@ -584,12 +591,14 @@ def main() -> None:
         slow = slow_pair(Path(tmp), args)
         profile = profile_master(fmus["compiled"], Path(tmp), args.steps) if args.profile else ""
         load_after = os.getloadavg()[0]
+        uptime_after = uptime_text()
         # last: it wraps functions of the master for good
         trace = zenoh_step_trace.run_trace(sys.modules[__name__], fmus["compiled"], Path(tmp))
         for fanout, how in ((True, "one fan-out publication"), (False, "a publication each, no fan-out")):
             trace += (f"\n\nthe same with two remote participants (a, b), {how}; median offsets in their "
                       "order, us:\n" + zenoh_step_trace.run_trace_two(sys.modules[__name__], fmus["compiled"],
                                                                       Path(tmp), fanout=fanout))
+    print(f"uptime at the start: {uptime_before}; after the measurements: {uptime_after}")
     report(results, slow, args, (load_before, load_after), profile, trace)
 
 
