@@ -23,6 +23,7 @@ from cosim.errors import ParticipantError
 from cosim.master import Cosimulation
 from cosim.recorders import MemoryRecorder
 from cosim.scenario import Scenario
+from cosim.transport.fanout import StepFanout
 from cosim.transport.server_group import ServerGroup
 from cosim.transport.session import TransportError
 from cosim.transport.zenoh_client import RemoteParticipant
@@ -122,6 +123,35 @@ def test_a_silent_group_times_out_naming_the_participants_it_serves():
                            r"timeout_s=0\.4 s"):
             sim.run()
         assert (sim.summary.status, sim.summary.steps) == ("failed", 5)
+
+
+class BigOutputs(PyLag):
+    """A lag whose outputs carry 40 kB of padding: two of them do not fit one reply message."""
+
+    def get_outputs(self):
+        return {**super().get_outputs(), "pad": self.name * 40_000}
+
+
+def test_replies_too_big_for_one_message_go_one_per_participant():
+    endpoint = _endpoint()
+    servers = [CountingServer(lambda run, n=n: BigOutputs(n), n, endpoint=endpoint) for n in "ab"]
+    with ServerGroup(servers, endpoint):
+        a, b = (RemoteParticipant.at(n, endpoint, run_id="group-3", timeout_s=20.0) for n in "ab")
+        group = StepFanout([a, b])
+        try:
+            for p in (a, b):
+                p.setup(0.0, {})
+                p.set_inputs({"u": 1.0})
+            group.start(0.0, [(a, 0.1), (b, 0.1)])
+            b.finish_step()  # b first: it takes a's reply first, then its own
+            a.finish_step()
+            outputs = {p.name: p.get_outputs() for p in (a, b)}
+        finally:
+            for p in (a, b):
+                p.terminate()
+    assert [(s.replies, s.own) for s in servers] == [(1, 0), (1, 0)]  # one reply each, not one for both
+    assert outputs["a"]["pad"] == "a" * 40_000 and outputs["b"]["pad"] == "b" * 40_000
+    assert outputs["a"]["n_steps"] == outputs["b"]["n_steps"] == 1
 
 
 def test_a_group_refuses_a_participant_name_given_twice():
