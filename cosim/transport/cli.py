@@ -6,8 +6,9 @@ import logging
 import os
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -104,7 +105,7 @@ def serve_files(paths: list[Path], *, endpoint: str | None = None, run: str | No
     typer.echo(f"cosim serve: stopped participant={','.join(names)}")
 
 
-def _load_spec(path: Path, run: str | None):
+def _load_spec(path: Path, run: str | None) -> tuple[Any, Callable[[str], Any]]:
     """A participant file's spec and a builder ``run_id -> Participant`` of it; a bad file is
     refused here, naming it (the participant is built once up front for that)."""
     from cosim.build import BuildProblem, build_participant
@@ -129,7 +130,8 @@ def _load_spec(path: Path, run: str | None):
     return spec, factory
 
 
-def _server(spec, factory, endpoint: str, run: str | None, once: bool):
+def _server(spec: Any, factory: Callable[[str], Any], endpoint: str, run: str | None, once: bool) -> Any:
+    """The ParticipantServer of one participant file (its parameters and start values as defaults)."""
     from cosim.transport.zenoh_server import ParticipantServer
 
     defaults = {**spec.parameters, **spec.start_values}
