@@ -33,10 +33,26 @@ BARE_KEY = "bench/roundtrip"  # the keys of cosim_overhead.py's bare server
 BARE_IN, BARE_OUT = "bench/step/trace/in", "bench/step/trace/out"
 STAMPS: list[tuple[str, int]] = []
 THREADS: dict[str, set[int]] = {}
+CPU: dict[str, list[int]] = {}  # label -> thread CPU time (ns) of each call, time.thread_time_ns
 
 
 def stamp(label: str) -> None:
     STAMPS.append((label, time.perf_counter_ns()))
+
+
+def _timed_cpu(owner: Any, name: str, label: str) -> None:
+    """Record the calling thread's CPU time of every call of ``owner.name`` under ``label``."""
+    original = getattr(owner, name)
+
+    @functools.wraps(original)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        start = time.thread_time_ns()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            CPU.setdefault(label, []).append(time.thread_time_ns() - start)
+
+    setattr(owner, name, wrapper)
 
 
 def _thread(label: str) -> None:
@@ -69,10 +85,14 @@ def patch_server() -> None:
         def on_step(self: Any, sample: Any, original: Callable = original_on_step) -> None:
             stamp("srv_enter")
             _thread("server callback")
+            start = time.thread_time_ns()
             original(self, sample)
+            CPU.setdefault("srv_callback", []).append(time.thread_time_ns() - start)
             stamp("srv_return")
 
         setattr(zenoh_server.ParticipantServer, name, on_step)
+    _timed_cpu(zenoh_server.ParticipantServer, "step_result", "srv_participant")
+    _timed_cpu(zenoh_server.ParticipantServer, "publish_reply", "srv_reply_put")
     _wrap(protocol, "unpack", None, "srv_decoded")
     _wrap(protocol, "pack", None, "srv_packed")
     _wrap(FmuParticipant, "get_outputs", None, "srv_fmu_done")
@@ -127,7 +147,9 @@ def bare_server(endpoint: str, out: Path) -> None:
 
     def on_sample(_sample: Any) -> None:
         stamp("srv_enter")
+        start = time.thread_time_ns()
         publisher.put(reply)
+        CPU.setdefault("srv_callback", []).append(time.thread_time_ns() - start)
         stamp("srv_reply_sent")
 
     # the trace has one client: one reply key, declared up front
@@ -271,9 +293,11 @@ def run_trace(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
         run(1)
     master = list(STAMPS)
     woken = {"ours": wakeups({"master": os.getpid(), "server": proc.pid}, lambda: run(1), steps)}
+    master_cpu = {"ours": thread_cpu_us(lambda: run(1), steps)}
     close()
     bench.stop([proc])
     columns = {"ours": timeline(master, load(out)[0], MASTER_ORDER)}
+    server_cpu = {"ours": load_cpu(out)}
     ep, out = bench.free_endpoint(), folder / "trace_bare.json"
     proc = bench._wait_ready(subprocess.Popen([sys.executable, __file__, "--bare", ep, str(out)],
                                               stdout=subprocess.PIPE, text=True), "bare: ready")
@@ -287,9 +311,12 @@ def run_trace(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
             one()
         bare_master[kind] = list(STAMPS)
         woken[f"bare {kind}"] = wakeups({"master": os.getpid(), "server": proc.pid}, one, steps)
+        if kind == "pubsub":
+            master_cpu["bare put"] = thread_cpu_us(one, steps)
         close()
     bench.stop([proc])
     server = load(out)[0]
+    server_cpu["bare put"] = load_cpu(out)
     for kind, label in (("pubsub", "bare put"), ("get", "bare get")):
         first, last = bare_master[kind][0][1], bare_master[kind][-1][1]
         window = [s for s in server if first <= s[1] <= last + 10**9]
@@ -297,6 +324,14 @@ def run_trace(bench: Any, fmu: Path, folder: Path, steps: int = 400) -> str:
         columns[label] = timeline(bare_master[kind], window, order)
     lines = ["thread wake-ups per step (voluntary context switches, /proc/PID/task/*/status), by thread:"]
     lines += [f"  {case:<12}{text}" for case, text in woken.items()]
+    ours, bare = server_cpu["ours"], server_cpu["bare put"]
+    rest = ours["srv_callback"] - ours["srv_participant"] - ours["srv_reply_put"]
+    lines += ["", "thread CPU per step (medians, us, time.thread_time_ns; the trace's wrappers included):",
+              f"  master step(): ours {master_cpu['ours']:.1f}, bare put/put {master_cpu['bare put']:.1f}",
+              f"  server callback: ours {ours['srv_callback']:.1f} (the participant's set, doStep, get "
+              f"with the transport's checks {ours['srv_participant']:.1f}, the reply's put "
+              f"{ours['srv_reply_put']:.1f}, decoding, packing and the rest {rest:.1f}); bare put/put "
+              f"{bare.get('srv_callback', 0.0):.1f} (its put alone)"]
     return format_timeline(columns) + "\n\n" + "\n".join(lines)
 
 
@@ -329,7 +364,24 @@ def wakeups(pids: dict[str, int], one: Callable[[], Any], steps: int) -> str:
 
 
 def dump(out: Path) -> None:
-    out.write_text(json.dumps({"stamps": STAMPS, "threads": {k: sorted(v) for k, v in THREADS.items()}}))
+    out.write_text(json.dumps({"stamps": STAMPS, "threads": {k: sorted(v) for k, v in THREADS.items()},
+                               "cpu": CPU}))
+
+
+def load_cpu(out: Path) -> dict[str, float]:
+    """Median thread CPU (us) per call of each label a server recorded (its first 100 calls left out)."""
+    cpu = json.loads(out.read_text()).get("cpu", {})
+    return {label: statistics.median(v[100:] or v) / 1e3 for label, v in cpu.items() if v}
+
+
+def thread_cpu_us(one: Callable[[], Any], steps: int) -> float:
+    """Median CPU time (us) of the calling thread per call of ``one``."""
+    times = []
+    for _ in range(steps):
+        start = time.thread_time_ns()
+        one()
+        times.append(time.thread_time_ns() - start)
+    return statistics.median(times) / 1e3
 
 
 def load(out: Path) -> tuple[list[tuple[str, int]], dict[str, list[int]]]:
