@@ -161,9 +161,11 @@ def team_breakdown(tr: np.ndarray, hz: float) -> dict:
     return out
 
 
-def start_burners(k: int) -> list[subprocess.Popen]:
-    """k busy-looping processes at normal priority: the loaded machine of a shared team, on purpose."""
-    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(k)]
+def start_burners(k: int, nice: int = 0) -> list[subprocess.Popen]:
+    """k busy-looping processes at niceness ``nice`` (0: normal priority): the loaded machine of a
+    shared team, on purpose (19: the team's niced background runs)."""
+    return [subprocess.Popen([sys.executable, "-c", f"import os; os.nice({nice})\nwhile True: pass"])
+            for _ in range(k)]
 
 
 def lammps_setup(settle: int):
@@ -238,7 +240,8 @@ def main() -> None:
                     help="auto: the simulation times both and keeps the faster (the default)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--burners", type=int, default=0,
-                    help="busy-loop processes at normal priority during the rounds (a loaded machine)")
+                    help="busy-loop processes during the rounds (a loaded machine)")
+    ap.add_argument("--burner-nice", type=int, default=0, help="the burners' niceness (0: normal priority)")
     args = ap.parse_args()
     numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
     load = os.getloadavg()[0]
@@ -246,7 +249,8 @@ def main() -> None:
           f"dt {DT} s, {args.steps} timed steps, best of {args.repeats}")
     print(f"threading: numba layer {numba.config.THREADING_LAYER!r}, GOMP_SPINCOUNT="
           f"{os.environ.get('GOMP_SPINCOUNT')}, thread team: pinned, barrier spins "
-          f"{team_sync.SPIN_CYCLES} TSC cycles, then a futex sleep; {args.burners} burner processes")
+          f"{team_sync.SPIN_CYCLES} TSC cycles, then a futex sleep; {args.burners} burner processes "
+          f"at nice {args.burner_nice}")
     bed5 = build_bed(5000, 0.1, args.settle)
     bed50 = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k)
     bed50u = None if args.no_50k else build_bed(50000, 0.1 * math.sqrt(10), args.settle_50k, sort=False)
@@ -255,7 +259,7 @@ def main() -> None:
     # rounds interleave ours and LAMMPS, so a neighbour's load hits both alike; best of the rounds
     best: dict[str, dict] = {}
     loads = []
-    burners = start_burners(args.burners)
+    burners = start_burners(args.burners, args.burner_nice)
     try:
         for rnd in range(args.repeats):
             loads.append(os.getloadavg()[0])
@@ -347,7 +351,7 @@ def main() -> None:
           f"team_gap_us={tb['b1_gap_us'] + tb['b2_gap_us'] if tb else 0:.3g} "
           f"team_wake_us={tb['b1_wake_us'] + tb['b2_wake_us'] if tb else 0:.3g} "
           f"team_sleeps={tb['sleeps'] if tb else 0:.3g} "
-          f"burners={args.burners} load={max(loads):.1f}")
+          f"burners={args.burners} burner_nice={args.burner_nice} load={max(loads):.1f}")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from dem.kernels.balance import learn, load_model, plan, save_model, stamp
+from dem.kernels.balance import MODEL, learn, load_model, plan, save_model, stamp
 from dem.kernels.clumps import bodies_range, clumps_step, clumps_step_serial
 from dem.kernels.forces import (
     W_P,
@@ -193,11 +193,13 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
     b = 0
     ntr = trace.shape[1] if trace.shape[0] > t else 0
     bal = nt == 2 and nb == 0  # the finish pass split by measured cost (kernels/balance.py)
-    model = np.empty(4)
+    model = np.empty(MODEL)
     load_model(red, model)
     e, f, b1 = 0, bounds[1], bounds[1]
     for s in range(nsteps):
         tr = s < ntr
+        if bal and s > 0:
+            stamp(red, t, (s - 1) & 1, 2, cycles())
         if tr:
             trace[t, s, T_ARRIVE1] = cycles()
             trace[t, s, T_SLEEPS] = sync[WAITED + 8 * t + 2]

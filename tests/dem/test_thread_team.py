@@ -125,18 +125,17 @@ def test_clumps_in_the_team_equal_the_serial_loop_bitwise():
     assert team._team_sync[sync.GATE] == 1  # both chunks ran as a team (not the solo path)
 
 
-@pytest.mark.parametrize("model", [(0.0, 1e9, 20.0, 40.0), (1e9, 0.0, 20.0, 40.0), (0.0, 0.0, 1.0, 1e6)])
+@pytest.mark.parametrize("model", [(0.0, 1e9, 20.0, 40.0, 0.0), (1e9, 0.0, 20.0, 40.0, 0.0),
+                                   (0.0, 0.0, 1.0, 1e6, 0.0), (0.0, 0.0, 20.0, 40.0, 1e9)])
 def test_finish_split_of_any_plan_stays_bitwise(serial_run, model):
     """kernels/balance.py: chunk 0 pre-finishes 0..e-1 before the barrier after the forces and the
     rest is cut at f. Forcing the cost model to extremes before every call (e = bounds[1] or 0,
     f at either end) moves whole ranges between the threads; the results stay the serial ones."""
-    from dem.kernels.balance import BAL, plan
+    from dem.kernels.balance import BAL, MODEL, plan
 
     sim = _scene(parallel=True, team=True)
-    plans = set()
     for _ in range(80):
-        sim._red[BAL:BAL + 5] = (*model, 1.0)
-        plans.add(plan(np.array(model), int(sim._bounds[1]), sim.n))
+        sim._red[BAL:BAL + MODEL + 1] = (*model, 1.0)
         sim.step(5)
     _same(sim, serial_run)
     b1 = int(sim._bounds[1])
@@ -146,7 +145,11 @@ def test_finish_split_of_any_plan_stays_bitwise(serial_run, model):
         assert e == b1  # chunk 1's pair pass is "much longer": chunk 0 pre-finishes all of its own
     else:
         assert e == 0
-    assert len(plans) >= 1 and sim._team_sync[sync.GATE] == 1
+    if model[4] > 0:
+        assert f == 0  # chunk 0 "always late": chunk 1 finishes every particle after the barrier
+    if model[3] > 1e5:  # chunk 1's particles "cost" far more: chunk 0 takes half of them too
+        assert abs(f - (b1 + (sim.n - b1) // 2)) <= 1
+    assert sim._team_sync[sync.GATE] == 1
 
 
 def test_plan_balances_the_predicted_arrival_times():
@@ -160,7 +163,7 @@ def test_plan_balances_the_predicted_arrival_times():
     cases = ((100e3, 150e3, 20.0, 40.0, 2500, 5000), (150e3, 100e3, 20.0, 40.0, 2500, 5000),
              (100e3, 104e3, 25.0, 30.0, 1000, 5000))
     for p0, p1, a, b, b1, n in cases:
-        e, f = plan(np.array([p0, p1, a, b]), b1, n)
+        e, f = plan(np.array([p0, p1, a, b, 0.0]), b1, n)
         t0 = max(p0 + a * e, p1) + cost(e, f, a, b, b1)
         t1 = max(p0 + a * e, p1) + cost(f, n, a, b, b1)
         assert abs(t0 - t1) <= 2 * b, (p0, p1, e, f, t0, t1)
