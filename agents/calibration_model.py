@@ -17,8 +17,15 @@ at a time, but in a MODEL of the material, and only the states it proposes are s
 Each iteration: (1) re-train the agent for a few episodes in the current model (the reference's
 re-training, on the model instead of on the DEM); (2) roll the agent's stochastic policy out in the
 model from the current state; (3) of the states the rollouts visit and the DEM has not, simulate the
-one most likely to be in tolerance under the model's predictive distribution; (4) add it to the GP.
+one with the best acquisition score (``PlanConfig.acquisition``; session 4: the most likely to be in
+tolerance; session 5's default: the expected improvement of the tolerance-normalised deviation,
+under a mixture of the proxy-prior model and a flat-prior one weighted by their evidence, and once
+a state within two tolerances is found, among its grid neighbours); (4) add it to the GP.
 The evaluation count is the number of distinct states simulated, as for every other method.
+
+What the agent contributes against ``proxy_bo`` (the same model and acquisition over the whole
+grid): its rollouts restrict the candidates to states a policy pre-trained on the proxy's trends
+reaches from the current state in the model, a trust region shaped by the proxy's directions.
 """
 
 from __future__ import annotations
@@ -69,19 +76,21 @@ class PlanConfig:
     """Prior spread (deg per unit feature) of a GLOBAL linear correction in the proxy's angles and the
     parameters (a material whose response is a scaled, tilted proxy is learnt from a few states; the
     RBF part only learns near the simulated ones). 0: RBF only."""
-    acquisition: str = "hit"
-    """Which candidate is simulated: 'hit' (the highest probability that both readings are in
+    acquisition: str = "ei"
+    """Which candidate is simulated (default since session 5: 'ei' with ``trust_prior`` and
+    ``refine_within`` 2, the best of the acquisitions on the live-data emulator, docs/calibration.md
+    S5): 'hit' (the highest probability that both readings are in
     tolerance: session 4), 'ei' (expected improvement of the tolerance-normalised deviation
     max(|ds|, |dd|) / tol over the best state simulated so far), 'hit_floor' (the hit probability
     with each predictive sd at least ``sd_floor_deg``: where the model is sure of a miss it may be
     wrong)."""
     sd_floor_deg: float = 3.0
     """Floor on the predictive sd for 'hit_floor' (deg)."""
-    refine_within: float = 0.0
+    refine_within: float = 2.0
     """Local refinement: once a simulated state's normalised deviation is at most this, the next
     candidates are the unsimulated states within two grid steps (L1) of the best one, ranked by the
     same acquisition. 0: off."""
-    trust_prior: bool = False
+    trust_prior: bool = True
     """Weight the proxy prior by how well it has predicted this run's evaluations: a mixture of the
     proxy-prior model and a flat-prior model (the proxy's grid mean, ``flat_sd_deg`` of spread),
     weighted by their marginal likelihoods of the states simulated so far."""
