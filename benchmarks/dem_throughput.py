@@ -91,10 +91,11 @@ def build_bed(n: int, side_m: float, settle_steps: int, sort: bool = True) -> Pa
 
 
 def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: int, team: bool = True,
-          pin: bool = True, trace: bool = False) -> dict:
+          pin: bool | None = None, trace: bool = False) -> dict:
     """One timed run on the cached bed: particle-steps per second (wall clock, process CPU time).
     ``team``: the parallel loop as one region per call (driver.advance_team) or two per step;
-    ``pin``: the team's threads bound to a CPU each; ``trace``: TSC stamps of the team's steps."""
+    ``pin``: the team's threads bound to a CPU each (None: as the simulation's probe chooses);
+    ``trace``: TSC stamps of the team's steps."""
     with warnings.catch_warnings():  # a bed saved with 2 chunks, run with 1: fine for timing
         warnings.simplefilter("ignore", DemWarning)
         sim = dem.Simulation.load(path, threads=abs(threads))
@@ -104,7 +105,7 @@ def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: in
     sim.team_pin = pin
     if full:
         sim._materials = materials(True)
-    sim.step(70)  # compile, warm up and (parallel=None) time serial against parallel
+    sim.step(70)  # compile, warm up and time serial against parallel, pinned against not (the probe)
     builds = int(sim.ctl[driver.C_NBUILD])
     if trace:
         sim.team_trace = np.zeros((sim.nchunks, steps, driver.TRACE_WIDTH), dtype=np.int64)
@@ -114,7 +115,8 @@ def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: in
     builds = int(sim.ctl[driver.C_NBUILD]) - builds
     team_on = sim._kern.parallel and team
     alone = team_on and sim._team_sync[team_sync.GATE] == -1  # the partner never started: chunk 0 ran all
-    label = ("thread team" + ("" if pin else ", not pinned") + (" (partner never started: ran alone)"
+    pinned = sim._auto_pin if sim.team_pin is None else sim.team_pin
+    label = ("thread team" + ("" if pinned else ", not pinned") + (" (partner never started: ran alone)"
                                                                  if alone else "")) if team_on else \
         "parallel, 2 regions/step"
     return {"psps": sim.n * steps / wall, "psps_cpu": sim.n * steps / cpu, "bpp": sim.memory_bytes() // sim.n,
@@ -267,13 +269,14 @@ def main() -> None:
             runs = {"5k": (bed5, False, args.steps, nt, True), "5k_full": (bed5, True, args.steps, nt, True),
                     "5k_1t": (bed5, False, args.steps, 1, True), "5k_2t": (bed5, False, args.steps, -2, True),
                     "5k_2t_regions": (bed5, False, args.steps, -2, False),
+                    "5k_2t_pinned": (bed5, False, args.steps, -2, "pinned"),
                     "5k_2t_unpinned": (bed5, False, args.steps, -2, "unpinned")}
             if bed50 is not None:
                 runs["50k"] = (bed50, False, args.steps // 2, nt, True)
                 runs["50k_unsorted"] = (bed50u, False, args.steps // 4, nt, True)
             for key, (bed, full, steps, threads, team) in runs.items():
-                r = timed(bed, full, steps, par, threads, bool(team), pin=team != "unpinned",
-                          trace=key == "5k_2t")
+                pin = {"pinned": True, "unpinned": False}.get(team)
+                r = timed(bed, full, steps, par, threads, bool(team), pin=pin, trace=key == "5k_2t_pinned")
                 if key not in best or r["psps"] > best[key]["psps"]:
                     best[key] = r
             if lmp is not None:
@@ -292,6 +295,7 @@ def main() -> None:
     labels = {"5k": "5k  Hertz-Mindlin + history ", "5k_full": "5k  + EPSD2 rolling + SJKR  ",
               "5k_1t": "5k  Hertz-Mindlin, 1 thread ", "5k_2t": "5k  Hertz-Mindlin, 2 threads",
               "5k_2t_regions": "5k  2 threads, 2 regions/step",
+              "5k_2t_pinned": "5k  2 threads, team pinned  ",
               "5k_2t_unpinned": "5k  2 threads, team not pinned",
               "50k": "50k Hertz-Mindlin + history ",
               "50k_unsorted": "50k, particles not sorted   "}
@@ -303,14 +307,15 @@ def main() -> None:
                   f"{r['psps_cpu']:.3e} per CPU second, a list rebuild every {r['steps_per_build']:.0f} "
                   "steps")
     two, regions = best["5k_2t"]["psps"], best["5k_2t_regions"]["psps"]
-    unpinned = best["5k_2t_unpinned"]["psps"]
-    print(f"2 threads / 1 thread (5k, wall): thread team {two / best['5k_1t']['psps']:.2f}, "
-          f"team not pinned {unpinned / best['5k_1t']['psps']:.2f}, "
+    pinned, unpinned = best["5k_2t_pinned"]["psps"], best["5k_2t_unpinned"]["psps"]
+    print(f"2 threads / 1 thread (5k, wall): thread team {two / best['5k_1t']['psps']:.2f} (pinned "
+          f"{pinned / best['5k_1t']['psps']:.2f}, not pinned {unpinned / best['5k_1t']['psps']:.2f}), "
           f"two regions per step {regions / best['5k_1t']['psps']:.2f}")
-    tb = team_breakdown(best["5k_2t"]["trace"], tsc_hz()) if best["5k_2t"]["trace"] is not None else None
+    tr = best["5k_2t_pinned"]["trace"]
+    tb = team_breakdown(tr, tsc_hz()) if tr is not None else None
     if tb:
-        print(f"team trace (5k, 2 threads, best round): median step {tb['step_us']:.0f} us; barrier after "
-              f"the drift: arrivals {tb['b1_gap_us']:.1f} us apart, the early thread leaves "
+        print(f"team trace (5k, 2 threads pinned, best round): median step {tb['step_us']:.0f} us; "
+              f"barrier after the drift: arrivals {tb['b1_gap_us']:.1f} us apart, the early thread leaves "
               f"{tb['b1_wake_us']:.2f} us (p90 {tb['b1_wake_p90_us']:.1f}) after the late one arrives; after "
               f"the forces: {tb['b2_gap_us']:.1f} us apart, {tb['b2_wake_us']:.2f} us (p90 "
               f"{tb['b2_wake_p90_us']:.1f}); {tb['sleeps']:.2f} futex sleeps per step; rebuilds "
@@ -347,7 +352,8 @@ def main() -> None:
           f"psps_5k_2t_regions={regions:.4g} scaling_2t={two / one['psps']:.3g} "
           f"team_wait={best['5k_2t']['wait']:.3g} team_alone={int(best['5k_2t']['alone'])} "
           f"lammps_2core_psps={lam2:.4g} ratio_lammps_2core={psps5 / lam2 if lam2 else 0:.3g} "
-          f"psps_5k_2t_unpinned={unpinned:.4g} team_step_us={tb['step_us'] if tb else 0:.4g} "
+          f"psps_5k_2t_pinned={pinned:.4g} psps_5k_2t_unpinned={unpinned:.4g} "
+          f"team_step_us={tb['step_us'] if tb else 0:.4g} "
           f"team_gap_us={tb['b1_gap_us'] + tb['b2_gap_us'] if tb else 0:.3g} "
           f"team_wake_us={tb['b1_wake_us'] + tb['b2_wake_us'] if tb else 0:.3g} "
           f"team_sleeps={tb['sleeps'] if tb else 0:.3g} "

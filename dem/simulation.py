@@ -59,11 +59,13 @@ class Simulation:
     None picks the serial kernels below PARALLEL_MIN particles, True/False forces a choice.
     ``thread_team`` (attribute, default True): the parallel compiled loop runs each step(n) call
     as one region whose threads meet at barriers (driver.advance_team); False: two OpenMP
-    regions per step (driver.advance). Both give bitwise the same results. ``team_pin``
-    (default True) binds the team's threads to one CPU each for the call (a woken thread is
-    otherwise often put on its partner's CPU while a background process holds the other);
-    ``team_spin_cycles`` (0: sync.SPIN_CYCLES) is how long a waiting thread spins before it
-    sleeps. Neither changes results.
+    regions per step (driver.advance). Both give bitwise the same results. ``team_pin``: True
+    binds the team's threads to one CPU each for the call and waits spin sync.SPIN_CYCLES (good
+    on a quiet machine or one with niced background work: a woken thread is otherwise often put
+    on its partner's CPU); False leaves them free with sync.SPIN_SHORT (better when other
+    processes at normal priority compete); None (default) lets the timing probe choose (True
+    until it has run). ``team_spin_cycles`` (0: the mode's) overrides the spin. None changes
+    results.
     """
 
     def __init__(self, dt: float, materials: Materials, gravity: Sequence[float] = (0.0, 0.0, -9.81),
@@ -102,8 +104,9 @@ class Simulation:
         # TSC stamps of the team's first steps per call (driver.T_*; a debug aid): set to an int64
         # array (nchunks, steps, driver.TRACE_WIDTH); the default has no room and records nothing
         self.team_trace = driver.NO_TRACE
-        self.team_pin = True
+        self.team_pin: bool | None = None
         self.team_spin_cycles = 0
+        self._auto_pin = True  # team_pin=None: re-decided by the timing probe
         self._hr_live = True  # the rolling histories may be non-zero (cleared when rolling is off)
         self._no_clumps = clumps.empty_pack()  # driver.advance's clump pack when there are none
 
@@ -372,8 +375,8 @@ class Simulation:
             compiled = n >= MESH_COMPILED_MIN and self._compiled_meshes()
             advance = self._mesh_steps if compiled else self._python_steps
         done = 0
-        if self.parallel is None and self.n >= PARALLEL_MIN and n >= 9 and \
-                time.monotonic() - self._probed_at > PROBE_EVERY_S:
+        if (self.parallel is None and self.n >= PARALLEL_MIN or self.parallel and self.team_pin is None) \
+                and n >= 9 and time.monotonic() - self._probed_at > PROBE_EVERY_S:
             done = self._probe(min(20, n // 3), advance)
         advance(n - done)
 
@@ -440,22 +443,25 @@ class Simulation:
                 done += 1
 
     def _probe(self, k: int, advance) -> int:
-        """Time k steps with the serial and k with the parallel kernels; keep the faster.
+        """Time k steps with the serial kernels (parallel=None) and k with the parallel ones, the
+        team pinned and not (team_pin=None); keep the fastest.
 
         On a shared machine a busy core makes every parallel region wait for a descheduled
         thread; the results are identical either way (same chunks, same summation order).
         """
+        pins = (True, False) if self.team_pin is None and self.thread_team and self.nchunks > 1 else (True,)
+        modes = ([(False, True)] if self.parallel is None else []) + [(True, pin) for pin in pins]
         cost = {}
-        for par in (False, True):
-            self._kern = _KERNELS[par]
+        for par, pin in modes:
+            self._kern, self._auto_pin = _KERNELS[par], pin
             advance(1)  # compiled and warm before timing
             t0 = time.perf_counter()
             advance(k)
-            cost[par] = time.perf_counter() - t0
-        self._auto_parallel = cost[True] < cost[False]
-        self._kern = _KERNELS[self._auto_parallel]
+            cost[par, pin] = time.perf_counter() - t0
+        self._auto_parallel, self._auto_pin = min(cost, key=cost.get)
+        self._kern = _KERNELS[self._auto_parallel if self.parallel is None else bool(self.parallel)]
         self._probed_at = time.monotonic()
-        return 2 * (k + 1)
+        return len(modes) * (k + 1)
 
     def _advance(self, n: int, clump_set=None) -> None:
         """n steps of the compiled loop (no Python hooks but, optionally, a compiled ClumpSet)."""
@@ -465,8 +471,9 @@ class Simulation:
         pack = clump_set.pack() if clump_set is not None else self._no_clumps
         while done < n:
             if team:
-                self._team_sync[sync.PIN_AT] = 0 if self.team_pin else -1
-                self._team_sync[sync.SPIN_AT] = self.team_spin_cycles
+                pin = self._auto_pin if self.team_pin is None else self.team_pin
+                self._team_sync[sync.PIN_AT] = 0 if pin else -1
+                self._team_sync[sync.SPIN_AT] = self.team_spin_cycles or (0 if pin else sync.SPIN_SHORT)
                 k, status = self._kern.advance_team(*self._advance_args(n - done, pack), self._team_sync,
                                                     self._red, self.team_trace)
             else:

@@ -36,6 +36,7 @@ SYNC_LEN = WAITED + 8 * MAX_TEAM
 # TSC cycles (~50 us at 2.6 GHz) a waiting thread spins before it sleeps: on a quiet machine a
 # balanced team's barrier gaps are ~10-20 us, a futex wake-up costs 10-40 us on this KVM guest
 SPIN_CYCLES = 130_000
+SPIN_SHORT = 26_000  # ~10 us: for threads left unpinned among busy processes (Simulation.team_pin)
 SLEEP_US = 50  # join: polls every 50 us (+ the kernel's timer slack) for partners to start
 JOIN_CYCLES = 20_000_000  # TSC cycles (~8 ms at 2.6 GHz) chunk 0 waits for its partners to start
 

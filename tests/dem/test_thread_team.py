@@ -198,6 +198,7 @@ def test_team_trace_shows_the_barriers_hold():
     """With team_trace set, each thread stamps its steps (TSC); a barrier holds if no thread left
     it before its partner arrived, and every step's phases are in order."""
     sim = _scene(parallel=True, team=True)
+    sim.team_pin = True  # no timing probe: one call of 150 steps, the first 120 traced
     sim.step(2)
     sim.team_trace = np.zeros((2, 120, driver.TRACE_WIDTH), dtype=np.int64)
     sim.step(150)
@@ -209,3 +210,23 @@ def test_team_trace_shows_the_barriers_hold():
     for a, lv in ((driver.T_ARRIVE1, driver.T_LEAVE1), (driver.T_ARRIVE2, driver.T_LEAVE2)):
         assert np.all(tr[0, :, lv] >= tr[1, :, a]) and np.all(tr[1, :, lv] >= tr[0, :, a])
     assert np.all(tr[:, :, driver.T_SLEEPS] >= 0)
+
+
+def test_probe_picks_the_team_mode_and_the_mode_sets_pin_and_spin(serial_run):
+    """team_pin=None (default): the timing probe of the first call times the team pinned and not
+    (21 steps each, counted in the call) and keeps the faster; the run stays the serial one.
+    A mode forced: pinned waits spin SPIN_CYCLES (sync slot 0), unpinned SPIN_SHORT."""
+    import math
+
+    sim = _scene(parallel=True, team=True)
+    assert sim.team_pin is None
+    sim.step(400)
+    assert math.isfinite(sim._probed_at) and sim._auto_pin in (True, False)
+    assert sim.steps_done == 400
+    _same(sim, serial_run)
+    sim.team_pin = False
+    sim.step(10)
+    assert sim._team_sync[sync.PIN_AT] == -1 and sim._team_sync[sync.SPIN_AT] == sync.SPIN_SHORT
+    sim.team_pin = True
+    sim.step(10)
+    assert sim._team_sync[sync.PIN_AT] == 0 and sim._team_sync[sync.SPIN_AT] == 0
