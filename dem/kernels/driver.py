@@ -227,50 +227,14 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
             b1 = bounds[1]
             e, f = plan(model, b1, n)
         more = s + 1 < nsteps
-        p = ctl[C_PARITY]
-        c0 = cycles()
-        if tr:
-            trace[t, s, T_PAIR] = c0
-        pair_chunk(t, x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n],
-                   hr2[p, :n], tm2[p, :n], bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n],
-                   hwr[:n], force, torque, fbuf, tbuf)
-        c1 = cycles()
-        d2 = 0.0
-        if bal:
-            stamp(red, t, s & 1, 0, c1 - c0)
-            if t == 0 and e > 0:  # chunk 0's particles are final: finish some while chunk 1 pairs
-                d2 = finish_range(0, e, x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds,
-                                  gravity, dt, True, more, x0[:n])
-                stamp(red, 0, s & 1, 1, cycles() - c1)
-        if tr:
-            trace[t, s, T_ARRIVE2] = cycles()
-        b += 1
-        waited += barrier(sync, t, nt, b)  # every force written
-        c2 = cycles()
-        if tr:
-            trace[t, s, T_LEAVE2] = c2
-        lo, hi = bounds[t], bounds[t + 1]
-        if bal:
-            lo, hi = (e, f) if t == 0 else (f, n)
-        d2 = max(d2, finish_range(lo, hi, x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds,
-                                  gravity, dt, True, more and nb == 0, x0[:n]))
-        if bal and t == 1:
-            stamp(red, 1, s & 1, 1, cycles() - c2)
-        red[8 * t] = d2
+        b, w = team_forces(t, nt, b, s, more, bal, e, f, tr, nb, x, v, omega, force, torque, radius, mass,
+                           mtype, flags, nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wmask, hwt, hwr, bounds,
+                           pp, gravity, dt, rolling, cohesion, fbuf, tbuf, sync, red, hm, hw, trace)
+        waited += w
         if nb > 0:
-            lo, hi = bounds[t], bounds[t + 1]
-            b += 1
-            waited += barrier(sync, t, nt, b)  # every member's force final and kicked
-            hk = dt if started or s > 0 else 0.5 * dt  # leapfrog, as clumps_step
-            bodies_range(nb * t // nt, nb * (t + 1) // nt, pack, x, v, omega, force, torque, mass, gravity,
-                         hk, dt)
-            if t == 0:
-                pack[11][0] = 1
-            b += 1
-            waited += barrier(sync, t, nt, b)  # every member placed
-            if more:
-                red[8 * t] = kick_drift_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags,
-                                              x0[:n], dt)
+            b, w = team_clumps(t, nt, b, s, more, started, pack, x, v, omega, force, torque, mass, inertia,
+                               flags, x0, gravity, dt, bounds, sync, red)
+            waited += w
         if t == 0 and more:
             move_walls(walls, dt)
         if tr:
@@ -283,6 +247,65 @@ def team_steps(t, nsteps, x, v, omega, force, torque, radius, mass, inertia, mty
     sync[WAITED + 8 * t], sync[WAITED + 8 * t + 1] = waited, cycles() - start
     if pinned:
         affinity(203, saved)
+
+
+@njit(cache=True, nogil=True)
+def team_forces(t, nt, b, s, more, bal, e, f, tr, nb, x, v, omega, force, torque, radius, mass, mtype, flags,
+                nbr2, cnt2, ht2, hr2, tm2, x0, ctl, walls, wmask, hwt, hwr, bounds, pp, gravity, dt, rolling,
+                cohesion, fbuf, tbuf, sync, red, hm, hw, trace):  # pragma: no cover - compiled
+    """Step s of chunk t in team_steps: its pair pass, the barrier after the forces and its part
+    of the finish pass (bal: chunk 0 pre-finishes 0..e-1 before the barrier, then e..f-1, chunk
+    1 f..n-1; else each its own chunk). Returns the barrier count and the cycles waited."""
+    n = x.shape[0]
+    p = ctl[C_PARITY]
+    c0 = cycles()
+    if tr:
+        trace[t, s, T_PAIR] = c0
+    pair_chunk(t, x, v, omega, radius, mass, mtype, flags, nbr2[p, :n], cnt2[p, :n], ht2[p, :n],
+               hr2[p, :n], tm2[p, :n], bounds, pp, dt, rolling, cohesion, walls, wmask[:n], hwt[:n],
+               hwr[:n], force, torque, fbuf, tbuf)
+    c1 = cycles()
+    d2 = 0.0
+    if bal:
+        stamp(red, t, s & 1, 0, c1 - c0)
+        if t == 0 and e > 0:  # chunk 0's particles are final: finish some while chunk 1 pairs
+            d2 = finish_range(0, e, x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds,
+                              gravity, dt, True, more, x0[:n])
+            stamp(red, 0, s & 1, 1, cycles() - c1)
+    if tr:
+        trace[t, s, T_ARRIVE2] = cycles()
+    waited = barrier(sync, t, nt, b + 1)  # every force written
+    c2 = cycles()
+    if tr:
+        trace[t, s, T_LEAVE2] = c2
+    lo, hi = bounds[t], bounds[t + 1]
+    if bal:
+        lo, hi = (e, f) if t == 0 else (f, n)
+    d2 = max(d2, finish_range(lo, hi, x, v, omega, force, torque, mass, hm, hw, flags, fbuf, tbuf, bounds,
+                              gravity, dt, True, more and nb == 0, x0[:n]))
+    if bal and t == 1:
+        stamp(red, 1, s & 1, 1, cycles() - c2)
+    red[8 * t] = d2
+    return b + 1, waited
+
+
+@njit(cache=True, nogil=True)
+def team_clumps(t, nt, b, s, more, started, pack, x, v, omega, force, torque, mass, inertia, flags, x0,
+                gravity, dt, bounds, sync, red):  # pragma: no cover - compiled
+    """The clumps' body update of step s in the team (each chunk a share of the bodies, between two
+    barriers), then chunk t's next kick and drift. Returns the barrier count and the cycles waited."""
+    n = x.shape[0]
+    nb = pack[0].shape[0]
+    lo, hi = bounds[t], bounds[t + 1]
+    waited = barrier(sync, t, nt, b + 1)  # every member's force final and kicked
+    hk = dt if started or s > 0 else 0.5 * dt  # leapfrog, as clumps_step
+    bodies_range(nb * t // nt, nb * (t + 1) // nt, pack, x, v, omega, force, torque, mass, gravity, hk, dt)
+    if t == 0:
+        pack[11][0] = 1
+    waited += barrier(sync, t, nt, b + 2)  # every member placed
+    if more:
+        red[8 * t] = kick_drift_range(lo, hi, x, v, omega, force, torque, mass, inertia, flags, x0[:n], dt)
+    return b + 2, waited
 
 
 @njit(cache=True, nogil=True)
