@@ -13,8 +13,9 @@ sorts its atoms by default); the 50,000 bed also runs unsorted, to show what ord
 Settled beds are cached under results/bench_cache/ (checkpoints, computed once).
 The 2-thread 5k run is traced (TSC stamps of each thread's phases: Simulation.team_trace) and
 printed as the barriers' gaps (load imbalance) and wake-up latencies; it also runs with the
-team's threads not pinned. When the lammps wheel's executables are there, LAMMPS also runs on
-two cores (2 MPI ranks; 2 OpenMP threads, -sf omp) as subprocesses, and its best two-core
+team's threads not pinned. When the lammps wheel's executables are there, LAMMPS also runs as
+subprocesses: one rank (in this process LAMMPS ran 10-40 % slower after our runs, so the better
+of the two is the one-core peer), 2 MPI ranks and 2 OpenMP threads (-sf omp): the best two-core
 figure is the peer of our 2-thread figure (lammps_2core_psps, ratio_lammps_2core).
 
     .venv/bin/python benchmarks/dem_throughput.py [--steps 2000] [--repeats 3] [--no-50k]
@@ -197,6 +198,7 @@ def lammps_setup(settle: int):
 
 LAMMPS_2CORE = {"lammps_mpi2": ["mpiexec", "-n", "2", "lmp"],
                 "lammps_omp2": ["lmp", "-sf", "omp", "-pk", "omp", "2"]}
+LAMMPS_CLI = {**LAMMPS_2CORE, "lammps_cli": ["lmp"]}  # + one rank in its own process
 
 
 def lammps_cli(key: str, steps: int, settle: int) -> dict | None:
@@ -206,7 +208,7 @@ def lammps_cli(key: str, steps: int, settle: int) -> dict | None:
     exe = {name: Path(sys.prefix) / "bin" / name for name in ("mpiexec", "lmp")}
     if not all(p.exists() for p in exe.values()):
         return None
-    cmd = [str(exe.get(a, a)) for a in LAMMPS_2CORE[key]]
+    cmd = [str(exe.get(a, a)) for a in LAMMPS_CLI[key]]
     env = {k: v for k, v in os.environ.items() if k != "GOMP_SPINCOUNT"}
     with tempfile.TemporaryDirectory() as tmp:
         args = [*cmd, "-in", str(LAMMPS_IN), "-log", "log.txt", "-screen", "none",
@@ -219,7 +221,8 @@ def lammps_cli(key: str, steps: int, settle: int) -> dict | None:
             print(f"  {key}: LAMMPS failed ({exc}); its figure is 0", flush=True)
             return None
     w = lines[-1].split()  # Loop time of T on N procs for S steps with A atoms
-    return {"psps": int(w[11]) * int(w[8]) / float(w[3]), "psps_cpu": 0.0}
+    psps = int(w[11]) * int(w[8]) / float(w[3])
+    return {"psps": psps, "psps_cpu": psps if key == "lammps_cli" else 0.0}  # one rank: CPU ~ wall
 
 
 def lammps_run(lmp, steps: int) -> dict:
@@ -237,7 +240,8 @@ def main() -> None:
     ap.add_argument("--settle-50k", type=int, default=15000)
     ap.add_argument("--no-50k", action="store_true")
     ap.add_argument("--no-lammps-2core", action="store_true",
-                    help="skip LAMMPS with 2 MPI ranks and with 2 OpenMP threads (lmp, mpiexec of the wheel)")
+                    help="skip LAMMPS as subprocesses (lmp, mpiexec of the wheel): 1 rank, 2 MPI ranks, "
+                         "2 OpenMP threads")
     ap.add_argument("--kernels", choices=["auto", "serial", "parallel"], default="auto",
                     help="auto: the simulation times both and keeps the faster (the default)")
     ap.add_argument("--threads", type=int, default=2)
@@ -283,7 +287,7 @@ def main() -> None:
                 r = lammps_run(lmp, args.steps)
                 if "lammps" not in best or r["psps"] > best["lammps"]["psps"]:
                     best["lammps"] = r
-            for key in LAMMPS_2CORE if not args.no_lammps_2core else ():
+            for key in LAMMPS_CLI if not args.no_lammps_2core else ():
                 r = lammps_cli(key, args.steps, args.settle)
                 if r is not None and (key not in best or r["psps"] > best[key]["psps"]):
                     best[key] = r
@@ -327,12 +331,18 @@ def main() -> None:
         print(f"50k per-particle rate / 5k: {psps50 / psps5:.2f}")
     print(f"memory: {bpp} bytes per particle (state, neighbour rows, history, force buffers)")
     lam = best.get("lammps", {"psps": 0.0})["psps"]
+    lam_cli = best.get("lammps_cli", {"psps": 0.0})["psps"]
+    if lam_cli:  # in this process LAMMPS ran 10-40 % slower after our runs (pinned or not)
+        print(f"LAMMPS one rank in its own process: {lam_cli:.3e} particle-steps/s wall (in this "
+              f"process: {lam:.3e}); the better of the two is the peer below")
+        lam = max(lam, lam_cli)
     if lam:
-        lam_cpu = best["lammps"]["psps_cpu"]
-        print(f"LAMMPS {lmp.version()} gran/hertz/history, 1 MPI rank: {lam:.3e} particle-steps/s wall, "
+        lam_cpu = max(best.get(k, {"psps_cpu": 0.0})["psps_cpu"] for k in ("lammps", "lammps_cli"))
+        print(f"LAMMPS gran/hertz/history, 1 MPI rank: {lam:.3e} particle-steps/s wall, "
               f"{lam_cpu:.3e} per CPU second; ours/LAMMPS = {psps5 / lam:.2f} wall, "
               f"{best['5k']['psps_cpu'] / lam_cpu:.2f} per CPU second")
-        lmp.close()
+        if lmp is not None:
+            lmp.close()
     else:
         print("LAMMPS: the `lammps` module is not installed (pip install 'lammps[mpi]' mpi4py)")
     lam2 = max(best.get(k, {"psps": 0.0})["psps"] for k in LAMMPS_2CORE)
@@ -341,7 +351,7 @@ def main() -> None:
         print(f"LAMMPS on two cores ({how}): best {lam2:.3e} particle-steps/s wall; ours (5k, 2 threads) / "
               f"LAMMPS's best two-core = {psps5 / lam2:.2f}")
     one = best["5k_1t"]
-    lam_cpu = best["lammps"]["psps_cpu"] if lam else 0.0
+    lam_cpu = max(best.get(k, {"psps_cpu": 0.0})["psps_cpu"] for k in ("lammps", "lammps_cli"))
     print(f"load average during the rounds: {', '.join(f'{x:.1f}' for x in loads)} (2 cores)")
     print(f"BENCH psps_5k={psps5:.4g} psps_5k_full={psps5f:.4g} psps_50k={psps50:.4g} lammps_psps={lam:.4g} "
           f"ratio_lammps={psps5 / lam if lam else 0:.3g} bytes_per_particle={bpp} "
@@ -351,7 +361,8 @@ def main() -> None:
           f"psps_50k_unsorted={best.get('50k_unsorted', {'psps': 0.0})['psps']:.4g} "
           f"psps_5k_2t_regions={regions:.4g} scaling_2t={two / one['psps']:.3g} "
           f"team_wait={best['5k_2t']['wait']:.3g} team_alone={int(best['5k_2t']['alone'])} "
-          f"lammps_2core_psps={lam2:.4g} ratio_lammps_2core={psps5 / lam2 if lam2 else 0:.3g} "
+          f"lammps_cli_psps={lam_cli:.4g} lammps_2core_psps={lam2:.4g} "
+          f"ratio_lammps_2core={psps5 / lam2 if lam2 else 0:.3g} "
           f"psps_5k_2t_pinned={pinned:.4g} psps_5k_2t_unpinned={unpinned:.4g} "
           f"team_step_us={tb['step_us'] if tb else 0:.4g} "
           f"team_gap_us={tb['b1_gap_us'] + tb['b2_gap_us'] if tb else 0:.3g} "
