@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import select
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -14,9 +15,40 @@ from pathlib import Path
 import yaml
 
 from cosim.transport.cli import READY_PREFIX
+from cosim.transport.zenoh_server import ParticipantServer
 
 HERE = Path(__file__).resolve().parent
 LAG_PARTICIPANT = HERE / "lag_participant.py"
+LAGS = {"a": {"K": 2.0, "T": 0.25}, "b": {"K": -0.5, "T": 0.1}, "c": {"K": 1.5, "T": 0.05}}
+"""Gain and time constant of the lag participants a, b, c of the fan-out and group tests."""
+
+
+def loopback_endpoint() -> str:
+    """A zenoh endpoint on a free loopback port."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+
+
+class CountingServer(ParticipantServer):
+    """A ParticipantServer that counts the step messages it takes (on its own key: ``own``; the
+    fan-out key: ``fanned``) and the step replies it sends (``replies``)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.own = self.fanned = self.replies = 0
+
+    def _on_step(self, sample):
+        self.own += 1
+        super()._on_step(sample)
+
+    def _on_fanout_step(self, sample):
+        self.fanned += 1
+        super()._on_fanout_step(sample)
+
+    def publish_reply(self, run, out, reply):
+        self.replies += 1
+        super().publish_reply(run, out, reply)
 
 
 @dataclass

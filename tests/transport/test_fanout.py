@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import json
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -19,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from transport.lag_participant import PyLag
-from transport.served import LAG_PARTICIPANT, write_yaml
+from transport.served import LAG_PARTICIPANT, LAGS, CountingServer, loopback_endpoint, write_yaml
 
 from cosim.errors import ParticipantError
 from cosim.master import Cosimulation
@@ -28,31 +27,6 @@ from cosim.scenario import Scenario
 from cosim.transport.fanout import StepFanout
 from cosim.transport.zenoh_client import RemoteParticipant
 from cosim.transport.zenoh_server import ParticipantServer
-
-
-def _endpoint() -> str:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
-
-
-class CountingServer(ParticipantServer):
-    """A ParticipantServer that counts the step messages it takes, by key."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.own = self.fanned = 0
-
-    def _on_step(self, sample):
-        self.own += 1
-        super()._on_step(sample)
-
-    def _on_fanout_step(self, sample):
-        self.fanned += 1
-        super()._on_fanout_step(sample)
-
-
-LAGS = {"a": {"K": 2.0, "T": 0.25}, "b": {"K": -0.5, "T": 0.1}, "c": {"K": 1.5, "T": 0.05}}
 
 
 def _scenario(algorithm: str, connections: list[tuple[str, str]], multiples: dict[str, int] | None = None,
@@ -76,7 +50,7 @@ def _run(scenario: Scenario, participants: dict) -> tuple[list[str], np.ndarray]
 def _remote_vs_local(scenario: Scenario, remote: tuple[str, ...]) -> tuple[dict[str, CountingServer], bool]:
     """Run ``scenario`` with the participants ``remote`` served here over zenoh and the rest
     local, then all local; assert identical records; return the servers (for their counts)."""
-    servers = {n: CountingServer(lambda run, n=n: PyLag(n, **LAGS[n]), n, endpoint=_endpoint())
+    servers = {n: CountingServer(lambda run, n=n: PyLag(n, **LAGS[n]), n, endpoint=loopback_endpoint())
                for n in remote}
     for server in servers.values():
         server.start()
@@ -125,7 +99,7 @@ def test_gauss_seidel_steps_dependent_remotes_one_after_the_other():
 
 def test_reset_reopens_the_shared_session_and_repeats_the_episode():
     """terminate closes the group's session with its last member; the next setup opens it again."""
-    servers = [CountingServer(lambda run, n=n: PyLag(n, **LAGS[n]), n, endpoint=_endpoint()).start()
+    servers = [CountingServer(lambda run, n=n: PyLag(n, **LAGS[n]), n, endpoint=loopback_endpoint()).start()
                for n in "ab"]
     try:
         scenario = _scenario("jacobi", [("a", "b"), ("b", "a")])
@@ -146,9 +120,9 @@ def test_reset_reopens_the_shared_session_and_repeats_the_episode():
 
 def test_a_silent_one_of_two_times_out_naming_it():
     """b's step at t >= 0.05 s hangs 1.5 s; its timeout is 0.4 s: the error names b, not a."""
-    servers = [CountingServer(lambda run: PyLag("a"), "a", endpoint=_endpoint()).start(),
+    servers = [CountingServer(lambda run: PyLag("a"), "a", endpoint=loopback_endpoint()).start(),
                CountingServer(lambda run: PyLag("b", sleep_at_s=0.05, sleep_s=1.5), "b",
-                              endpoint=_endpoint()).start()]
+                              endpoint=loopback_endpoint()).start()]
     try:
         sim = Cosimulation(_scenario("jacobi", [("a", "b"), ("b", "a")]),
                            {s.name: RemoteParticipant.at(s.name, s.endpoint, run_id="fan-4", timeout_s=0.4)
@@ -163,7 +137,8 @@ def test_a_silent_one_of_two_times_out_naming_it():
 
 
 def test_a_fanout_too_big_for_one_message_goes_as_two_and_one_too_big_is_named():
-    servers = [CountingServer(lambda run, n=n: PyLag(n), n, endpoint=_endpoint()).start() for n in "ab"]
+    servers = [CountingServer(lambda run, n=n: PyLag(n), n, endpoint=loopback_endpoint()).start()
+               for n in "ab"]
     a, b = (RemoteParticipant.at(s.name, s.endpoint, run_id="fan-2", timeout_s=20.0) for s in servers)
     try:
         group = StepFanout([a, b])
@@ -189,7 +164,7 @@ def test_a_fanout_too_big_for_one_message_goes_as_two_and_one_too_big_is_named()
 
 def test_one_of_two_served_remotes_killed_mid_run_is_named_and_the_steps_before_are_kept(tmp_path, serve):
     """Both served by `cosim serve`; b kills itself at t = 0.5 s: the error names b, at once."""
-    endpoints = {n: _endpoint() for n in "ab"}
+    endpoints = {n: loopback_endpoint() for n in "ab"}
     options = {"a": {}, "b": {"die_at_s": 0.5}}
     for n in "ab":
         write_yaml(tmp_path / f"{n}.yaml", {"name": n, "kind": "python",
@@ -245,7 +220,7 @@ def test_the_step_query_of_sessions_1_to_3_is_gone_and_named_so():
     from cosim.transport import protocol
     from cosim.transport.session import open_session
 
-    server = ParticipantServer(lambda run: PyLag("a"), "a", endpoint=_endpoint()).start()
+    server = ParticipantServer(lambda run: PyLag("a"), "a", endpoint=loopback_endpoint()).start()
     session = open_session(connect=[server.endpoint], low_latency=True)
     try:
         querier = session.declare_querier("cosim/r/a/step", timeout=10.0)

@@ -10,14 +10,13 @@ replies each participant's server sends; the killed-server and CLI tests use `co
 from __future__ import annotations
 
 import csv
-import socket
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 from transport.lag_participant import PyLag
-from transport.served import LAG_PARTICIPANT, write_yaml
+from transport.served import LAG_PARTICIPANT, LAGS, CountingServer, loopback_endpoint, write_yaml
 
 from cosim.errors import ParticipantError
 from cosim.master import Cosimulation
@@ -28,30 +27,6 @@ from cosim.transport.server_group import ServerGroup
 from cosim.transport.session import TransportError
 from cosim.transport.zenoh_client import RemoteParticipant
 from cosim.transport.zenoh_server import ParticipantServer
-
-LAGS = {"a": {"K": 2.0, "T": 0.25}, "b": {"K": -0.5, "T": 0.1}, "c": {"K": 1.5, "T": 0.05}}
-
-
-def _endpoint() -> str:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
-
-
-class CountingServer(ParticipantServer):
-    """A ParticipantServer that counts the step replies it sends and the steps it takes alone."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.replies = self.own = 0
-
-    def _on_step(self, sample):
-        self.own += 1
-        super()._on_step(sample)
-
-    def publish_reply(self, run, out, reply):
-        self.replies += 1
-        super().publish_reply(run, out, reply)
 
 
 def _scenario(algorithm: str, connections: list[tuple[str, str]], names: tuple[str, ...] = ("a", "b"),
@@ -75,7 +50,7 @@ def _run(scenario: Scenario, participants: dict) -> np.ndarray:
 def _grouped_vs_local(scenario: Scenario, grouped: tuple[str, ...]) -> dict[str, CountingServer]:
     """Run ``scenario`` with ``grouped`` served by ONE ServerGroup (one endpoint) and the rest
     local, then all local; assert identical records; return the servers (for their counts)."""
-    endpoint = _endpoint()
+    endpoint = loopback_endpoint()
     servers = {n: CountingServer(lambda run, n=n: PyLag(n, **LAGS[n]), n, endpoint=endpoint) for n in grouped}
     with ServerGroup(list(servers.values()), endpoint):
         names = [p.name for p in scenario.participants]
@@ -112,7 +87,7 @@ def test_multi_rate_steps_alone_on_their_own_keys_and_together_with_one_reply():
 
 def test_a_silent_group_times_out_naming_the_participants_it_serves():
     """b's step at t >= 0.05 s hangs 1.5 s, so the one reply (a's and b's) is late past timeout_s."""
-    endpoint = _endpoint()
+    endpoint = loopback_endpoint()
     slow = {"a": {}, "b": {"sleep_at_s": 0.05, "sleep_s": 1.5}}
     servers = [ParticipantServer(lambda run, n=n: PyLag(n, **slow[n]), n, endpoint=endpoint) for n in "ab"]
     with ServerGroup(servers, endpoint):
@@ -133,7 +108,7 @@ class BigOutputs(PyLag):
 
 
 def test_replies_too_big_for_one_message_go_one_per_participant():
-    endpoint = _endpoint()
+    endpoint = loopback_endpoint()
     servers = [CountingServer(lambda run, n=n: BigOutputs(n), n, endpoint=endpoint) for n in "ab"]
     with ServerGroup(servers, endpoint):
         a, b = (RemoteParticipant.at(n, endpoint, run_id="group-3", timeout_s=20.0) for n in "ab")
@@ -155,7 +130,7 @@ def test_replies_too_big_for_one_message_go_one_per_participant():
 
 
 def test_a_group_refuses_a_participant_name_given_twice():
-    endpoint = _endpoint()
+    endpoint = loopback_endpoint()
     with pytest.raises(TransportError, match="participant 'a' is given twice"):
         ServerGroup([ParticipantServer(lambda run: PyLag("a"), "a", endpoint=endpoint) for _ in range(2)],
                     endpoint)
@@ -164,7 +139,7 @@ def test_a_group_refuses_a_participant_name_given_twice():
 def test_cosim_serve_of_two_files_killed_mid_run_names_both_and_keeps_the_steps_before(tmp_path, serve):
     """`cosim serve a.yaml b.yaml`; b kills the process at t = 0.5 s: the error names the server's
     participants, and the time series up to then is on disk."""
-    endpoint = _endpoint()
+    endpoint = loopback_endpoint()
     for n, options in (("a", {}), ("b", {"die_at_s": 0.5})):
         write_yaml(tmp_path / f"{n}.yaml", {"name": n, "kind": "python",
                                             "source": f"{LAG_PARTICIPANT}:make_lag",
@@ -198,13 +173,13 @@ def test_cosim_serve_refuses_two_files_of_one_name_naming_the_second(tmp_path):
     second = write_yaml(tmp_path / "two.yaml", {"name": "lag", "kind": "python",
                                                 "source": f"{LAG_PARTICIPANT}:make_lag"})
     proc = subprocess.run([sys.executable, "-m", "cosim.cli", "serve", str(first), str(second), "--endpoint",
-                           _endpoint()], capture_output=True, text=True, timeout=60)
+                           loopback_endpoint()], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert "two.yaml" in proc.stderr and f"participant 'lag' is served by {first} already" in proc.stderr
 
 
 def test_cosim_serve_of_two_files_once_exits_when_the_run_has_terminated_both(tmp_path, serve):
-    endpoint = _endpoint()
+    endpoint = loopback_endpoint()
     paths = [write_yaml(tmp_path / f"{n}.yaml", {"name": n, "kind": "python", "options": {"name": n},
                                                  "source": f"{LAG_PARTICIPANT}:make_lag"}) for n in "ab"]
     served = serve(paths[0], endpoint, str(paths[1]), "--once")
