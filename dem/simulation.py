@@ -57,7 +57,7 @@ class Simulation:
     ``skin`` defaults to 0.2 of the largest diameter at the first step. ``domain`` is optional and
     only checked when particles are added (and used by the insertion helpers). ``parallel``:
     None picks the serial kernels below PARALLEL_MIN particles, True/False forces a choice.
-    ``thread_team`` (attribute, default True): the parallel compiled loop runs each step(n) call
+    ``thread_team`` (attribute, default True on x86-64 Linux, sync.TEAM_SUPPORTED): the parallel compiled loop runs each step(n) call
     as one region whose threads meet at barriers (driver.advance_team); False: two OpenMP
     regions per step (driver.advance). Both give bitwise the same results. ``team_pin``: True
     binds the team's threads to one CPU each for the call and waits spin sync.SPIN_CYCLES (good
@@ -100,7 +100,8 @@ class Simulation:
         self._dt_checked: tuple | None = None
         self._team_sync = np.zeros(sync.SYNC_LEN, dtype=np.int64)  # the thread team's barrier counters
         self._red = np.zeros(8 * sync.MAX_TEAM)  # the team's per-chunk displacement maxima (m^2)
-        self.thread_team = True  # parallel compiled steps: one region per call (driver.advance_team)
+        # parallel compiled steps: one region per call (driver.advance_team), where its barrier compiles
+        self.thread_team = sync.TEAM_SUPPORTED
         # TSC stamps of the team's first steps per call (driver.T_*; a debug aid): set to an int64
         # array (nchunks, steps, driver.TRACE_WIDTH); the default has no room and records nothing
         self.team_trace = driver.NO_TRACE

@@ -23,11 +23,18 @@ barriers and spent in the region, [WAITED + 8 t + 2] its futex sleeps.
 
 from __future__ import annotations
 
+import platform
+import sys
+
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+TEAM_SUPPORTED = sys.platform.startswith("linux") and platform.machine().lower() in ("x86_64", "amd64")
+"""The intrinsics below use x86-64 Linux syscall numbers (futex 202, sched_{set,get}affinity 203/204)
+and the x86 ``pause``: elsewhere the thread teams are not used (OpenMP regions or one thread)."""
 
 GATE, RESULT, SLEEPERS, SPIN_AT, PIN_AT, EPOCH = 0, 2, 4, 6, 7, 8
 MAX_TEAM = 16

@@ -14,6 +14,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from dem.kernels import sync
 from dem.kernels.psm_team import team_finish, team_prepare, team_steps
 from dem.kernels.sync import SYNC_LEN
 
@@ -69,6 +70,9 @@ class StepperChoice:
     def __init__(self, threads: int | None = None):
         if threads not in (None, 1, 2):
             raise ValueError(f"threads={threads!r}: 1, 2 or None (time both and keep the faster)")
+        if threads == 2 and not sync.TEAM_SUPPORTED:
+            raise ValueError("threads=2: the two-thread PSM stepper needs Linux on x86-64 (its barrier "
+                             "uses that platform's futex and pause); use threads=1 or None")
         self.threads = threads
         self.team = threads == 2
         self.split = TEAM_SPLIT
@@ -80,7 +84,8 @@ class StepperChoice:
 
     def run(self, steps: int, serial, args: tuple, team=psm_run_team) -> None:
         """Advance ``steps`` steps with ``serial(steps, *args)`` or ``team(steps, *args)``."""
-        if self.threads == 1 or (self.threads is None and (os.cpu_count() or 1) < 2):
+        one_thread = (os.cpu_count() or 1) < 2 or not sync.TEAM_SUPPORTED
+        if self.threads == 1 or (self.threads is None and one_thread):
             serial(steps, *args)
             return
         if self.threads == 2:

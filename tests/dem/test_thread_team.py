@@ -230,3 +230,19 @@ def test_probe_picks_the_team_mode_and_the_mode_sets_pin_and_spin(serial_run):
     sim.team_pin = True
     sim.step(10)
     assert sim._team_sync[sync.PIN_AT] == 0 and sim._team_sync[sync.SPIN_AT] == 0
+
+
+def test_off_x86_64_linux_the_thread_teams_are_not_used(monkeypatch):
+    # the team's barrier uses x86-64 Linux syscall numbers: elsewhere OpenMP regions or one thread
+    from dem.scenes.psm_threads import StepperChoice
+
+    monkeypatch.setattr(sync, "TEAM_SUPPORTED", False)
+    m = Materials()
+    m.add_type("p", 5e6, 0.3, 2500.0)
+    assert dem.Simulation(dt=2e-5, materials=m).thread_team is False
+    calls = []
+    StepperChoice(None).run(500, lambda n: calls.append(("serial", n)), (),
+                            team=lambda n: calls.append(("team", n)))
+    assert calls == [("serial", 500)]
+    with pytest.raises(ValueError, match="threads=2: .*Linux on x86-64"):
+        StepperChoice(2)
