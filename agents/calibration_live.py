@@ -20,29 +20,21 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+from dem.provenance import ENGINE_SOURCES, source_digest
+
 ROOT = Path(__file__).resolve().parents[1]
 CODE_FILES = ("dem/scenes/lifting_cylinder.py", "dem/scenes/rotating_drum.py", "dem/measure.py",
               "dem/calibration_materials.py", "dem/bodies_clumps.py")
 """The calibration's own sources."""
-ENGINE = ("dem/simulation.py", "dem/state.py", "dem/io.py", "dem/materials.py", "dem/geometry", "dem/contact",
-          "dem/kernels")
+ENGINE = ENGINE_SOURCES
 """The DEM engine the evaluations ran on."""
 
 
 def code_version(files: tuple[str, ...] = CODE_FILES, engine: tuple[str, ...] = ENGINE) -> str:
-    """Hash of the contents of the calibration sources and of the DEM engine, as they run.
-
-    Contents, not git objects: an edited engine (committed or not, in a checkout or an installed
-    copy) must never be answered from evaluations made by another one.
-    """
-    h = hashlib.sha1()
-    for name in files + engine:
-        p = ROOT / name
-        for f in sorted(p.rglob("*.py")) if p.is_dir() else [p]:
-            if f.exists():
-                h.update(f.relative_to(ROOT).as_posix().encode())
-                h.update(f.read_bytes())
-    return h.hexdigest()[:12]
+    """Hash of the contents of the calibration sources and of the DEM engine, as they run
+    (:func:`dem.provenance.source_digest`: an edited engine is never answered from evaluations
+    made by another one)."""
+    return source_digest(files + engine, ROOT)
 
 
 STARTUP_VERSION = code_version()

@@ -57,8 +57,9 @@ class Simulation:
     ``skin`` defaults to 0.2 of the largest diameter at the first step. ``domain`` is optional and
     only checked when particles are added (and used by the insertion helpers). ``parallel``:
     None picks the serial kernels below PARALLEL_MIN particles, True/False forces a choice.
-    ``thread_team`` (attribute, default True on x86-64 Linux, sync.TEAM_SUPPORTED): the parallel compiled loop runs each step(n) call
-    as one region whose threads meet at barriers (driver.advance_team); False: two OpenMP
+    ``thread_team`` (attribute, default True on x86-64 Linux: sync.TEAM_SUPPORTED): the parallel
+    compiled loop runs each step(n) call as one region whose threads meet at barriers
+    (driver.advance_team); False: two OpenMP
     regions per step (driver.advance). Both give bitwise the same results. ``team_pin``: True
     binds the team's threads to one CPU each for the call and waits spin sync.SPIN_CYCLES (good
     on a quiet machine or one with niced background work: a woken thread is otherwise often put

@@ -23,6 +23,7 @@ from dem.calibration_materials import BulkMaterial, apply, materials
 from dem.errors import DemError
 from dem.insertion import random_in_box
 from dem.measure import static_angle, static_angle_surface
+from dem.provenance import engine_version
 from dem.simulation import Simulation
 
 FILL_PARAMS = {"cof": 0.5, "cor": 0.3, "corf": 0.1, "cohesion_j_m3": 0.0}
@@ -75,9 +76,11 @@ def settle(sim: Simulation, max_s: float, speed_m_s: float = 0.01, chunk_s: floa
 
 
 def cache_key(kind: str, bulk: BulkMaterial, cfg, eval_only: tuple[str, ...] = ()) -> str:
-    """File stem of a filled scene: kind, material and the config fields that shape the fill."""
+    """File stem of a filled scene: kind, material, the config fields that shape the fill and the
+    engine that fills it (a fill of another engine settles differently and reads other angles)."""
     c = {k: v for k, v in asdict(cfg).items() if k not in eval_only}
-    blob = json.dumps({"kind": kind, "bulk": asdict(bulk), "cfg": c}, sort_keys=True)
+    blob = json.dumps({"kind": kind, "bulk": asdict(bulk), "cfg": c, "engine": engine_version()},
+                      sort_keys=True)
     return f"{kind}_{bulk.name}_{hashlib.sha1(blob.encode()).hexdigest()[:10]}"
 
 

@@ -85,6 +85,19 @@ def test_the_code_version_follows_an_uncommitted_engine_edit(tmp_path, monkeypat
     kernel.write_text("K = 1\n")
     assert live.code_version(("scene.py",), ("kernels",)) == before
 
+
+def test_a_filled_scene_of_another_engine_is_not_reused(monkeypatch):
+    """The fill's cache key names the engine: a checkpoint settled by another engine reads other angles."""
+    import dem.scenes.lifting_cylinder as lc
+    from dem.calibration_materials import table_5_1
+
+    bulk, cfg = table_5_1("plastic_granulate"), lc.live_config("plastic_granulate")
+    keys = {}
+    for engine in ("engine-a", "engine-b", "engine-a"):
+        monkeypatch.setattr(lc, "engine_version", lambda engine=engine: engine)
+        keys.setdefault(engine, set()).add(lc.cache_key("lifting_cylinder", bulk, cfg, lc.EVAL_ONLY))
+    assert len(keys["engine-a"]) == 1 and keys["engine-a"] != keys["engine-b"]
+
 @pytest.mark.parametrize("angle", [25.7, 36.6, 60.7])
 def test_static_angle_on_sixteen_sides_of_a_synthetic_cone(angle):
     x = cone_heap(angle, center=(0.0, 0.0))
