@@ -206,20 +206,21 @@ class ResponseModel:
 
     def hit_probability(self, target: Target) -> np.ndarray:
         """P(both readings within tolerance) per flat state, under the predictive normals."""
-        def p_in(mu: np.ndarray, t: float) -> np.ndarray:
-            z_hi = (t + target.tolerance_deg - mu) / (self.sd * math.sqrt(2.0))
-            z_lo = (t - target.tolerance_deg - mu) / (self.sd * math.sqrt(2.0))
-            return 0.5 * (_erf(z_hi) - _erf(z_lo))
-
-        return p_in(self.mean[:, 0], target.static_deg) * p_in(self.mean[:, 1], target.dynamic_deg)
+        tol = target.tolerance_deg
+        return _p_within(self.mean[:, 0], self.sd, target.static_deg, tol) * \
+            _p_within(self.mean[:, 1], self.sd, target.dynamic_deg, tol)
 
     def evaluator(self) -> Evaluate:
         """The model's mean as an ``Evaluate`` (for re-training and rollouts)."""
-        return table_evaluator(self.mean[:, 0].reshape(self.grid.shape),
-                               self.mean[:, 1].reshape(self.grid.shape), self.grid)
+        return _mean_evaluator(self.mean, self.grid)
 
 
 _erf = np.vectorize(math.erf, otypes=[float])
+
+
+def _mean_evaluator(mean: np.ndarray, grid: Grid) -> Evaluate:
+    """A model's mean (flat states x 2 angles) as an ``Evaluate``."""
+    return table_evaluator(mean[:, 0].reshape(grid.shape), mean[:, 1].reshape(grid.shape), grid)
 
 
 class TrustModel:
@@ -258,12 +259,10 @@ class TrustModel:
         return self.models[0].flats
 
     def components(self) -> list[tuple[float, np.ndarray, np.ndarray]]:
-        return [c for w, m in zip(self.weights, self.models, strict=True)
-                for c in [(float(w), m.mean, np.repeat(m.sd[:, None], 2, axis=1))]]
+        return [(float(w), *m.components()[0][1:]) for w, m in zip(self.weights, self.models, strict=True)]
 
     def evaluator(self) -> Evaluate:
-        return table_evaluator(self.mean[:, 0].reshape(self.grid.shape),
-                               self.mean[:, 1].reshape(self.grid.shape), self.grid)
+        return _mean_evaluator(self.mean, self.grid)
 
 
 def make_model(prior: tuple[np.ndarray, np.ndarray], cfg: PlanConfig, grid: Grid = GRID):

@@ -59,8 +59,8 @@ class Simulation:
     None picks the serial kernels below PARALLEL_MIN particles, True/False forces a choice.
     ``thread_team`` (attribute, default True on x86-64 Linux: sync.TEAM_SUPPORTED): the parallel
     compiled loop runs each step(n) call as one region whose threads meet at barriers
-    (driver.advance_team); False: two OpenMP
-    regions per step (driver.advance). Both give bitwise the same results. ``team_pin``: True
+    (driver.advance_team); False: two OpenMP regions per step (driver.advance). Both give
+    bitwise the same results. ``team_pin``: True
     binds the team's threads to one CPU each for the call and waits spin sync.SPIN_CYCLES (good
     on a quiet machine or one with niced background work: a woken thread is otherwise often put
     on its partner's CPU); False leaves them free with sync.SPIN_SHORT (better when other

@@ -346,7 +346,7 @@ class FmuParticipant(Participant):
         self._time = 0.0
         self._outputs = [v.name for v in self._variables if v.causality == "output"]
         self._get_plan: list[tuple[str, Callable, list[str]]] = []
-        self._set_plans: dict[tuple[str, ...], list[tuple[str, Callable, list[int]]]] = {}
+        self._set_plans: dict[tuple[str, ...], list[tuple[str, Callable, list[int], tuple | None]]] = {}
         self._do_step: Callable[[float, float], int | str] | None = None
         self._log: collections.deque[tuple[int, str]] = collections.deque(maxlen=_LOG_KEPT)
         self._handles: list[Any] = []  # FMU states kept for save_state tokens (no serialization)
@@ -440,14 +440,14 @@ class FmuParticipant(Participant):
         self._call("enter_initialization", self._api.enter_initialization, start_time)
         self._call("exit_initialization", self._api.exit_initialization)
 
-    def _set_plan(self, key: tuple[str, ...]) -> list[tuple[str, Callable, list[int]]]:
+    def _set_plan(self, key: tuple[str, ...]) -> list[tuple[str, Callable, list[int], tuple | None]]:
         unknown = [name for name in key if name not in self._kind]
         if unknown:
             settable = ", ".join(v.name for v in self._variables if v.causality != "output")
             raise ParticipantError(self.name, "set", f"no variable {', '.join(map(repr, unknown))} "
                                    f"(inputs and parameters: {settable})", self._time)
         position = {name: i for i, name in enumerate(key)}
-        plan = [(kind, self._api.setter(kind, vrs, n_values), [position[n] for n in names])
+        plan = [(kind, self._api.setter(kind, vrs, n_values), [position[n] for n in names], self._range(kind))
                 for kind, vrs, names, n_values in self._groups(list(key))]
         self._set_plans[key] = plan
         return plan
@@ -458,14 +458,14 @@ class FmuParticipant(Participant):
         key = tuple(values)
         plan = self._set_plans.get(key) or self._set_plan(key)
         vals = list(values.values())
-        for kind, setter, index in plan:
+        for kind, setter, index, limits in plan:
             group = vals if len(plan) == 1 else [vals[i] for i in index]
             if key[index[0]] in self._size:
                 group = self._array_values(key[index[0]], group[0])
             if _TYPE[kind] != "Real":
                 group = [_CAST[_TYPE[kind]](v) for v in group]
-                if _TYPE[kind] == "Integer":
-                    self._check_range(kind, group, [key[i] for i in index])
+                if limits is not None:
+                    self._check_range(kind, limits, group, [key[i] for i in index])
             try:
                 status = setter(group)
             except Exception as exc:
@@ -473,11 +473,18 @@ class FmuParticipant(Participant):
             if status and status != 1:
                 raise self._failure("set", status, kind)
 
-    def _check_range(self, fmi_type: str, values: list[Value], names: list[str]) -> None:
-        """Refuse an integer that the variable's FMI type cannot hold (ctypes would wrap it silently)."""
+    def _range(self, fmi_type: str) -> tuple[int, int] | None:
+        """(lowest, highest) value of an integer FMI type as the FMU's C type holds it; None otherwise."""
+        if _TYPE[fmi_type] != "Integer" or fmi_type not in self._api.ctypes:
+            return None
         c_type = self._api.ctypes[fmi_type]
         bits = 8 * ctypes.sizeof(c_type)
-        low, high = (0, 2**bits - 1) if c_type(-1).value > 0 else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
+        return (0, 2**bits - 1) if c_type(-1).value > 0 else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
+
+    def _check_range(self, fmi_type: str, limits: tuple[int, int], values: list[Value],
+                     names: list[str]) -> None:
+        """Refuse an integer that the variable's FMI type cannot hold (ctypes would wrap it silently)."""
+        low, high = limits
         for i, value in enumerate(values):
             if not low <= value <= high:
                 name = names[0] if len(names) == 1 else names[i]

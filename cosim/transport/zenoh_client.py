@@ -185,10 +185,7 @@ class RemoteParticipant(Participant):
         self._inputs.update(values)
 
     def start_step(self, t: float, dt: float) -> None:
-        if self._pending is None and self._connected and self._served:  # the usual case, checked at once
-            self._time = t
-        else:
-            self._ready_to_step(t)
+        self._ready_to_step(t)
         seq = self._next_seq()
         payload = protocol.pack([seq, t, dt, self._inputs])
         if len(payload) > LOW_LATENCY_MAX_BYTES:

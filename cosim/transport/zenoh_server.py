@@ -265,9 +265,7 @@ class ParticipantServer:
         what to publish to live subscribers or None)``, or ``(False, error fields, None)``."""
         with self._lock:
             try:
-                participant = self._participant
-                if participant is None or not self._set_up or run != self._run_id:
-                    participant = self._require_setup("step", run)  # raises, saying why
+                participant = self._require_setup("step", run)
                 self._time = t
                 if inputs:
                     participant.set_inputs(inputs)

@@ -44,6 +44,7 @@ SYNC_LEN = WAITED + 8 * MAX_TEAM
 # balanced team's barrier gaps are ~10-20 us, a futex wake-up costs 10-40 us on this KVM guest
 SPIN_CYCLES = 130_000
 SPIN_SHORT = 26_000  # ~10 us: for threads left unpinned among busy processes (Simulation.team_pin)
+JOIN_SPINS = 200  # join: pause iterations (~50 ns each here) before it polls with naps
 SLEEP_US = 50  # join: polls every 50 us (+ the kernel's timer slack) for partners to start
 JOIN_CYCLES = 20_000_000  # TSC cycles (~8 ms at 2.6 GHz) chunk 0 waits for its partners to start
 
@@ -261,7 +262,7 @@ def join(sync, t, nt):  # pragma: no cover - compiled
         if g == 0 and cycles() - t0 > JOIN_CYCLES and compare_swap(sync, GATE, 0, -1) == 0:
             return False
         k += 1
-        if k < 200:
+        if k < JOIN_SPINS:
             cpu_pause()
         else:
             os_sleep_us(SLEEP_US)
