@@ -198,6 +198,27 @@ def _without_rolling(nx, ny, nz, svx, svy, svz, sx, sy, sz):
 
 
 @nb.njit(cache=True, nogil=True)
+def _wheel_overlap(dx, ly, lz, rs, m, a, hx, hy, hz, planes, face, seen, body_tri, body_normal):
+    """Overlap and body-frame normal of sphere ``a`` (centre ``dx, ly, lz`` in wheel ``m``'s
+    frame) with the convex wheel; overlap 0 when apart. Updates the farthest-plane caches."""
+    pnormal, poff = planes[0], planes[1]
+    t0 = face[m, a]
+    if abs(dx) >= hx + rs or abs(ly) >= hy + rs or abs(lz) >= hz + rs:
+        return 0.0, 0.0, 0.0, 1.0
+    if (dx * pnormal[t0, 0] + ly * pnormal[t0, 1] + lz * pnormal[t0, 2] - poff[t0]) >= rs:
+        return 0.0, 0.0, 0.0, 1.0
+    ox, oy, oz = dx - seen[m, a, 0], ly - seen[m, a, 1], lz - seen[m, a, 2]
+    lead = 0.5 * seen[m, a, 3] - 1e-12
+    if lead > 0.0 and ox * ox + oy * oy + oz * oz < lead * lead:
+        best = dx * pnormal[t0, 0] + ly * pnormal[t0, 1] + lz * pnormal[t0, 2] - poff[t0]
+    else:
+        best, t0, lead = farthest_plane(dx, ly, lz, planes)
+        face[m, a] = t0
+        seen[m, a, 0], seen[m, a, 1], seen[m, a, 2], seen[m, a, 3] = dx, ly, lz, lead
+    return contact_from_plane(dx, ly, lz, rs, best, t0, body_tri, body_normal, planes)
+
+
+@nb.njit(cache=True, nogil=True)
 def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body, mcentre, mangle, mvel, momega, mmtype,
                         table, hist, cand, ncand, dt, force, torque, mforce):
     """The end-effectors (kinematic convex meshes) against their candidate film spheres, as
@@ -216,7 +237,6 @@ def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body, mcentre, mangle,
     (CORF 0).
     """
     body_tri, body_normal, planes, half, face, seen = body
-    pnormal, poff = planes[0], planes[1]
     hx, hy, hz = half[0], half[1], half[2]
     ncontact = 0
     for m in range(mcentre.shape[0]):
@@ -228,23 +248,9 @@ def wheel_sphere_forces(x, v, omega, radius, mass, mtype, body, mcentre, mangle,
             rs = radius[a]
             dx, dy, dz = x[a, 0] - X, x[a, 1] - Y, x[a, 2] - Z
             ly, lz = c * dy + sn * dz, -sn * dy + c * dz  # body frame: undo the tilt about X
-            t0 = face[m, a]
-            delta, bnx, bny, bnz = 0.0, 0.0, 0.0, 1.0
-            apart = abs(dx) >= hx + rs or abs(ly) >= hy + rs or abs(lz) >= hz + rs
-            if not apart:
-                apart = (dx * pnormal[t0, 0] + ly * pnormal[t0, 1] + lz * pnormal[t0, 2] - poff[t0]) >= rs
-            if not apart:
-                ox, oy, oz = dx - seen[m, a, 0], ly - seen[m, a, 1], lz - seen[m, a, 2]
-                lead = 0.5 * seen[m, a, 3] - 1e-12
-                if lead > 0.0 and ox * ox + oy * oy + oz * oz < lead * lead:
-                    best = dx * pnormal[t0, 0] + ly * pnormal[t0, 1] + lz * pnormal[t0, 2] - poff[t0]
-                else:
-                    best, t0, lead = farthest_plane(dx, ly, lz, planes)
-                    face[m, a] = t0
-                    seen[m, a, 0], seen[m, a, 1], seen[m, a, 2], seen[m, a, 3] = dx, ly, lz, lead
-                delta, bnx, bny, bnz = contact_from_plane(dx, ly, lz, rs, best, t0, body_tri, body_normal,
-                                                          planes)
-                apart = delta <= 0.0
+            delta, bnx, bny, bnz = _wheel_overlap(dx, ly, lz, rs, m, a, hx, hy, hz, planes, face, seen,
+                                                  body_tri, body_normal)
+            apart = delta <= 0.0
             if apart:
                 for k in range(6):
                     hist[m, a, k] = 0.0
