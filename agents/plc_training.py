@@ -414,9 +414,6 @@ class PipelineResult:
 
 def run_plc_pipeline(cfg: PlcGridTrainConfig, resume: bool = False, progress: bool = True) -> PipelineResult:
     """Run (or continue) pre-train, baseline, re-train and test; write logs, plots and the table."""
-    from tqdm import tqdm
-
-    from agents.envs.plc_grid import PlcGridEnv
     from plc_emulator.host import ServeOptions, SoftPlc
 
     torch.set_num_threads(cfg.torch_threads)
@@ -438,72 +435,90 @@ def run_plc_pipeline(cfg: PlcGridTrainConfig, resume: bool = False, progress: bo
         for stage in STAGES:
             if stage in logs and logs[stage].stopped:
                 continue
-            log = logs.get(stage) or StageLog(stage)  # a stage cut short continues where it was saved
-            total = {
-                "pretrain": cfg.pretrain.max_episodes,
-                "baseline": cfg.baseline_episodes,
-                "retrain": cfg.retrain.max_episodes,
-                "test": cfg.test_episodes,
-            }[stage]
-            bar = tqdm(total=total, initial=len(log.returns), desc=stage, disable=not progress, unit="ep")
-            t_stage, wall0 = time.perf_counter(), log.wall_s
-
-            def tick(lg: StageLog, bar=bar, t_stage=t_stage, wall0=wall0) -> None:
-                bar.update(1)
-                n = len(lg.successes)
-                if n % 20 == 0:
-                    post = {
-                        "success": f"{np.mean(lg.successes[-200:]):.2f}",
-                        "ret": f"{np.mean(lg.returns[-200:]):.0f}",
-                        "len": f"{np.mean(lg.lengths[-200:]):.0f}",
-                    }
-                    bar.set_postfix(post)
-                if n % 100 == 0:  # a checkpoint (--resume) and a line for runs without a bar
-                    lg.wall_s = wall0 + time.perf_counter() - t_stage
-                    _save_progress(out, agent, {**logs, lg.name: lg})
-                    with open(out / "progress.log", "a") as f:
-                        f.write(f"{lg.name} episode {n} wall {lg.wall_s:.0f} s {post}\n")
-
             if stage == "pretrain":
                 env = python_env_for(params)
             else:
-                if plc_env is None:
-                    address = (
-                        f"{plc.s7_address[0]}:{plc.s7_address[1]}"
-                        if cfg.protocol == "s7"
-                        else str(plc.opcua_endpoint)
-                    )
-                    plc_env = PlcGridEnv(
-                        address,
-                        cfg.protocol,
-                        size=size,  # type: ignore[arg-type]
-                        target_reward=float(params.get("target_reward", 1000.0)),
-                        db=int(params.get("handshake_db", 100)),
-                        namespace=f"urn:dem-cosim:plc:{plc.runtime.config.name}",
-                    )
+                plc_env = plc_env or _plc_env(plc, cfg, params, size)
                 env = plc_env
-            if stage in ("pretrain", "retrain"):
-                sec = cfg.pretrain if stage == "pretrain" else cfg.retrain
-                train_stage(
-                    env,
-                    agent,
-                    log,
-                    sec.max_episodes,
-                    TrainStop(sec.target_success, sec.window),
-                    tick,
-                    seeds[stage],
-                    require_safe=stage == "retrain",
-                )
-            else:
-                _eval(env, agent, log, total, tick, seeds[stage], cfg.greedy)
-            bar.close()
-            logs[stage] = log
+            logs[stage] = _run_stage(stage, env, agent, cfg, logs, seeds[stage], out, progress)
             _save_progress(out, agent, logs)
         if plc_env is not None:
             plc_env.close()
     rows = [logs[s].row() for s in STAGES]
     write_report(out, logs, cfg, ppo_cfg)
     return PipelineResult(rows, out)
+
+
+def _plc_env(plc: Any, cfg: PlcGridTrainConfig, params: dict, size: tuple[int, ...]) -> Any:
+    """The grid environment that plays through the served PLC's S7 or OPC UA interface."""
+    from agents.envs.plc_grid import PlcGridEnv
+
+    address = f"{plc.s7_address[0]}:{plc.s7_address[1]}" if cfg.protocol == "s7" else str(plc.opcua_endpoint)
+    return PlcGridEnv(
+        address,
+        cfg.protocol,
+        size=size,  # type: ignore[arg-type]
+        target_reward=float(params.get("target_reward", 1000.0)),
+        db=int(params.get("handshake_db", 100)),
+        namespace=f"urn:dem-cosim:plc:{plc.runtime.config.name}",
+    )
+
+
+def _run_stage(
+    stage: str,
+    env: Any,
+    agent: GridAgent,
+    cfg: PlcGridTrainConfig,
+    logs: dict[str, StageLog],
+    seed: int,
+    out: Path,
+    progress: bool,
+) -> StageLog:
+    """Train or evaluate one stage, continuing a log cut short where it was saved."""
+    from tqdm import tqdm
+
+    log = logs.get(stage) or StageLog(stage)
+    total = {
+        "pretrain": cfg.pretrain.max_episodes,
+        "baseline": cfg.baseline_episodes,
+        "retrain": cfg.retrain.max_episodes,
+        "test": cfg.test_episodes,
+    }[stage]
+    bar = tqdm(total=total, initial=len(log.returns), desc=stage, disable=not progress, unit="ep")
+    t_stage, wall0 = time.perf_counter(), log.wall_s
+
+    def tick(lg: StageLog) -> None:
+        bar.update(1)
+        n = len(lg.successes)
+        if n % 20 == 0:
+            post = {
+                "success": f"{np.mean(lg.successes[-200:]):.2f}",
+                "ret": f"{np.mean(lg.returns[-200:]):.0f}",
+                "len": f"{np.mean(lg.lengths[-200:]):.0f}",
+            }
+            bar.set_postfix(post)
+        if n % 100 == 0:  # a checkpoint (--resume) and a line for runs without a bar
+            lg.wall_s = wall0 + time.perf_counter() - t_stage
+            _save_progress(out, agent, {**logs, lg.name: lg})
+            with open(out / "progress.log", "a") as f:
+                f.write(f"{lg.name} episode {n} wall {lg.wall_s:.0f} s {post}\n")
+
+    if stage in ("pretrain", "retrain"):
+        sec = cfg.pretrain if stage == "pretrain" else cfg.retrain
+        train_stage(
+            env,
+            agent,
+            log,
+            sec.max_episodes,
+            TrainStop(sec.target_success, sec.window),
+            tick,
+            seed,
+            require_safe=stage == "retrain",
+        )
+    else:
+        _eval(env, agent, log, total, tick, seed, cfg.greedy)
+    bar.close()
+    return log
 
 
 def _eval(
