@@ -5,9 +5,12 @@ from __future__ import annotations
 import signal
 import threading
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from plc_emulator.host import SoftPlc
 
 plc_app = typer.Typer(
     help="The soft-PLC emulator (S7 and OPC UA servers over a scan-cycle runtime).", no_args_is_help=True
@@ -33,7 +36,6 @@ def serve(
     """Serve a soft-PLC: S7 on 127.0.0.1:1102 by default, OPC UA when --opcua is given."""
     from plc_emulator.errors import PlcError
     from plc_emulator.host import ServeOptions, SoftPlc
-    from plc_emulator.servers.s7 import host_is_loopback
 
     if clock not in ("", "virtual", "realtime") or security not in ("auto", "none", "sign_encrypt"):
         raise typer.BadParameter("--clock is virtual or realtime; --security is auto, none or sign_encrypt")
@@ -51,6 +53,24 @@ def serve(
     except PlcError as exc:
         typer.secho(f"error: {exc}", err=True, fg=typer.colors.RED)
         raise typer.Exit(1) from exc
+    rt = plc.runtime
+    _print_endpoints(plc)
+    try:
+        done.wait(duration_s if duration_s > 0 else None)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        plc.close()
+        typer.echo(
+            f"stopped after {rt.cycle_count} cycles, {rt.overruns} overruns, "
+            f"max scan {rt.max_cycle_s * 1e6:.0f} us; {rt.last_diagnostic()}"
+        )
+
+
+def _print_endpoints(plc: SoftPlc) -> None:
+    """What a client needs to reach a started soft-PLC, and a warning where S7 is open beyond loopback."""
+    from plc_emulator.servers.s7 import host_is_loopback
+
     rt = plc.runtime
     typer.echo(
         f"soft-PLC '{rt.config.name}' ({rt.clock} clock, cycle {rt.cycle_time_s * 1e3:g} ms) {rt.state.name}"
@@ -74,16 +94,6 @@ def serve(
             )
             secured = f"Basic256Sha256 SignAndEncrypt, user and password, {trust}"
         typer.echo(f"  OPC UA  {plc.opcua_endpoint} ({secured})")
-    try:
-        done.wait(duration_s if duration_s > 0 else None)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        plc.close()
-        typer.echo(
-            f"stopped after {rt.cycle_count} cycles, {rt.overruns} overruns, "
-            f"max scan {rt.max_cycle_s * 1e6:.0f} us; {rt.last_diagnostic()}"
-        )
 
 
 @plc_app.command("status")
