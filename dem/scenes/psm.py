@@ -194,6 +194,27 @@ class PsmScene:
         self.params = p = params
         self.materials = psm_materials(p)
         self.table = np.ascontiguousarray(self.materials.pair_table())
+        self._init_film(p)
+        n = len(self.x)
+        self.bonds = BondSet.between_neighbours(self.x, self.radius, p.bond_model(), cutoff_factor=1.01,
+                                                max_bonds=4)
+        self._work: tuple = ()
+        self.stepper = StepperChoice(threads)
+        self.parcels = RigidBodies()
+        self.phist = np.zeros((0, n, 6))
+        self._init_effectors(p)
+        self.counts = np.zeros(3, np.int64)  # bonds broken, parcel contacts, effector contacts
+        self.pcand = np.zeros((0, n), np.int32)  # film spheres near each parcel / effector
+        self.pncand = np.zeros(0, np.int64)
+        self.mcand = np.zeros((0, n), np.int32)
+        self.mncand = np.zeros(0, np.int64)
+        self.time = 0.0
+        self.damping_per_s = 0.0
+        self.gravity = np.array(GRAVITY)
+        self._steps_carry = 0.0
+
+    def _init_film(self, p: PsmParams) -> None:
+        """The film's spheres on a lattice with the parameter's slack, outer columns frozen."""
         d = p.particle_diameter_m
         lattice_m = p.film_length_m * (1 + p.slack_fraction)
         nx = int(round(lattice_m / d)) + 1
@@ -223,15 +244,11 @@ class PsmScene:
         self.omega = np.zeros((n, 3))
         self.force = np.zeros((n, 3))
         self.torque = np.zeros((n, 3))
-        self.bonds = BondSet.between_neighbours(self.x, self.radius, p.bond_model(), cutoff_factor=1.01,
-                                                max_bonds=4)
-        self._work: tuple = ()
-        self.stepper = StepperChoice(threads)
-        self.parcels = RigidBodies()
-        self.phist = np.zeros((0, n, 6))
-        # effectors
+
+    def _init_effectors(self, p: PsmParams) -> None:
+        """The end-effectors (a convex STL body each), parked at their x, and their contact caches."""
         self.body_tri, self.body_normal = load_convex_stl(effector_stl_path(p), scale=1e-3)
-        m = len(p.effector_x_m)
+        m, n = len(p.effector_x_m), len(self.x)
         self.mpos = np.array([[ex, 0.0, p.effector_z_m] for ex in p.effector_x_m])
         self.mvel = np.zeros((m, 3))
         self.mangle = np.zeros(m)
@@ -248,15 +265,6 @@ class PsmScene:
         self.fnormal = np.zeros((m, *self.body_normal.shape))
         self.mforce = np.zeros((m, 3))
         self.mhist = np.zeros((m, n, 6))
-        self.counts = np.zeros(3, np.int64)  # bonds broken, parcel contacts, effector contacts
-        self.pcand = np.zeros((0, n), np.int32)  # film spheres near each parcel / effector
-        self.pncand = np.zeros(0, np.int64)
-        self.mcand = np.zeros((0, n), np.int32)
-        self.mncand = np.zeros(0, np.int64)
-        self.time = 0.0
-        self.damping_per_s = 0.0
-        self.gravity = np.array(GRAVITY)
-        self._steps_carry = 0.0
 
     # -- building -------------------------------------------------------------------------
     @classmethod
