@@ -232,25 +232,27 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000, help="co-simulation steps (1 ms each) per repeat")
     parser.add_argument("--repeats", type=int, default=3, help="throughput figures are the best of this many")
     args = parser.parse_args()
-    py, cosim = sys.executable, [sys.executable, "-m", "cosim.cli"]
-    s7_port, ua_port, bare_s7, bare_ua, grid_port = (free_port() for _ in range(5))
     figures: dict[str, float] = {}
     print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machine)")
     print(f"{'':28s} {'median us':>10s} {'p99 us':>10s}")
+    psm_figures(args, figures)
+    grid_figure(args, figures)
+    realtime_figures(figures)
+    print(f"load average after: {os.getloadavg()[0]:.1f}; throughputs are the best of {args.repeats} runs")
+    print(bench_line(figures))
+
+
+COSIM = [sys.executable, "-m", "cosim.cli"]
+
+
+def psm_figures(args: argparse.Namespace, figures: dict[str, float]) -> None:
+    """S7 and OPC UA round trips against the bare libraries, and the lock-step rates of the PSM program."""
+    py = sys.executable
+    s7_port, ua_port, bare_s7, bare_ua = (free_port() for _ in range(4))
+    soft_plc = [*COSIM, "plc", "serve", str(PSM_YAML), "--s7", f"127.0.0.1:{s7_port}",
+                "--opcua", f"opc.tcp://127.0.0.1:{ua_port}"]  # fmt: skip
     with (
-        subprocess_server(
-            [
-                *cosim,
-                "plc",
-                "serve",
-                str(PSM_YAML),
-                "--s7",
-                f"127.0.0.1:{s7_port}",
-                "--opcua",
-                f"opc.tcp://127.0.0.1:{ua_port}",
-            ],
-            "OPC UA",
-        ),
+        subprocess_server(soft_plc, "OPC UA"),
         subprocess_server([py, "-c", BARE_S7, str(bare_s7)], "ready"),
         subprocess_server([py, "-c", BARE_OPCUA, str(bare_ua)], "ready"),
     ):
@@ -281,52 +283,54 @@ def main() -> None:
             f"lock-step co-simulation (master + PLC over S7 + actuator FMU), {args.steps} steps of 1 ms: "
             f"{rate:.0f} steps/s, real-time factor {rate / 1000:.2f}; slide at {slide:.4f} m"
         )
-    with subprocess_server([*cosim, "plc", "serve", str(GRID_YAML), "--s7", f"127.0.0.1:{grid_port}"], "S7"):
+
+
+def grid_figure(args: argparse.Namespace, figures: dict[str, float]) -> None:
+    """Agent steps per second of the RL handshake (grid task) in lock-step over S7."""
+    grid_port = free_port()
+    with subprocess_server([*COSIM, "plc", "serve", str(GRID_YAML), "--s7", f"127.0.0.1:{grid_port}"], "S7"):
         figures["rl_agent_steps_per_s"] = max(
             rl_handshake(grid_port, args.steps) for _ in range(args.repeats)
         )
-        print(
-            f"RL handshake, grid task, lock-step over S7: {figures['rl_agent_steps_per_s']:.0f} agent steps/s"
-        )
+    print(f"RL handshake, grid task, lock-step over S7: {figures['rl_agent_steps_per_s']:.0f} agent steps/s")
+
+
+def realtime_figures(figures: dict[str, float]) -> None:
+    """Scans per second and overruns of the PSM program on the wall clock (1 ms cycle)."""
     rt_port = free_port()
-    realtime_args = [
-        *cosim,
-        "plc",
-        "serve",
-        str(PSM_YAML),
-        "--s7",
-        f"127.0.0.1:{rt_port}",
-        "--clock",
-        "realtime",
-    ]
+    realtime_args = [*COSIM, "plc", "serve", str(PSM_YAML), "--s7", f"127.0.0.1:{rt_port}",
+                     "--clock", "realtime"]  # fmt: skip
     with subprocess_server(realtime_args, "S7"):
         time.sleep(0.5)
         rate_rt, missed = realtime_scans(rt_port, 3.0)
     figures["realtime_scans_per_s"], figures["realtime_overruns_per_s"] = rate_rt, missed
     print(f"wall clock, 1 ms cycle, PSM program: {rate_rt:.0f} scans/s of 1000, {missed:.0f} overruns/s")
-    print(f"load average after: {os.getloadavg()[0]:.1f}; throughputs are the best of {args.repeats} runs")
-    keys = [
-        "s7_read_us",
-        "s7_write_us",
-        "opcua_read_us",
-        "opcua_write_us",
-        "lockstep_steps_per_s",
-        "psm_alone_steps_per_s",
-        "rl_agent_steps_per_s",
-        "s7_read_p99_us",
-        "s7_write_p99_us",
-        "opcua_read_p99_us",
-        "opcua_write_p99_us",
-        "s7_read_ratio",
-        "opcua_read_ratio",
-        "realtime_scans_per_s",
-        "realtime_overruns_per_s",
-    ]
-    print(
-        "BENCH "
-        + " ".join(f"{k}={figures[k]:.3g}" if "ratio" in k else f"{k}={figures[k]:.0f}" for k in keys)
-    )
 
+
+BENCH_KEYS = (
+    "s7_read_us",
+    "s7_write_us",
+    "opcua_read_us",
+    "opcua_write_us",
+    "lockstep_steps_per_s",
+    "psm_alone_steps_per_s",
+    "rl_agent_steps_per_s",
+    "s7_read_p99_us",
+    "s7_write_p99_us",
+    "opcua_read_p99_us",
+    "opcua_write_p99_us",
+    "s7_read_ratio",
+    "opcua_read_ratio",
+    "realtime_scans_per_s",
+    "realtime_overruns_per_s",
+)
+
+
+def bench_line(figures: dict[str, float]) -> str:
+    """The one ``BENCH key=value ...`` line a script reads."""
+    return "BENCH " + " ".join(
+        f"{k}={figures[k]:.3g}" if "ratio" in k else f"{k}={figures[k]:.0f}" for k in BENCH_KEYS
+    )
 
 if __name__ == "__main__":
     main()
