@@ -42,6 +42,8 @@ class CalibrationConfig(BaseModel):
     dynamic_deg: float | None = Field(None, description="Target dynamic angle (deg); default Table 5.1.")
     tolerance_deg: float | None = Field(None, description="Tolerance T_n (deg); default Table 5.1.")
     adjust_density: bool = Field(True, description="Adjust the particle density by a cylinder fill (5.2.1).")
+    concurrent_scenes: bool = Field(True, description="Run the drum in a second process while the heaps run "
+                                    "(the same angles; on two cores an evaluation takes the longer scene).")
     pretrain_table: str | None = Field("agents/data/pretraining_proxy.csv",
                                        description="Proxy look-up table (CSV); null: no pre-training.")
     pretrain_episodes: int = Field(3000, ge=0, description="Pre-training episodes on the table.")
@@ -201,7 +203,8 @@ def run_calibration(cfg: CalibrationConfig, echo=print) -> dict:
 
     from agents.calibration_live import LiveEvaluator
 
-    live = LiveEvaluator(static, drum, cfg.cache_dir, use_cache=cfg.eval_cache)
+    live = LiveEvaluator(static, drum, cfg.cache_dir, use_cache=cfg.eval_cache,
+                         concurrent=cfg.concurrent_scenes)
     echo(f"live evaluations cached in {live.path} ({len(live)} states there already; a state another run "
          "simulated still counts as an evaluation of this run)" if cfg.eval_cache else
          "live evaluation cache off")

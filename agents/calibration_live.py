@@ -13,10 +13,13 @@ here still counts for this run).
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
+import multiprocessing
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
@@ -56,12 +59,40 @@ def _detail(scene, params: dict[str, float]) -> tuple[dict, float]:
     return det, float(det[scene.cfg.measure])
 
 
+_POOL: ProcessPoolExecutor | None = None
+
+
+def _second_process() -> ProcessPoolExecutor:
+    """One worker process (spawned: a clean numba/OpenMP runtime), kept for every evaluation."""
+    global _POOL
+    if _POOL is None:
+        _POOL = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        atexit.register(_POOL.shutdown, cancel_futures=True)
+    return _POOL
+
+
+def _detail_and_pid(scene, params: dict[str, float]) -> tuple[dict, float, int, float, float]:
+    """(readings, angle, pid, wall s, CPU s) of one scene run, in whichever process runs it."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    det, angle = _detail(scene, params)
+    return det, angle, os.getpid(), time.perf_counter() - t0, time.process_time() - c0
+
+
 class LiveEvaluator:
-    """The two live scenes of one material as an ``Evaluate``, cached on disk (see the module doc)."""
+    """The two live scenes of one material as an ``Evaluate``, cached on disk (see the module doc).
+
+    ``concurrent``: the drum runs in a second process while this one runs the heaps (the two
+    scenes are independent; on two cores an evaluation then takes the longer of the two, not
+    their sum). Both scenes run the serial engine either way, so the angles are the same."""
 
     def __init__(self, static, drum, cache_dir: Path | str = "results/calibration_cache",
-                 run_id: str = "", use_cache: bool = True):
+                 run_id: str = "", use_cache: bool = True, concurrent: bool = False):
         self.static, self.drum = static, drum
+        self.concurrent = concurrent
+        self.drum_pid = 0
+        """The process that ran the last drum (this one's when not ``concurrent``)."""
+        self.last_times: dict[str, float] = {}
+        """Wall and CPU seconds of each scene in the last simulated evaluation."""
         self.run_id = run_id or f"{os.getpid()}-{time.time():.0f}"
         self.version = STARTUP_VERSION
         blob = json.dumps({"material": static.bulk.provenance(), "static": asdict(static.cfg),
@@ -104,9 +135,12 @@ class LiveEvaluator:
             self.from_disk += 1
             return self._known[k]
         t0 = time.perf_counter()
-        sd, s = _detail(self.static, params)
-        dd, d = _detail(self.drum, params)
+        drum = _second_process().submit(_detail_and_pid, self.drum, params) if self.concurrent else None
+        sd, s, _, static_s, static_cpu = _detail_and_pid(self.static, params)
+        dd, d, self.drum_pid, drum_s, drum_cpu = drum.result() if drum else _detail_and_pid(self.drum, params)
         dt = time.perf_counter() - t0
+        self.last_times = {"static_s": static_s, "static_cpu_s": static_cpu, "drum_s": drum_s,
+                           "drum_cpu_s": drum_cpu, "wall_s": dt}
         self.simulated += 1
         self.wall_s += dt
         self._known[k] = (s, d)

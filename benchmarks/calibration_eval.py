@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
-from dataclasses import replace
 
+from agents.calibration_live import LiveEvaluator
 from dem.calibration_materials import table_5_1
 from dem.scenes import lifting_cylinder as lc
 from dem.scenes import rotating_drum as rd
@@ -29,6 +28,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--material", default="plastic_granulate")
     ap.add_argument("--preset", choices=["live", "default"], default="live")
+    ap.add_argument("--serial", action="store_true", help="the drum after the heaps in this process")
     args = ap.parse_args()
     live = args.preset == "live"
     sc = lc.live_config(args.material) if live else lc.LiftingCylinderConfig()
@@ -39,26 +39,25 @@ def main() -> None:
     static, drum = LiftingCylinder(bulk, sc), RotatingDrum(bulk, dc)
     static.fill()
     drum.fill()
-    LiftingCylinder(bulk, replace(sc, heaps=1)).evaluate(PARAMS)  # loads (or compiles) the kernels
+    ev = LiveEvaluator(static, drum, use_cache=False, concurrent=not args.serial)
     best, best_cpu = float("inf"), float("inf")
-    for k in range(args.repeat):
-        t0, c0 = time.perf_counter(), time.process_time()
-        s = static.evaluate(PARAMS)
-        t1 = time.perf_counter()
-        d = drum.evaluate(PARAMS)
-        t2, c2 = time.perf_counter(), time.process_time()
-        best, best_cpu = min(best, t2 - t0), min(best_cpu, c2 - c0)
-        print(f"run {k}: static {s:.2f} deg in {t1 - t0:.1f} s, dynamic {d:.2f} deg in {t2 - t1:.1f} s "
-              f"(CPU {c2 - c0:.1f} s)")
+    for k in range(args.repeat):  # the first run also starts the drum's process and loads its kernels
+        s, d = ev(PARAMS)
+        t = ev.last_times
+        best, best_cpu = min(best, t["wall_s"]), min(best_cpu, t["static_cpu_s"] + t["drum_cpu_s"])
+        how = "concurrently" if ev.concurrent else "one after the other"
+        print(f"run {k}: static {s:.2f} deg in {t['static_s']:.1f} s (CPU {t['static_cpu_s']:.1f} s), "
+              f"dynamic {d:.2f} deg in {t['drum_s']:.1f} s (CPU {t['drum_cpu_s']:.1f} s), {how}: "
+              f"{t['wall_s']:.1f} s", flush=True)
     simulated_s = (static.cfg.fill_height_m * 1.2 + static.cfg.lift_clearance_m) / static.cfg.lift_speed_m_s
     drum_s = drum.cfg.spin_up_s + drum.cfg.snapshots * drum.cfg.snapshot_every_s
     print(f"static: {static.n_particles} particles, ~{simulated_s:.1f} s simulated + settling; dynamic: "
           f"{drum.n_particles} particles, {drum_s:.1f} s simulated; dt {static.cfg.dt_s} s; "
           "reference: 3021/2347 particles, dt 1e-5 s, 30 s/15 s")
     print(f"scenes: {sc}\n        {dc}\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
-          f"(wall time under load is CPU time / share of a core; cpu_s is the process's own)")
+          f"(wall time under load is CPU time / share of a core; cpu_s is both scenes' own)")
     print(f"BENCH eval_s={best:.1f} cpu_s={best_cpu:.1f} particles_static={static.n_particles} "
-          f"heaps={static.cfg.heaps} "
+          f"heaps={static.cfg.heaps} concurrent={int(ev.concurrent)} "
           f"particles_dynamic={drum.n_particles} dt={static.cfg.dt_s} material={args.material} "
           f"load={os.getloadavg()[0]:.1f}")
 

@@ -145,7 +145,7 @@ class Traced:
         return getattr(self.inner, name)
 
 
-def _scenes_live(material: str, cache_dir: Path):
+def _scenes_live(material: str, cache_dir: Path, concurrent: bool = True):
     """The live scenes of the calibration (dem.scenes.*.live_config), density adjusted, cached on disk."""
     from agents.calibration_live import LiveEvaluator
     from dem.calibration_materials import table_5_1
@@ -157,7 +157,7 @@ def _scenes_live(material: str, cache_dir: Path):
     sc, dc = static_cfg(material), drum_cfg(material)
     bulk, _ = adjust_density(table_5_1(material), sc, cache_dir)
     return LiveEvaluator(LiftingCylinder(bulk, sc, cache_dir), RotatingDrum(bulk, dc, cache_dir), cache_dir,
-                         run_id=f"baselines-{material}")
+                         run_id=f"baselines-{material}", concurrent=concurrent)
 
 
 def steps_lower_bound(hits: list[tuple[int, ...]]) -> float:
@@ -232,6 +232,8 @@ def main() -> None:
     ap.add_argument("--cache-dir", type=Path, default=Path("results/calibration_cache"))
     ap.add_argument("--cache-only", action="store_true",
                     help="live mode: replay the evaluation cache, never simulate (a missing state: error)")
+    ap.add_argument("--serial-scenes", action="store_true",
+                    help="live mode: the drum after the heaps in one process (default: in a second process)")
     args = ap.parse_args()
     if args.live:
         args.mode = "live"
@@ -254,7 +256,8 @@ def main() -> None:
         from agents.pretraining import load_table, surrogate_evaluator
 
         proxy, _ = surrogate_evaluator(*load_table())
-        material = Traced(_scenes_live(args.material, args.cache_dir), args.cache_only)
+        scenes = _scenes_live(args.material, args.cache_dir, not args.serial_scenes)
+        material = Traced(scenes, args.cache_only)
         args.out.mkdir(parents=True, exist_ok=True)
         if ckpt.exists():
             done = json.loads(ckpt.read_text())

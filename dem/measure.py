@@ -140,6 +140,58 @@ def static_angle(x: np.ndarray, radius: np.ndarray | float, floor_z: float | Non
     return AngleResult(float(np.mean(angles)), tuple(angles), tuple(counts))
 
 
+MIN_OUTLINE_DIAMETERS = 3.0
+"""A heap lower than this many mean particle diameters has no slope for the outline to read."""
+
+
+def static_angle_outline(x: np.ndarray, radius: np.ndarray | float, floor_z: float = 0.0,
+                         directions: int = 16, trim: float = 0.15, step: float = 0.25,
+                         min_neighbours: int = 2) -> AngleResult:
+    """Static angle (deg) from the heap's outline as a camera sees it (Fig. 5.12), z up.
+
+    Seen along a horizontal direction, the heap's silhouette at height z reaches out to
+    max_i (a_i + sqrt(r_i^2 - (z - z_i)^2)) over the spheres cut by that height (a_i: the centre's
+    distance along the direction). That outline is sampled every ``step`` mean radii between
+    ``trim`` and ``1 - trim`` of the heap's height and fitted by one robust line per side; the angle
+    is the mean over ``directions`` sides evenly spaced around the heap (the reference: four).
+    Unlike :func:`static_angle` (one particle centre per height layer) the outline does not jump
+    with the height of the few particles in a layer, nor read the floor layer's random spread: on
+    a heap a few particles high that gave single heaps reading 40-44 deg among 25-30.
+    """
+    if directions < 1:
+        raise DemError(f"static_angle_outline: directions={directions}; need at least 1 side")
+    x = _check_positions(x, "static_angle_outline")
+    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
+    ok = connected(x, r, min_neighbours)
+    if ok.sum() < 10:
+        raise DemError(f"static_angle_outline: only {int(ok.sum())} of {len(x)} particles touch others; "
+                       "no heap")
+    x, r = x[ok], r[ok]
+    z = x[:, 2] - float(floor_z)
+    top = float(np.max(z + r))
+    dm = 2.0 * float(np.mean(r))
+    if top < MIN_OUTLINE_DIAMETERS * dm:  # a bed one or two particles high: its outline is the spheres'
+        raise DemError(f"static_angle_outline: heap {top * 1e3:.1f} mm high, under {MIN_OUTLINE_DIAMETERS} "
+                       f"particle diameters ({dm * 1e3:.1f} mm): too flat for a slope")
+    levels = np.arange(trim * top, (1.0 - trim) * top + 1e-12, step * 0.5 * dm)
+    dz = levels[None, :] - z[:, None]
+    cut = np.abs(dz) < r[:, None]
+    half_chord = np.sqrt(np.clip(r[:, None] ** 2 - dz ** 2, 0.0, None))
+    phi = 2.0 * math.pi * np.arange(directions) / directions
+    angles, counts = [], []
+    for unit in np.stack([np.cos(phi), np.sin(phi)], axis=1):
+        reach = np.where(cut, (x[:, :2] @ unit)[:, None] + half_chord, -np.inf).max(axis=0)
+        seen = np.isfinite(reach)
+        if seen.sum() < 3:
+            continue
+        slope, _, n = robust_line(levels[seen], reach[seen])  # reach as a function of height
+        angles.append(math.degrees(math.atan2(1.0, -slope)) if slope < 0 else 90.0)
+        counts.append(n)
+    if not angles:
+        raise DemError("static_angle_outline: no side had three outline heights")
+    return AngleResult(float(np.mean(angles)), tuple(angles), tuple(counts))
+
+
 def _bed_top(w: np.ndarray, gap_m: float | None) -> int:
     """Index of the surface particle of one column: the highest (``gap_m`` None), or the top of
     the contiguous bed resting on the bottom (the first vertical gap between centres wider than

@@ -22,7 +22,7 @@ from dem.bodies_clumps import bed_matches, checkpoint_interactions, fill_with_pe
 from dem.calibration_materials import BulkMaterial, apply, materials
 from dem.errors import DemError
 from dem.insertion import random_in_box
-from dem.measure import static_angle, static_angle_surface
+from dem.measure import static_angle, static_angle_outline, static_angle_surface
 from dem.provenance import engine_version
 from dem.simulation import Simulation
 
@@ -47,21 +47,28 @@ class LiftingCylinderConfig:
     seed: int = 0
     measure: str = "sides"
     """'sides': Fig. 5.12's outermost particle per layer on ``directions`` sides (dem.measure.static_angle);
-    'surface': a cone fitted to the whole heap surface (dem.measure.static_angle_surface)."""
+    'outline': Fig. 5.12's silhouette as a camera sees it, from ``directions`` sides
+    (dem.measure.static_angle_outline); 'surface': a cone fitted to the whole heap surface
+    (dem.measure.static_angle_surface)."""
     directions: int = 4
-    """Sides of the heap measured by 'sides' (the reference: 4)."""
+    """Sides of the heap measured by 'sides' and 'outline' (the reference: 4)."""
     heaps: int = 1
     """Heaps per evaluation, from fills of seeds seed, seed + 1, ...; the angle is their mean (one
     heap of ~560 particles scatters by ~1.3 deg between fills, see docs/calibration.md)."""
     wall_cohesion: bool = True
     """Cohesion also between particles and walls (False: the material's own only; see
     dem.calibration_materials.apply)."""
+    density_fill_height_m: float = 0.0
+    """Bed height of the cylinder fill that adjusts the particle density (adjust_density); 0: this
+    config's own ``fill_height_m`` (a taller bed packs a little denser)."""
 
 
-EVAL_ONLY = ("measure", "directions", "heaps", "wall_cohesion")
+EVAL_ONLY = ("measure", "directions", "heaps", "wall_cohesion", "density_fill_height_m")
+"""Config fields that do not change the filled state (left out of the fill's cache key)."""
+MEASURES = ("sides", "outline", "surface")
+"""The static readings every evaluation takes (``measure`` picks the one it returns)."""
 STOOD_FRACTION = 0.1
 """Below this share of the particles outside the cylinder's footprint the bed stood as a column."""
-"""Config fields that do not change the filled state (left out of the fill's cache key)."""
 
 
 def settle(sim: Simulation, max_s: float, speed_m_s: float = 0.01, chunk_s: float = 0.05) -> float:
@@ -164,16 +171,16 @@ class LiftingCylinder:
         """Both measurements, each the mean over ``cfg.heaps`` heaps: {'sides': deg, 'surface': deg,
         'sides_heaps': [...], 'surface_heaps': [...], 'n_particles': N of the first heap}."""
         c = self.cfg
-        if c.measure not in ("sides", "surface"):
-            raise DemError(f"LiftingCylinderConfig.measure='{c.measure}': use 'sides' or 'surface'")
+        if c.measure not in MEASURES:
+            raise DemError(f"LiftingCylinderConfig.measure='{c.measure}': use one of {', '.join(MEASURES)}")
         if c.heaps < 1:
             raise DemError(f"LiftingCylinderConfig.heaps={c.heaps}: need at least one heap")
         runs = [self._one_heap(params)]
         for k in range(1, c.heaps):
             other = LiftingCylinder(self.bulk, replace(c, seed=c.seed + k, heaps=1), self.path.parent)
             runs.append(other._one_heap(params))
-        out: dict = {m: float(np.mean([r[m] for r in runs])) for m in ("sides", "surface")}
-        out.update({f"{m}_heaps": [r[m] for r in runs] for m in ("sides", "surface")})
+        out: dict = {m: float(np.mean([r[m] for r in runs])) for m in MEASURES}
+        out.update({f"{m}_heaps": [r[m] for r in runs] for m in MEASURES})
         return {**out, "n_particles": runs[0]["n_particles"]}
 
     def _one_heap(self, params: dict[str, float]) -> dict[str, float]:
@@ -182,6 +189,7 @@ class LiftingCylinder:
         self.last_heap = (x, r)  # the settled heap (m), for diagnostics
         out = {"sides": _measured(lambda: static_angle(x, r, floor_z=0.0, center_xy=(0.0, 0.0),
                                                        directions=self.cfg.directions), x, r),
+               "outline": _measured(lambda: static_angle_outline(x, r, 0.0, self.cfg.directions), x, r),
                "surface": _measured(lambda: static_angle_surface(x, r, 0.0, (0.0, 0.0)), x, r)}
         outside = float(np.mean(np.hypot(x[:, 0], x[:, 1]) > 0.5 * self.cfg.diameter_m))
         if outside < STOOD_FRACTION:
@@ -231,6 +239,8 @@ def adjust_density(bulk: BulkMaterial, cfg: LiftingCylinderConfig | None = None,
     density by target / measured; repeat until within ``rel_tol``. Returns the material and the
     measured bulk densities (kg/m^3) of each fill."""
     measured = []
+    if cfg is not None and cfg.density_fill_height_m > 0:
+        cfg = replace(cfg, fill_height_m=cfg.density_fill_height_m, heaps=1)
     for _ in range(iterations + 1):
         scene = LiftingCylinder(bulk, cfg, cache_dir)
         scene.fill()
@@ -249,15 +259,24 @@ Wood pellets (4 mm members, 1107-1337 kg/m^3 during the density adjustment): 19-
 
 def live_config(material: str) -> LiftingCylinderConfig:
     """The static scene of the live calibration of ``material`` (Table 5.1 name): the reference's
-    100 mm cylinder and lift speed, a 60 mm bed, the mean of three heaps (three fills), no
-    cohesion with the walls, read as the reference reads it (Fig. 5.12: the outermost particle per
-    layer on four sides; three heaps scatter by ~1.8 deg sd, the whole-surface fit by ~1.1, but
-    the surface fit reads 7-20 deg lower and put plastic granulate's target out of reach:
-    docs/calibration.md, section 0). Wet sand (particles down to 1 mm, 4x as many per volume): a
-    60 mm cylinder with a 40 mm bed, two heaps, the surface fit (session 2's scene)."""
+    100 mm cylinder and lift speed, no cohesion with the walls, read as the reference reads it
+    (Fig. 5.12: the heap's silhouette).
+
+    Plastic granulate (session 6): two heaps of a 120 mm bed (~1190 particles each, nearer the
+    reference's 3021 than session 3's three heaps of a 60 mm bed), read by the outline a camera
+    sees from 16 sides (dem.measure.static_angle_outline). On the same fills the old reading (the
+    outermost particle centre per layer on four sides, three 560-particle heaps) scattered by 3.4
+    deg sd between fills, with single heaps reading 42-44 deg among 25-30 (the floor layer's
+    random spread in the lowest layer); the new one by ~0.5 (docs/calibration.md, S6). Its
+    particle density is still adjusted in the 60 mm bed (``density_fill_height_m``): the material
+    of sessions 3-5. Wood pellets: the old reading, two heaps of the 60 mm bed. Wet sand
+    (particles down to 1 mm, 4x as many per volume): a 60 mm cylinder with a 40 mm bed, two heaps,
+    the surface fit (session 2's scene)."""
     dt = LIVE_DT_S.get(material, 5e-5)
     if material == "wet_sand":
         return LiftingCylinderConfig(diameter_m=0.06, fill_height_m=0.04, dt_s=dt, measure="surface",
                                      heaps=2, wall_cohesion=False)
-    heaps = 2 if material == "wood_pellets" else 3  # a pellet bed has 4 spheres per pellet: two heaps
-    return LiftingCylinderConfig(dt_s=dt, measure="sides", heaps=heaps, wall_cohesion=False)
+    if material == "wood_pellets":  # a pellet bed has 4 spheres per pellet
+        return LiftingCylinderConfig(dt_s=dt, measure="sides", heaps=2, wall_cohesion=False)
+    return LiftingCylinderConfig(dt_s=dt, fill_height_m=0.12, measure="outline", directions=16, heaps=2,
+                                 wall_cohesion=False, density_fill_height_m=0.06)  # the material of S3-S5

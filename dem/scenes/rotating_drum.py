@@ -59,9 +59,12 @@ class RotatingDrumConfig:
     wall_cohesion: bool = True
     """Cohesion also between particles and walls (False: the material's own only; see
     dem.calibration_materials.apply)."""
+    others_every: int = 1
+    """The readings other than ``measure`` are taken at every this many snapshots (they are kept for
+    comparison only; each costs 10-20 ms, and a live drum takes 200 snapshots)."""
 
 
-EVAL_ONLY = ("measure", "bed_only", "wall_cohesion", "face_cof", "face_corf")
+EVAL_ONLY = ("measure", "bed_only", "wall_cohesion", "face_cof", "face_corf", "others_every")
 """Config fields that do not change the filled state (left out of the fill's cache key)."""
 
 
@@ -84,6 +87,7 @@ class RotatingDrum:
         self.bulk, self.cfg = bulk, cfg or RotatingDrumConfig()
         self.path = Path(cache_dir) / f"{cache_key('rotating_drum', bulk, self.cfg, EVAL_ONLY)}.npz"
         self.n_particles = 0
+        self.last_radius = np.zeros(0)
 
     def _walls(self) -> Simulation:
         c = self.cfg
@@ -154,42 +158,60 @@ class RotatingDrum:
         c = self.cfg
         if c.measure not in ("faces", "surface", "middle"):
             raise DemError(f"RotatingDrumConfig.measure='{c.measure}': use 'faces', 'surface' or 'middle'")
+        snaps: dict[str, list[float]] = {"faces": [], "surface": [], "middle": []}
+        fits = {"faces": (dynamic_angle, c.length_m), "surface": (dynamic_angle_surface, c.length_m),
+                "middle": (dynamic_angle, 0.0)}  # length 0: both 'faces' at the drum's middle
+        if c.others_every < 1:
+            raise DemError(f"RotatingDrumConfig.others_every={c.others_every}: need at least 1")
+        for i, x in enumerate(self.snapshots(params, c.spin_up_s, c.snapshot_every_s, c.snapshots)):
+            for name, (fit, length) in fits.items():
+                if name != c.measure and (i + 1) % c.others_every:
+                    continue
+                with contextlib.suppress(DemError):  # a snapshot without a readable surface is skipped
+                    snaps[name].append(fit(x, self.last_radius, (0.0, 0.0, 0.0), 0.5 * c.diameter_m, length,
+                                           bed_only=c.bed_only).angle_deg)
+        out: dict = {k: (float(np.mean(v)) if v else 0.0) for k, v in snaps.items()}
+        return {**out, **{f"{k}_snapshots": v for k, v in snaps.items()},
+                "n_particles": float(len(self.last_radius))}
+
+    def snapshots(self, params: dict[str, float], spin_up_s: float, every_s: float, count: int):
+        """Restore the fill, set ``params``, turn the drum for ``spin_up_s``, then yield the particle
+        positions (m, a copy) ``count`` times, ``every_s`` apart; radii in ``self.last_radius``."""
         sim = self.fill()
         self._apply(sim, params)
-        om = c.rpm * 2 * math.pi / 60.0
+        om = self.cfg.rpm * 2 * math.pi / 60.0
         walls = {g.name: g for g in sim.geometries}
         walls["drum"].omega = om
         walls["face_lo"].omega = om  # the face's normal is +y: the same sense as the drum
         walls["face_hi"].omega = -om  # normal -y
-        sim.run(c.spin_up_s)
-        snaps: dict[str, list[float]] = {"faces": [], "surface": [], "middle": []}
-        fits = {"faces": (dynamic_angle, c.length_m), "surface": (dynamic_angle_surface, c.length_m),
-                "middle": (dynamic_angle, 0.0)}  # length 0: both 'faces' at the drum's middle
-        for _ in range(c.snapshots):
-            sim.run(c.snapshot_every_s)
-            for name, (fit, length) in fits.items():
-                with contextlib.suppress(DemError):  # a snapshot without a readable surface is skipped
-                    snaps[name].append(fit(sim.state.x, sim.state.radius, (0.0, 0.0, 0.0),
-                                           0.5 * c.diameter_m, length, bed_only=c.bed_only).angle_deg)
-        out: dict = {k: (float(np.mean(v)) if v else 0.0) for k, v in snaps.items()}
-        return {**out, **{f"{k}_snapshots": v for k, v in snaps.items()}, "n_particles": float(sim.state.n)}
+        self.last_radius = sim.state.radius.copy()
+        sim.run(spin_up_s)
+        for _ in range(count):
+            sim.run(every_s)
+            yield sim.state.x.copy()
 
 
 def live_config(material: str) -> RotatingDrumConfig:
-    """The drum of the live calibration of ``material``: ten snapshots 0.1 s apart after the
-    spin-up (more snapshots than the default's five, same cost), the surface read at both end faces
-    as the top of the contiguous bed, no cohesion with the walls (cohesive beds coat them).
+    """The drum of the live calibration of ``material``: the surface read at both end faces as the
+    top of the contiguous bed, no cohesion with the walls (cohesive beds coat them).
 
     Plastic granulate and wood pellets: the reference's drum (5.4.1: 210 mm, 275 mm long) with
     the reference's particle count (Table 5.3: 2347; fill fraction 0.157 gives 2349) and end
     plates of the drum's painted surface (Table 5.1 measures no other drum material): a 60 mm drum
-    read its end faces' friction all over (docs/calibration.md, section 2b). Wet sand (particles
-    down to 1 mm) in a 150 mm drum 30 mm long, as before (a full drum is ~20x its particles)."""
+    read its end faces' friction all over (docs/calibration.md, section 2b). Plastic granulate
+    (session 6): 200 snapshots 0.02 s apart over 4 s after the 1.5 s spin-up (a snapshot's reading
+    scatters by ~2 deg and forgets itself in ~0.1 s: the mean of 4 s scatters by ~0.4 deg between
+    fills, the session-3 mean of ten snapshots over 1 s by up to ~1; docs/calibration.md, S6);
+    wood pellets: ten snapshots 0.1 s apart. Wet sand (particles down to 1 mm) in a 150 mm drum
+    30 mm long, ten snapshots (a full drum is ~20x its particles)."""
     from dem.scenes.lifting_cylinder import LIVE_DT_S
 
     dt = LIVE_DT_S.get(material, 5e-5)
     if material == "wet_sand":
         return RotatingDrumConfig(diameter_m=0.15, length_m=0.03, dt_s=dt, snapshots=10, snapshot_every_s=0.1,
                                   bed_only=True, wall_cohesion=False)
-    return RotatingDrumConfig(length_m=0.275, fill_fraction=0.157, dt_s=dt, snapshots=10,
-                              snapshot_every_s=0.1, bed_only=True, wall_cohesion=False)
+    if material == "wood_pellets":
+        return RotatingDrumConfig(length_m=0.275, fill_fraction=0.157, dt_s=dt, snapshots=10,
+                                  snapshot_every_s=0.1, bed_only=True, wall_cohesion=False)
+    return RotatingDrumConfig(length_m=0.275, fill_fraction=0.157, dt_s=dt, snapshots=200,
+                              snapshot_every_s=0.02, bed_only=True, wall_cohesion=False, others_every=5)

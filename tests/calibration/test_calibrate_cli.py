@@ -60,7 +60,7 @@ def test_calibrate_cli_on_a_tiny_scene(tmp_path):
     assert (tmp_path / "out" / "calibration.png").stat().st_size > 1000
     assert (tmp_path / "cache").is_dir() and len(list((tmp_path / "cache").glob("*.npz"))) >= 2
     assert res["simulated"] == 1 and res["from_disk_cache"] == 0
-    live = res["static_scene"]["measure"] == "sides" and res["static_scene"]["heaps"] == 3
+    live = res["static_scene"]["measure"] == "outline" and res["static_scene"]["heaps"] == 2
     assert live and res["dynamic_scene"]["bed_only"]  # the live preset
     assert res["dynamic_scene"]["fill_fraction"] == 0.157  # the live drum's (Table 5.3's particle count)
     # a second run of the same scenes reads the state from the disk cache: no DEM run, but the

@@ -169,3 +169,16 @@ def test_orthogonal_fit_reads_slopes_and_walls_without_bias():
         assert abs(orthogonal_slope_angle(uu, vv) - angle) < 1.0, angle
     wall = orthogonal_slope_angle(0.046 + rng.normal(0, 1e-3, 100), rng.uniform(0.01, 0.05, 100))
     assert wall > 85.0
+
+
+def test_concurrent_scenes_give_the_same_angles_with_the_drum_in_a_second_process(tmp_path):
+    import os
+
+    serial = LiveEvaluator(_Scene(1.0), _Scene(1.2), tmp_path / "a")
+    both = LiveEvaluator(_Scene(1.0), _Scene(1.2), tmp_path / "b", concurrent=True)
+    for state in [(1, 2, 3, 0), (4, 0, 7, 2)]:
+        p = GRID.params(state)
+        assert both(p) == serial(p)
+        assert serial.drum_pid == os.getpid() and both.drum_pid not in (0, os.getpid())
+    assert both.static.runs == 2 and both.drum.runs == 0  # the drum ran on a copy, in the other process
+    assert serial.drum.runs == 2

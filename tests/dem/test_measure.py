@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dem.errors import DemError
-from dem.measure import dynamic_angle, robust_line, static_angle
+from dem.measure import dynamic_angle, robust_line, static_angle, static_angle_outline
 
 R_P = 2e-3  # particle radius, m
 
@@ -66,6 +66,38 @@ def test_static_angle_ignores_stray_particles():
     clump = np.array([[0.2, 0.0, R_P], [0.2 + 2 * R_P, 0.0, R_P], [0.2 + R_P, 1.7 * R_P, R_P]])
     again = static_angle(np.vstack([x, clump]), R_P, floor_z=0.0)
     assert abs(again.angle_deg - 30.0) < 0.5
+
+
+@pytest.mark.parametrize("angle", [20.0, 25.7, 30.6, 36.6, 45.0, 60.7])
+@pytest.mark.parametrize("directions", [4, 16])
+def test_outline_angle_of_synthetic_cone(angle, directions):
+    res = static_angle_outline(cone_heap(angle), R_P, floor_z=0.0, directions=directions)
+    assert abs(res.angle_deg - angle) < 0.5, res
+    assert len(res.sides_deg) == directions
+    assert max(res.sides_deg) - min(res.sides_deg) < 2.0
+
+
+def test_outline_of_an_off_centre_lopsided_heap():
+    """The outline's slope per side does not depend on where the heap's axis is; a heap steeper on
+    one side (+x) than on the other reads the mean of its sides."""
+    x = cone_heap(30.0, center=(0.03, -0.04))
+    assert abs(static_angle_outline(x, R_P).angle_deg - 30.0) < 0.5
+    steep = cone_heap(40.0, n=30000, seed=3)
+    flat = cone_heap(25.0, base_radius_m=0.08 * math.tan(math.radians(40.0)) / math.tan(math.radians(25.0)),
+                     n=60000, seed=4)  # as high as the steep one
+    half = np.vstack([steep[steep[:, 0] >= 0.0], flat[flat[:, 0] < 0.0]])
+    res = static_angle_outline(half, R_P, directions=4)
+    assert res.sides_deg[0] == pytest.approx(40.0, abs=1.0)  # +x
+    assert res.sides_deg[2] == pytest.approx(25.0, abs=1.0)  # -x
+
+
+def test_outline_ignores_stray_particles_and_names_a_flat_bed():
+    x = cone_heap(30.0)
+    strays = np.array([[0.15, 0.0, R_P], [-0.02, 0.16, R_P], [0.01, -0.2, R_P + 0.01], [-0.14, -0.1, 0.03]])
+    assert abs(static_angle_outline(np.vstack([x, strays]), R_P).angle_deg - 30.0) < 0.5
+    bed = np.random.default_rng(2).uniform([-0.05, -0.05, R_P], [0.05, 0.05, 1.2 * R_P], (3000, 3))
+    with pytest.raises(DemError, match="too flat"):
+        static_angle_outline(bed, R_P)
 
 
 @pytest.mark.parametrize("angle", [25.0, 30.6, 42.8])
