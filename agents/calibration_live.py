@@ -62,13 +62,49 @@ def _detail(scene, params: dict[str, float]) -> tuple[dict, float]:
 _POOL: ProcessPoolExecutor | None = None
 
 
-def _second_process() -> ProcessPoolExecutor:
-    """One worker process (spawned: a clean numba/OpenMP runtime), kept for every evaluation."""
+WORKERS = 2
+"""Worker processes of a concurrent evaluation (the drum and the second heap run there)."""
+
+
+def _workers() -> ProcessPoolExecutor:
+    """Worker processes (spawned: a clean numba/OpenMP runtime), kept for every evaluation."""
     global _POOL
     if _POOL is None:
-        _POOL = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        _POOL = ProcessPoolExecutor(max_workers=WORKERS, mp_context=multiprocessing.get_context("spawn"))
         atexit.register(_POOL.shutdown, cancel_futures=True)
     return _POOL
+
+
+def _same_code(version: str) -> None:
+    """A worker must run the code this process imported (in a shared tree the engine may have been
+    edited since: its fills and angles would be another engine's)."""
+    if version != STARTUP_VERSION:
+        raise RuntimeError(f"calibration worker process runs code version {version}, this process "
+                           f"{STARTUP_VERSION}: the DEM engine or the scenes were edited after this run "
+                           "started; run from a frozen checkout (git worktree) or with concurrent=False")
+
+
+def _heap_and_times(scene, params: dict[str, float]) -> tuple[dict, float, str]:
+    c0 = time.process_time()
+    return scene.heap_detail(params), time.process_time() - c0, STARTUP_VERSION
+
+
+def _static_concurrent(static, params: dict[str, float]) -> tuple[dict, float, int, float, float]:
+    """The static scene with its heaps 1, 2, ... in the worker processes and heap 0 here; the same
+    readings as ``static.evaluate_detail`` (the heaps are independent fills, combined in order)."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    if not hasattr(static, "heap"):
+        return _detail_and_pid(static, params)
+    n = static.heaps()
+    others = [_workers().submit(_heap_and_times, static.heap(k), params) for k in range(1, n)]
+    runs, cpu = [static.heap(0).heap_detail(params)], time.process_time() - c0
+    for f in others:
+        run, c, version = f.result()
+        _same_code(version)
+        runs.append(run)
+        cpu += c
+    det = static.combine(runs)
+    return det, float(det[static.cfg.measure]), os.getpid(), time.perf_counter() - t0, cpu
 
 
 def _detail_and_pid(scene, params: dict[str, float]) -> tuple[dict, float, int, float, float]:
@@ -78,12 +114,17 @@ def _detail_and_pid(scene, params: dict[str, float]) -> tuple[dict, float, int, 
     return det, angle, os.getpid(), time.perf_counter() - t0, time.process_time() - c0
 
 
+def _worker_detail(scene, params: dict[str, float]) -> tuple[tuple[dict, float, int, float, float], str]:
+    return _detail_and_pid(scene, params), STARTUP_VERSION
+
+
 class LiveEvaluator:
     """The two live scenes of one material as an ``Evaluate``, cached on disk (see the module doc).
 
-    ``concurrent``: the drum runs in a second process while this one runs the heaps (the two
-    scenes are independent; on two cores an evaluation then takes the longer of the two, not
-    their sum). Both scenes run the serial engine either way, so the angles are the same."""
+    ``concurrent``: the drum and the heaps after the first run in two worker processes while this
+    one runs the first heap (the scenes are independent fills; on two cores an evaluation then
+    takes about half the sum of their CPU times). Every scene runs the serial engine either way,
+    so the angles are the same."""
 
     def __init__(self, static, drum, cache_dir: Path | str = "results/calibration_cache",
                  run_id: str = "", use_cache: bool = True, concurrent: bool = False):
@@ -135,9 +176,14 @@ class LiveEvaluator:
             self.from_disk += 1
             return self._known[k]
         t0 = time.perf_counter()
-        drum = _second_process().submit(_detail_and_pid, self.drum, params) if self.concurrent else None
-        sd, s, _, static_s, static_cpu = _detail_and_pid(self.static, params)
-        dd, d, self.drum_pid, drum_s, drum_cpu = drum.result() if drum else _detail_and_pid(self.drum, params)
+        drum = _workers().submit(_worker_detail, self.drum, params) if self.concurrent else None
+        run_static = _static_concurrent if self.concurrent else _detail_and_pid
+        sd, s, _, static_s, static_cpu = run_static(self.static, params)
+        if drum:
+            (dd, d, self.drum_pid, drum_s, drum_cpu), version = drum.result()
+            _same_code(version)
+        else:
+            dd, d, self.drum_pid, drum_s, drum_cpu = _detail_and_pid(self.drum, params)
         dt = time.perf_counter() - t0
         self.last_times = {"static_s": static_s, "static_cpu_s": static_cpu, "drum_s": drum_s,
                            "drum_cpu_s": drum_cpu, "wall_s": dt}

@@ -24,7 +24,7 @@ import numpy as np
 
 from dem.calibration_materials import table_5_1
 from dem.errors import DemError
-from dem.measure import dynamic_angle, static_angle, static_angle_surface
+from dem.measure import dynamic_angle, static_angle, static_angle_outline, static_angle_surface
 from dem.scenes import lifting_cylinder as lc
 from dem.scenes import rotating_drum as rd
 
@@ -73,11 +73,13 @@ def _groups(v: np.ndarray, k: int) -> np.ndarray:
 
 def analyse_heaps(files: list[Path]) -> dict:
     rows = {}
+    heaps = [(np.load(f)["x"], np.load(f)["r"]) for f in files]
+    for d in (4, 16):
+        rows[f"sides{d}"] = np.array([static_angle(x, r, 0.0, (0.0, 0.0), directions=d).angle_deg
+                                      for x, r in heaps])
     for d in (4, 8, 16, 32):
-        rows[f"sides{d}"] = np.array([static_angle(np.load(f)["x"], np.load(f)["r"], 0.0, (0.0, 0.0),
-                                                   directions=d).angle_deg for f in files])
-    rows["surface"] = np.array([static_angle_surface(np.load(f)["x"], np.load(f)["r"], 0.0,
-                                                     (0.0, 0.0)).angle_deg for f in files])
+        rows[f"outline{d}"] = np.array([static_angle_outline(x, r, 0.0, d).angle_deg for x, r in heaps])
+    rows["surface"] = np.array([static_angle_surface(x, r, 0.0, (0.0, 0.0)).angle_deg for x, r in heaps])
     cpu = float(np.median([float(np.load(f)["cpu_s"]) for f in files]))
     n = int(np.load(files[0])["n"])
     out = {}
@@ -88,9 +90,9 @@ def analyse_heaps(files: list[Path]) -> dict:
                 out[(name, k)] = (float(np.mean(g)), _sd(g), len(g))
     print(f"  {len(files)} heaps of {n} particles, {cpu:.1f} CPU s each (median)")
     for (name, k), (m, s, ng) in out.items():
-        print(f"  {name:9s} mean of {k} heaps: {m:6.2f} deg, sd {s:.2f} deg over {ng} groups")
-    print("  per heap, sides4 / sides16 / surface: " +
-          " ".join(f"{a:.1f}/{b:.1f}/{c:.1f}" for a, b, c in zip(rows["sides4"], rows["sides16"],
+        print(f"  {name:10s} mean of {k} heaps: {m:6.2f} deg, sd {s:.2f} deg over {ng} groups")
+    print("  per heap, sides4 / outline16 / surface: " +
+          " ".join(f"{a:.1f}/{b:.1f}/{c:.1f}" for a, b, c in zip(rows["sides4"], rows["outline16"],
                                                                   rows["surface"], strict=True)))
     return {"n": n, "cpu_s": cpu, "stats": out}
 
@@ -146,8 +148,8 @@ def analyse(args: argparse.Namespace) -> None:
         files = sorted(out.glob(f"heap_{tag}_*.npz"), key=lambda p: int(p.stem.split("_")[-1]))
         print(f"static '{tag}': {json.loads(str(np.load(files[0])['cfg']))}")
         st = analyse_heaps(files)
-        for k in (1, 3):
-            for name in ("sides4", "sides16"):
+        for k in (1, 2, 3):
+            for name in ("sides4", "outline16"):
                 if (name, k) in st["stats"]:
                     bench.append(f"sd_{tag}_{name}_x{k}={st['stats'][(name, k)][1]:.2f}")
     for tag in sorted({p.name.split("_")[1] for p in out.glob("drum_*.npz")}):

@@ -168,22 +168,35 @@ class LiftingCylinder:
         return self.evaluate_detail(params)[self.cfg.measure]
 
     def evaluate_detail(self, params: dict[str, float]) -> dict:
-        """Both measurements, each the mean over ``cfg.heaps`` heaps: {'sides': deg, 'surface': deg,
-        'sides_heaps': [...], 'surface_heaps': [...], 'n_particles': N of the first heap}."""
+        """Every reading, each the mean over ``cfg.heaps`` heaps: {'sides': deg, 'outline': deg,
+        'surface': deg, 'sides_heaps': [...], ..., 'n_particles': N of the first heap}."""
+        return self.combine([self.heap(k).heap_detail(params) for k in range(self.heaps())])
+
+    def heaps(self) -> int:
+        """Heaps per evaluation (checked, with the reading's name)."""
         c = self.cfg
         if c.measure not in MEASURES:
             raise DemError(f"LiftingCylinderConfig.measure='{c.measure}': use one of {', '.join(MEASURES)}")
         if c.heaps < 1:
             raise DemError(f"LiftingCylinderConfig.heaps={c.heaps}: need at least one heap")
-        runs = [self._one_heap(params)]
-        for k in range(1, c.heaps):
-            other = LiftingCylinder(self.bulk, replace(c, seed=c.seed + k, heaps=1), self.path.parent)
-            runs.append(other._one_heap(params))
+        return c.heaps
+
+    def heap(self, k: int) -> LiftingCylinder:
+        """The scene of heap ``k`` of an evaluation: the fill of seed ``cfg.seed + k``."""
+        if k == 0:
+            return self
+        cfg = replace(self.cfg, seed=self.cfg.seed + k, heaps=1)
+        return LiftingCylinder(self.bulk, cfg, self.path.parent)
+
+    @staticmethod
+    def combine(runs: list[dict[str, float]]) -> dict:
+        """The evaluation's readings from its heaps' (``heap_detail`` of heaps 0, 1, ... in order)."""
         out: dict = {m: float(np.mean([r[m] for r in runs])) for m in MEASURES}
         out.update({f"{m}_heaps": [r[m] for r in runs] for m in MEASURES})
         return {**out, "n_particles": runs[0]["n_particles"]}
 
-    def _one_heap(self, params: dict[str, float]) -> dict[str, float]:
+    def heap_detail(self, params: dict[str, float]) -> dict[str, float]:
+        """Every reading of this scene's one heap (its own fill; ``cfg.heaps`` is not used)."""
         sim = self.run(params)
         x, r = sim.state.x.copy(), sim.state.radius.copy()
         self.last_heap = (x, r)  # the settled heap (m), for diagnostics

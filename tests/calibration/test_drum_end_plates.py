@@ -55,3 +55,38 @@ def test_an_unknown_reading_is_named():
     drum = RotatingDrum(table_5_1("plastic_granulate"), replace(SMALL, measure="centre"))
     with pytest.raises(DemError, match="measure='centre'"):
         drum.evaluate(PARAMS)
+
+
+def test_other_readings_every_few_snapshots_leave_the_live_reading_as_it_is(runs):
+    """others_every=3 (the live drum takes only its own reading at every snapshot): the same faces
+    angles bit for bit, the other readings at every third snapshot only."""
+    drum = runs["painted_drum"]
+    sparse = RotatingDrum(drum.bulk, replace(SMALL, others_every=3), drum.path.parent)
+    assert sparse.path == drum.path  # the same fill
+    got = sparse.evaluate_detail(PARAMS)
+    full = runs["painted"]
+    assert got["faces_snapshots"] == full["faces_snapshots"] and got["faces"] == full["faces"]
+    assert got["middle_snapshots"] == full["middle_snapshots"][2:3]
+    with pytest.raises(DemError, match="others_every=0"):
+        RotatingDrum(drum.bulk, replace(SMALL, others_every=0), drum.path.parent).evaluate(PARAMS)
+
+
+def test_the_live_particle_density_is_adjusted_in_the_60_mm_bed(monkeypatch, tmp_path):
+    """The live static scene fills 120 mm but adjusts the density in the 60 mm bed of sessions 3-5."""
+    from dem.scenes import lifting_cylinder as lc
+
+    seen = []
+
+    def fake_fill(self):
+        seen.append((self.cfg.fill_height_m, self.cfg.heaps))
+        self.bulk_density = self.bulk.bulk_density  # on target: no second fill
+        return None
+
+    monkeypatch.setattr(lc.LiftingCylinder, "fill", fake_fill)
+    cfg = lc.live_config("plastic_granulate")
+    assert cfg.fill_height_m == pytest.approx(0.12) and cfg.heaps == 2 and cfg.measure == "outline"
+    bulk, measured = lc.adjust_density(table_5_1("plastic_granulate"), cfg, tmp_path)
+    assert seen == [(0.06, 1)] and measured == [bulk.bulk_density]
+    # the key of the heaps' fill is not changed by where the density was adjusted
+    assert lc.LiftingCylinder(bulk, cfg, tmp_path).path == \
+        lc.LiftingCylinder(bulk, replace(cfg, density_fill_height_m=0.0), tmp_path).path

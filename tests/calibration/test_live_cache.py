@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from dataclasses import dataclass
@@ -182,3 +183,38 @@ def test_concurrent_scenes_give_the_same_angles_with_the_drum_in_a_second_proces
         assert serial.drum_pid == os.getpid() and both.drum_pid not in (0, os.getpid())
     assert both.static.runs == 2 and both.drum.runs == 0  # the drum ran on a copy, in the other process
     assert serial.drum.runs == 2
+
+
+def test_concurrent_live_scenes_read_what_the_serial_ones_read(tmp_path):
+    """Tiny real scenes: heap 0 here, heap 1 and the drum in the worker processes; every reading is
+    the serial evaluation's, bit for bit."""
+    from dem.scenes.lifting_cylinder import LiftingCylinder, LiftingCylinderConfig
+    from dem.scenes.rotating_drum import RotatingDrum, RotatingDrumConfig
+
+    bulk = table_5_1("plastic_granulate").with_density(1185.0)
+    sc = LiftingCylinderConfig(diameter_m=0.06, fill_height_m=0.03, lift_speed_m_s=0.06, settle_s=0.1,
+                               fill_settle_s=0.3, measure="outline", heaps=2, wall_cohesion=False)
+    dc = RotatingDrumConfig(diameter_m=0.15, length_m=0.03, spin_up_s=0.3, snapshots=2, bed_only=True)
+    p = {"cof": 0.3, "cor": 0.4, "corf": 0.3, "cohesion_j_m3": 0.0}
+    rows = []
+    for name, conc in (("serial", False), ("concurrent", True)):
+        ev = LiveEvaluator(LiftingCylinder(bulk, sc, tmp_path), RotatingDrum(bulk, dc, tmp_path),
+                           tmp_path / name, concurrent=conc)
+        angles = ev(p)
+        assert 5.0 < angles[0] < 85.0 and 5.0 < angles[1] < 85.0
+        rows.append((angles, json.loads(ev.path.read_text().splitlines()[-1])["readings"]))
+        assert ev.last_times["static_cpu_s"] > 0 and ev.last_times["drum_cpu_s"] > 0
+    assert rows[0] == rows[1]
+    assert len(rows[1][1]["static_outline_heaps"]) == 2
+
+
+def test_a_worker_that_imported_other_code_is_refused(tmp_path, monkeypatch):
+    """In a shared tree the engine may be edited while a run goes on: a worker process spawned later
+    would run the new engine; its angles are refused, naming why."""
+    import agents.calibration_live as live
+
+    monkeypatch.setattr(live, "STARTUP_VERSION", "000000000000")  # as if this process were older
+    ev = LiveEvaluator(_Scene(1.0), _Scene(1.2), tmp_path, concurrent=True)
+    with pytest.raises(RuntimeError, match="code version .* edited after this run started"):
+        ev(GRID.params((1, 2, 3, 0)))
+    assert len(ev) == 0  # nothing cached from it
