@@ -99,6 +99,7 @@ def fan_keys(client: str, server: str) -> tuple[str, str]:
     """The request key of one client of the bare fan-out, and the reply key of one server."""
     return f"bench/fan/{client}/in", f"bench/fan/{client}/{server}/out"
 SLOW_STEP_S = 1e-3  # s, the step of each participant in case (v)
+SERVER_PREFIX: list[str] = []  # e.g. ["nice", "-n", "5"]: how every server process here is started
 
 
 # -- measurement --------------------------------------------------------------------------
@@ -206,7 +207,8 @@ def serve_several(folder: Path, fmu: Path, names: list[str], endpoint: str) -> s
     for name in names:
         paths.append(folder / f"serve_one_{name}.yaml")
         paths[-1].write_text(yaml.safe_dump({"name": name, "kind": "fmu", "source": str(fmu)}))
-    cmd = [sys.executable, "-m", "cosim.cli", "serve", *map(str, paths), "--endpoint", endpoint]
+    cmd = [*SERVER_PREFIX, sys.executable, "-m", "cosim.cli", "serve", *map(str, paths),
+           "--endpoint", endpoint]
     return _wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True),
                        READY_PREFIX)
 
@@ -215,7 +217,7 @@ def serve_spec(folder: Path, spec: dict, endpoint: str, cpu: int | None = None) 
     """`cosim serve` of one participant spec in another process; returns once it is ready."""
     path = folder / f"serve_{spec['name']}.yaml"
     path.write_text(yaml.safe_dump(spec))
-    cmd = [sys.executable, "-m", "cosim.cli", "serve", str(path), "--endpoint", endpoint]
+    cmd = [*SERVER_PREFIX, sys.executable, "-m", "cosim.cli", "serve", str(path), "--endpoint", endpoint]
     cmd += ["--cpu", str(cpu)] if cpu is not None else []
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     return _wait_ready(proc, READY_PREFIX)
@@ -251,7 +253,7 @@ def pinned_cpus() -> list[int]:
 
 def start_bare_server(endpoint: str, cpu: int | None = None) -> subprocess.Popen:
     """A bare server (:func:`bare_server`) in another process, on CPU ``cpu`` if given."""
-    cmd = [sys.executable, __file__, "--bare-server", endpoint]
+    cmd = [*SERVER_PREFIX, sys.executable, __file__, "--bare-server", endpoint]
     cmd += ["--bare-cpu", str(cpu)] if cpu is not None else []
     return _wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True), "bare: ready")
 
@@ -279,7 +281,7 @@ def bare_server(endpoint: str) -> None:
         publisher.put(reply)
 
     session.declare_subscriber(bare_keys("*")[0], zenoh.handlers.Callback(on_request, indirect=False))
-    server = endpoint.rsplit(":", 1)[1]
+    server = server_id(endpoint)
 
     def on_fan(sample: zenoh.Sample) -> None:  # a fan-out: the same reply, on this server's key
         client = "fan-" + str(sample.key_expr).split("/")[2]
@@ -317,7 +319,7 @@ def bare_loop(endpoints: list[str], kind: str = "get") -> tuple[Callable[[int], 
     payload = protocol.pack([1, 0.001, DT, {"u": 0.5}])
     if kind == "fanout":
         session, client = sessions[0], f"{os.getpid()}-{id(sessions[0])}"
-        replies = [session.declare_subscriber(fan_keys(client, ep.rsplit(":", 1)[1])[1]) for ep in endpoints]
+        replies = [session.declare_subscriber(fan_keys(client, server_id(ep))[1]) for ep in endpoints]
         publisher = session.declare_publisher(fan_keys(client, "*")[0])
         _wait_matching([publisher])
         for subscriber in replies:
@@ -409,9 +411,22 @@ def _wait_matching(declared: list) -> None:
 # -- the whole benchmark --------------------------------------------------------------------
 
 
+ENDPOINT_KIND = "tcp"  # "unixsock": every server of this run listens on a Unix socket instead
+
+
+def server_id(endpoint: str) -> str:
+    """A key chunk naming a server: its port, or its socket file's name."""
+    if endpoint.startswith("unixsock-stream/"):
+        return endpoint.rsplit("/", 1)[1].split(".")[0]
+    return endpoint.rsplit(":", 1)[1]
+
+
 def free_endpoint() -> str:
     import socket
 
+    if ENDPOINT_KIND == "unixsock":
+        path = tempfile.mktemp(prefix="zk", suffix=".sock", dir="/tmp")  # noqa: S306 - zenoh creates it
+        return f"unixsock-stream/{path}"
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         return f"tcp/127.0.0.1:{sock.getsockname()[1]}"

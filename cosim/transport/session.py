@@ -15,11 +15,23 @@ against 69-105 us without (load 11-13 on 2 cores), two concurrent ones 148-163 a
 180-217 us. It does not fragment, so a message must fit one batch (64 KiB); a link
 between a low-latency and a normal session falls back to the normal transport, so a
 server can be low-latency and still serve big payloads to a normal session.
+
+zenoh's runtimes: zenoh runs its work on five tokio runtimes (app, acc, tx, rx, net) with their
+own worker threads, set by zenoh's variable ``ZENOH_RUNTIME`` (RON, read once per process when
+zenoh starts). Handing them all to one (:data:`ONE_RUNTIME`) made every round trip here faster,
+zenoh's bare ones and ours alike, so no ratio of the goal moved (``benchmarks/zenoh_knobs.py``;
+docs/transport.md, "Overhead over zenoh"), and it is NOT our default: a server's step runs in a
+worker thread, and with every runtime on one (one worker or two) a step longer than zenoh's
+lease (10 s) starves the keep-alives and the link is closed under it
+(``test_a_step_longer_than_the_zenoh_lease_keeps_the_link`` fails), and in one process a hung
+participant's callback holds up another's replies. Whoever wants the speed and has short steps
+sets ``ZENOH_RUNTIME`` themselves; a value zenoh cannot read is an error naming the variable.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import re
 from collections.abc import Callable
 from typing import TypeVar
@@ -35,6 +47,12 @@ _ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|unixsock-stream)/(.+)$")
 _CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 1000, "period_increase_factor": 2}
 
 T = TypeVar("T")
+
+RUNTIME_ENV = "ZENOH_RUNTIME"
+"""zenoh's own variable: its runtimes' parameters in RON, read when zenoh starts them."""
+ONE_RUNTIME = ("(app: (worker_threads: 2), rx: (handover: app), tx: (handover: app), acc: (handover: app), "
+               "net: (handover: app))")
+"""Every zenoh runtime handed to one with two workers: faster, but see the module docstring."""
 
 
 class TransportError(CosimError):
@@ -97,7 +115,15 @@ def open_session(*, listen: list[str] | None = None, connect: list[str] | None =
     config = session_config(listen=listen, connect=connect, low_latency=low_latency)
     where = ", ".join([*(f"listen {e}" for e in listen or []), *(f"connect {e}" for e in connect or [])])
     hint = " (is the port already in use? choose another with --endpoint)" if listen else ""
-    return zenoh_call(lambda: zenoh.open(config), what=f"opening a zenoh session ({where}){hint}")
+    try:
+        return zenoh_call(lambda: zenoh.open(config), what=f"opening a zenoh session ({where}){hint}")
+    except BaseException as exc:  # noqa: BLE001 - zenoh panics (a BaseException) on a bad ZENOH_RUNTIME
+        if type(exc).__name__ != "PanicException":
+            raise
+        raise TransportError(
+            f"opening a zenoh session ({where}) failed: zenoh panicked: {exc}; if it names its runtime "
+            f"parameters, check {RUNTIME_ENV}={os.environ.get(RUNTIME_ENV)!r} (RON, e.g. {ONE_RUNTIME}) "
+            f"or unset it") from None
 
 
 def key(run: str, participant: str, op: str) -> str:

@@ -188,6 +188,14 @@ def test_serve_runs_on_the_cpu_it_is_given_and_refuses_one_it_may_not_use(tmp_pa
     assert "--cpu" in bad.stderr and "'999' is not a list of CPUs this process may use" in bad.stderr
 
 
+def test_serve_with_a_zenoh_runtime_zenoh_cannot_read_names_the_variable(tmp_path, endpoint, monkeypatch):
+    monkeypatch.setenv("ZENOH_RUNTIME", "(rx: (worker_threads: 1), bogus: ())")  # read by the child's zenoh
+    proc = _serve_fails(*serve_command(lag_python_yaml(tmp_path), endpoint)[3:])
+    assert proc.returncode == 1
+    assert "ZENOH_RUNTIME='(rx: (worker_threads: 1), bogus: ())'" in proc.stderr
+    assert "bogus" in proc.stderr and endpoint in proc.stderr and "Traceback" not in proc.stderr
+
+
 def test_serve_on_a_port_in_use_says_so(tmp_path, serve, endpoint):
     serve(lag_python_yaml(tmp_path), endpoint)
     proc = _serve_fails(*serve_command(lag_python_yaml(tmp_path, "other"), endpoint)[3:])
