@@ -1,6 +1,8 @@
 """A Gaussian process over the calibration grid with hyperparameters by marginal likelihood.
 
-Used by the live-data emulator (benchmarks/calibration_emulator.py --mode live-gp): one GP per
+The Cholesky algebra here (``cholesky_solve``, ``explained_variance``, ``log_evidence``) also serves
+the fixed-hyperparameter GP of agents.calibration_model.ResponseModel. Used by the live-data
+emulator (benchmarks/calibration_emulator.py --mode live-gp): one GP per
 angle, y = c + f(u) + noise, f ~ GP(0, s^2 exp(-0.5 sum_j ((u_j - u'_j) / l_j)^2)) on the grid
 normalised to [0, 1] per axis (ARD: one length l_j per parameter). The constant c is the GLS
 estimate, s and the l_j maximise the log marginal likelihood (Adam on their logs, analytic
@@ -16,6 +18,31 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+
+def chol_solve(chol: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """K^-1 y from the Cholesky factor L of K (two triangular solves)."""
+    return np.linalg.solve(chol.T, np.linalg.solve(chol, y))
+
+
+def cholesky_solve(k: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(L, K^-1 y) of a data covariance K (noise on its diagonal) and data y (n or n x outputs)."""
+    chol = np.linalg.cholesky(k)
+    return chol, chol_solve(chol, y)
+
+
+def explained_variance(chol: np.ndarray, k_cross: np.ndarray) -> np.ndarray:
+    """k*^T K^-1 k* per prediction point (``k_cross``: points x data): prior minus posterior variance."""
+    v = np.linalg.solve(chol, k_cross.T)
+    return np.sum(v * v, axis=0)
+
+
+def log_evidence(chol: np.ndarray, y: np.ndarray) -> float:
+    """Log marginal likelihood of data y (n, or n x outputs sharing K) under N(0, K = L L^T)."""
+    z = np.linalg.solve(chol, y)
+    outputs = 1 if y.ndim == 1 else y.shape[1]
+    return float(-0.5 * np.sum(z * z) - outputs * np.sum(np.log(np.diag(chol)))
+                 - 0.5 * len(y) * outputs * math.log(2.0 * math.pi))
 
 
 @dataclass
@@ -40,10 +67,8 @@ class GPFit:
         return self.s ** 2 * np.exp(-0.5 * d2)
 
     def _solve(self) -> tuple[np.ndarray, np.ndarray]:
-        k = self.kernel(self.x, self.x) + self.noise ** 2 * np.eye(len(self.x))
-        chol = np.linalg.cholesky(k)
-        alpha = np.linalg.solve(chol.T, np.linalg.solve(chol, self.y - self.c))
-        return chol, alpha
+        return cholesky_solve(self.kernel(self.x, self.x) + self.noise ** 2 * np.eye(len(self.x)),
+                              self.y - self.c)
 
     def predict(self, u: np.ndarray, chunk: int = 4096) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and sd of f + c (no noise) at the points ``u``."""
@@ -52,8 +77,7 @@ class GPFit:
         for i in range(0, len(u), chunk):
             ks = self.kernel(u[i:i + chunk], self.x)
             mean[i:i + chunk] = self.c + ks @ alpha
-            v = np.linalg.solve(chol, ks.T)
-            sd[i:i + chunk] = np.sqrt(np.maximum(self.s ** 2 - np.sum(v * v, axis=0), 0.0))
+            sd[i:i + chunk] = np.sqrt(np.maximum(self.s ** 2 - explained_variance(chol, ks), 0.0))
         return mean, sd
 
     def loo(self) -> tuple[np.ndarray, np.ndarray]:
@@ -79,7 +103,7 @@ class GPFit:
         chol, _ = self._solve()
         eps = rng.normal(0.0, self.noise, len(self.x))
         r = self.y - self.c - prior(self.x) - eps
-        beta = np.linalg.solve(chol.T, np.linalg.solve(chol, r))
+        beta = chol_solve(chol, r)
         out = np.empty(len(u))
         for i in range(0, len(u), chunk):
             z = u[i:i + chunk]

@@ -49,6 +49,7 @@ from agents.calibration import (
     run_episodes,
     table_evaluator,
 )
+from agents.calibration_gp import cholesky_solve, explained_variance, log_evidence
 
 
 @dataclass
@@ -179,13 +180,11 @@ class ResponseModel:
         resid = np.array(self.values) - self.prior[self.flats]
         k = self._kernel(x, x) + self.cfg.noise_sd_deg ** 2 * np.eye(len(x))
         ks = self._kernel(np.arange(self.grid.size), x)
-        chol = np.linalg.cholesky(k)
-        alpha = np.linalg.solve(chol.T, np.linalg.solve(chol, resid))
+        chol, alpha = cholesky_solve(k, resid)
         self.mean = self.prior + ks @ alpha
-        v = np.linalg.solve(chol, ks.T)
         prior_var = (self.cfg.residual_sd_deg ** 2
                      + self.cfg.linear_sd_deg ** 2 * np.sum(self.phi ** 2, axis=1))
-        var_f = np.maximum(prior_var - np.sum(v * v, axis=0), 0.0)
+        var_f = np.maximum(prior_var - explained_variance(chol, ks), 0.0)
         self.sd = np.sqrt(var_f + self.cfg.noise_sd_deg ** 2)
 
     def log_evidence(self) -> float:
@@ -195,10 +194,7 @@ class ResponseModel:
         x = np.array(self.flats)
         resid = np.array(self.values) - self.prior[self.flats]
         k = self._kernel(x, x) + self.cfg.noise_sd_deg ** 2 * np.eye(len(x))
-        chol = np.linalg.cholesky(k)
-        z = np.linalg.solve(chol, resid)
-        return float(-0.5 * np.sum(z * z) - 2.0 * np.sum(np.log(np.diag(chol)))
-                     - len(x) * math.log(2.0 * math.pi))
+        return log_evidence(np.linalg.cholesky(k), resid)
 
     def components(self) -> list[tuple[float, np.ndarray, np.ndarray]]:
         """(weight, mean, sd) of the predictive distribution's components (one here)."""

@@ -53,3 +53,25 @@ def test_posterior_samples_follow_the_data_and_spread_like_the_posterior():
     assert np.mean(draws[:, 0]) == pytest.approx(m[0], abs=3 * sd[0] / np.sqrt(200) + 0.05)
     assert np.std(draws[:, 0]) == pytest.approx(sd[0], rel=0.35)
     assert np.std(draws[:, 1]) == pytest.approx(sd[1], rel=0.25)
+
+
+def test_the_shared_cholesky_algebra_matches_the_textbook_formulas():
+    """log N(y; 0, K), K^-1 y and k*^T K^-1 k* as ResponseModel and GPFit both use them."""
+    import math
+
+    from agents.calibration_gp import cholesky_solve, explained_variance, log_evidence
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(12, 12))
+    k = a @ a.T + 12.0 * np.eye(12)
+    y = rng.normal(size=(12, 2))
+    chol, alpha = cholesky_solve(k, y)
+    assert np.allclose(k @ alpha, y, atol=1e-10)
+    sign, logdet = np.linalg.slogdet(k)
+    direct = sum(-0.5 * y[:, j] @ np.linalg.solve(k, y[:, j]) - 0.5 * logdet - 6.0 * math.log(2 * math.pi)
+                 for j in range(2))
+    assert sign > 0 and log_evidence(chol, y) == pytest.approx(direct, rel=1e-12)
+    assert log_evidence(chol, y[:, 0]) == pytest.approx(
+        -0.5 * y[:, 0] @ np.linalg.solve(k, y[:, 0]) - 0.5 * logdet - 6.0 * math.log(2 * math.pi), rel=1e-12)
+    ks = rng.normal(size=(5, 12))
+    assert np.allclose(explained_variance(chol, ks), np.einsum("ij,ij->i", ks, np.linalg.solve(k, ks.T).T))
