@@ -62,8 +62,11 @@ def _detail(scene, params: dict[str, float]) -> tuple[dict, float]:
 _POOL: ProcessPoolExecutor | None = None
 
 
-WORKERS = 2
-"""Worker processes of a concurrent evaluation (the drum and the second heap run there)."""
+WORKERS = 1
+"""Worker processes of a concurrent evaluation: the drum runs there. The heaps stay in the calling
+process one after the other: on two cores the evaluation then takes the longer of the two scenes
+(51.6 CPU s of heaps against 44 of drum); heap 1 in a second worker would share the two cores
+three ways and finish the drum later (~57 s)."""
 
 
 def _workers() -> ProcessPoolExecutor:
@@ -84,29 +87,6 @@ def _same_code(version: str) -> None:
                            "started; run from a frozen checkout (git worktree) or with concurrent=False")
 
 
-def _heap_and_times(scene, params: dict[str, float]) -> tuple[dict, float, str]:
-    c0 = time.process_time()
-    return scene.heap_detail(params), time.process_time() - c0, STARTUP_VERSION
-
-
-def _static_concurrent(static, params: dict[str, float]) -> tuple[dict, float, int, float, float]:
-    """The static scene with its heaps 1, 2, ... in the worker processes and heap 0 here; the same
-    readings as ``static.evaluate_detail`` (the heaps are independent fills, combined in order)."""
-    t0, c0 = time.perf_counter(), time.process_time()
-    if not hasattr(static, "heap"):
-        return _detail_and_pid(static, params)
-    n = static.heaps()
-    others = [_workers().submit(_heap_and_times, static.heap(k), params) for k in range(1, n)]
-    runs, cpu = [static.heap(0).heap_detail(params)], time.process_time() - c0
-    for f in others:
-        run, c, version = f.result()
-        _same_code(version)
-        runs.append(run)
-        cpu += c
-    det = static.combine(runs)
-    return det, float(det[static.cfg.measure]), os.getpid(), time.perf_counter() - t0, cpu
-
-
 def _detail_and_pid(scene, params: dict[str, float]) -> tuple[dict, float, int, float, float]:
     """(readings, angle, pid, wall s, CPU s) of one scene run, in whichever process runs it."""
     t0, c0 = time.perf_counter(), time.process_time()
@@ -121,10 +101,9 @@ def _worker_detail(scene, params: dict[str, float]) -> tuple[tuple[dict, float, 
 class LiveEvaluator:
     """The two live scenes of one material as an ``Evaluate``, cached on disk (see the module doc).
 
-    ``concurrent``: the drum and the heaps after the first run in two worker processes while this
-    one runs the first heap (the scenes are independent fills; on two cores an evaluation then
-    takes about half the sum of their CPU times). Every scene runs the serial engine either way,
-    so the angles are the same."""
+    ``concurrent``: the drum runs in a worker process while this one runs the heaps (the scenes are
+    independent fills; on two cores an evaluation then takes the longer of the two, not their
+    sum). Every scene runs the serial engine either way, so the angles are the same."""
 
     def __init__(self, static, drum, cache_dir: Path | str = "results/calibration_cache",
                  run_id: str = "", use_cache: bool = True, concurrent: bool = False):
@@ -177,8 +156,7 @@ class LiveEvaluator:
             return self._known[k]
         t0 = time.perf_counter()
         drum = _workers().submit(_worker_detail, self.drum, params) if self.concurrent else None
-        run_static = _static_concurrent if self.concurrent else _detail_and_pid
-        sd, s, _, static_s, static_cpu = run_static(self.static, params)
+        sd, s, _, static_s, static_cpu = _detail_and_pid(self.static, params)
         if drum:
             (dd, d, self.drum_pid, drum_s, drum_cpu), version = drum.result()
             _same_code(version)

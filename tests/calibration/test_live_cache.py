@@ -186,8 +186,8 @@ def test_concurrent_scenes_give_the_same_angles_with_the_drum_in_a_second_proces
 
 
 def test_concurrent_live_scenes_read_what_the_serial_ones_read(tmp_path):
-    """Tiny real scenes: heap 0 here, heap 1 and the drum in the worker processes; every reading is
-    the serial evaluation's, bit for bit."""
+    """Tiny real scenes, two heaps here and the drum in the worker process: every reading is the
+    serial evaluation's, bit for bit."""
     from dem.scenes.lifting_cylinder import LiftingCylinder, LiftingCylinderConfig
     from dem.scenes.rotating_drum import RotatingDrum, RotatingDrumConfig
 
