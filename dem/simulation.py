@@ -24,12 +24,13 @@ from dem.geometry.plane import Plane
 from dem.interaction import Interaction
 from dem.kernels import clumps, driver, forces, integrate, neighbours, sync
 from dem.materials import Materials
+from dem.probe import PROBE_EVERY_S, PROBE_STEPS, probe
+from dem.sorting import sort_particles
 from dem.state import FROZEN, ParticleState
 from dem.timestep import check_timestep
 
 K_START = 12  # neighbour row width (a settled monodisperse bed needs <= 11); grows on overflow
 PARALLEL_MIN = 1000  # below this many particles the serial kernels are faster (thread wake-up)
-PROBE_EVERY_S = 30.0  # wall-clock seconds between serial/parallel timing probes (parallel=None)
 MESH_COMPILED_MIN = 2  # steps worth a compiled call with meshes (one step: the same either way)
 
 
@@ -109,6 +110,7 @@ class Simulation:
         self.team_pin: bool | None = None
         self.team_spin_cycles = 0
         self._auto_pin = True  # team_pin=None: re-decided by the timing probe
+        self.probe_costs: dict[tuple[bool, bool], float] = {}  # last probe: s/step per (parallel, pinned)
         self._hr_live = True  # the rolling histories may be non-zero (cleared when rolling is off)
         self._no_clumps = clumps.empty_pack()  # driver.advance's clump pack when there are none
 
@@ -379,7 +381,7 @@ class Simulation:
         done = 0
         if (self.parallel is None and self.n >= PARALLEL_MIN or self.parallel and self.team_pin is None) \
                 and n >= 9 and time.monotonic() - self._probed_at > PROBE_EVERY_S:
-            done = self._probe(min(20, n // 3), advance)
+            done = self._probe(min(PROBE_STEPS, n // 3), advance)
         advance(n - done)
 
     def _python_steps(self, n: int) -> None:
@@ -445,25 +447,8 @@ class Simulation:
                 done += 1
 
     def _probe(self, k: int, advance) -> int:
-        """Time k steps with the serial kernels (parallel=None) and k with the parallel ones, the
-        team pinned and not (team_pin=None); keep the fastest.
-
-        On a shared machine a busy core makes every parallel region wait for a descheduled
-        thread; the results are identical either way (same chunks, same summation order).
-        """
-        pins = (True, False) if self.team_pin is None and self.thread_team and self.nchunks > 1 else (True,)
-        modes = ([(False, True)] if self.parallel is None else []) + [(True, pin) for pin in pins]
-        cost = {}
-        for par, pin in modes:
-            self._kern, self._auto_pin = _KERNELS[par], pin
-            advance(1)  # compiled and warm before timing
-            t0 = time.perf_counter()
-            advance(k)
-            cost[par, pin] = time.perf_counter() - t0
-        self._auto_parallel, self._auto_pin = min(cost, key=cost.get)
-        self._kern = _KERNELS[self._auto_parallel if self.parallel is None else bool(self.parallel)]
-        self._probed_at = time.monotonic()
-        return len(modes) * (k + 1)
+        """Time the kernels' modes and keep the fastest (dem/probe.py); returns the steps done."""
+        return probe(self, k, advance, _KERNELS)
 
     def _advance(self, n: int, clump_set=None) -> None:
         """n steps of the compiled loop (no Python hooks but, optionally, a compiled ClumpSet)."""
@@ -544,46 +529,7 @@ class Simulation:
         elsewhere change: call it after inserting and before anything records particle indices
         (LAMMPS sorts its atoms the same way). Refused with meshes or interactions attached.
         """
-        if self._has_python_hooks:
-            raise DemError("sort_particles: meshes or interactions keep particle indices; sort after "
-                           "inserting the particles and before adding those")
-        st, n = self.state, self.state.n
-        if n == 0:
-            return np.zeros(0, dtype=np.int64)
-        self._sync()
-        p, k = int(self.ctl[driver.C_PARITY]), self._k
-        rows, slots = np.nonzero(np.arange(k)[None, :] < self._cnt2[p, :n, None])
-        partners = self._nbr2[p, rows, slots].astype(np.int64)
-        ht, hr = self._ht2[p, rows, slots], self._hr2[p, rows, slots]
-        held = np.any(ht != 0.0, axis=1) | np.any(hr != 0.0, axis=1)  # only touching pairs hold any
-        rows, partners, ht, hr = rows[held], partners[held], ht[held], hr[held]
-        skin = self.skin if self.skin is not None else 0.4 * float(np.max(st.radius))
-        order = neighbours.bin_particles(st.x, 2.0 * float(np.max(st.radius)) + skin, 8 * n + 1000)[4]
-        inv = np.empty(n, dtype=np.int64)
-        inv[order] = np.arange(n)
-        walls = self._hwt[:n][order], self._hwr[:n][order], self._wmask[:n][order]
-        st.load_arrays({name: arr[order] for name, arr in st.arrays().items()})
-        self._alloc(st.capacity, k)
-        for buf in (self._nbr2, self._cnt2, self._ht2, self._hr2):
-            buf[:] = 0
-        self._hwt[:n], self._hwr[:n], self._wmask[:n] = walls
-        self.request_rebuild()
-        user_skin, self.skin = self.skin, skin  # None stays None: the first step picks the default
-        self._rebuild()
-        self.skin = user_skin
-        # a pair's history is that of the lower index relative to the higher: swapped, it flips sign
-        a, b = inv[rows], inv[partners]
-        sign = np.where(a < b, 1.0, -1.0)[:, None]
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        p = int(self.ctl[driver.C_PARITY])
-        match = (self._nbr2[p, lo] == hi[:, None]) & (np.arange(self._k)[None, :] < self._cnt2[p, lo, None])
-        slot = np.argmax(match, axis=1)
-        if not np.all(match[np.arange(len(lo)), slot]):  # cannot happen: touching pairs are listed
-            raise DemError("sort_particles: a touching pair is missing from the new neighbour list")
-        self._ht2[p, lo, slot] = sign * ht
-        self._hr2[p, lo, slot] = sign * hr
-        self._tm2[:] = -1  # histories written here: every slot may hold one
-        return order
+        return sort_particles(self)
 
     # ------------------------------------------------------------------ queries
     def neighbour_list(self) -> tuple[np.ndarray, np.ndarray]:
