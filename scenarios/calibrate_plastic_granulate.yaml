@@ -9,5 +9,5 @@ max_evaluations: 60
 restart_after: 30       # 5.4: a random restart after 30 iterations without success
 seed: 0
 scenes:
-  preset: live          # dem.scenes.*.live_config: 3 heaps read on four sides (Fig. 5.12), the 210 x 275 mm drum read at its end faces (Fig. 5.13)
+  preset: live          # dem.scenes.*.live_config: 2 heaps of a 120 mm bed read by their outline from 16 sides (Fig. 5.12), the 210 x 275 mm drum read at its end faces over 4 s (Fig. 5.13)
 eval_cache: true        # reuse live evaluations of the same state/scenes/code version (still counted per run)
