@@ -265,9 +265,10 @@ def bare_server(endpoint: str) -> None:
     import zenoh
 
     from cosim.transport import protocol
-    from cosim.transport.session import open_session
+    from cosim.transport.session import open_session, use_runtime
 
     reply = protocol.pack([1, True, {"y": 0.123456789, "n_steps": 12345}])
+    use_runtime()  # the runtimes of `cosim serve`: the reference gets every knob ours gets
     session = open_session(listen=[endpoint], low_latency=True)
     session.declare_queryable(BARE_KEY, zenoh.handlers.Callback(lambda q: q.reply(q.key_expr, reply),
                                                                  indirect=False))
@@ -315,7 +316,8 @@ def bare_loop(endpoints: list[str], kind: str = "get") -> tuple[Callable[[int], 
     if kind in ("fanout", "fanout1", "getfan"):
         sessions = [open_session(connect=endpoints, low_latency=True)]
     else:
-        sessions = [open_session(connect=[endpoint], low_latency=True) for endpoint in endpoints]
+        sessions = [open_session(connect=[endpoint], low_latency=True)
+                    for endpoint in endpoints]
     payload = protocol.pack([1, 0.001, DT, {"u": 0.5}])
     if kind == "fanout":
         session, client = sessions[0], f"{os.getpid()}-{id(sessions[0])}"

@@ -49,9 +49,15 @@ RX_ON_APP = "(app: (worker_threads: 1), rx: (handover: app))"
 NET_ON_RX = "(rx: (worker_threads: 1), net: (handover: rx), acc: (handover: rx), tx: (handover: rx))"
 APP_TWO = "(app: (worker_threads: 2), rx: (handover: app), tx: (handover: app), acc: (handover: app), " \
           "net: (handover: app))"
+TX_APART = "(rx: (worker_threads: 2), acc: (handover: rx), net: (handover: rx), app: (handover: rx))"
+# every runtime but tx (the keep-alives) on rx's two workers: a long step in one leaves the link alive
 DEFAULT_RUNTIME = "__unset__"  # zenoh's own runtimes: the variable removed from the environment
 
+OURS = "__ours__"  # cosim's default: RUNTIME (= TX_APART) in `cosim serve`, zenoh's own in the master
 SETTINGS: dict[str, dict] = {
+    "ours": {"runtime": OURS},
+    "tx_apart": {"runtime": TX_APART},
+    "master_one_srv_tx_apart": {"runtime": ONE_THREAD, "server_runtime": TX_APART},
     "master_one": {"runtime": ONE_THREAD, "server_runtime": DEFAULT_RUNTIME},
     "master_one_srv_2w": {"runtime": ONE_THREAD, "server_runtime": APP_TWO},
     "master_one_srv_netrx": {"runtime": ONE_THREAD, "server_runtime": NET_ON_RX},
@@ -82,8 +88,12 @@ def setting_env(setting: dict, side: str = "runtime") -> dict[str, str]:
     """The environment of a setting's master (``side="runtime"``) or servers (``"server_runtime"``)."""
     env = dict(os.environ)
     runtime = setting.get(side, setting.get("runtime", DEFAULT_RUNTIME))
-    if runtime == DEFAULT_RUNTIME:
+    if runtime == OURS:
         env.pop("ZENOH_RUNTIME", None)
+        env.pop("COSIM_ZENOH_RUNTIME", None)
+    elif runtime == DEFAULT_RUNTIME:
+        env.pop("ZENOH_RUNTIME", None)
+        env["COSIM_ZENOH_RUNTIME"] = "zenoh"  # none of ours either: zenoh's runtimes as zenoh makes them
     else:
         env["ZENOH_RUNTIME"] = runtime
     env["COSIM_ZENOH_SPIN_US"] = str(setting.get("spin_us", 0))
@@ -105,10 +115,11 @@ def session_server(endpoints: list[str], work_us: float = 0.0) -> None:
     from cosim_overhead import fan_keys
 
     from cosim.transport import protocol
-    from cosim.transport.session import open_session
+    from cosim.transport.session import open_session, use_runtime
 
     reply = protocol.pack([1, True, {"y": 0.123456789, "n_steps": 12345}])
     sessions, publishers = [], {}
+    use_runtime()  # the runtimes of `cosim serve`
     for endpoint in endpoints:
         session = open_session(listen=[endpoint], low_latency=True)
         server = co.server_id(endpoint)

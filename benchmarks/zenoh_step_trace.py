@@ -134,7 +134,7 @@ def bare_server(endpoint: str, out: Path) -> None:
     import zenoh
 
     from cosim.transport import protocol
-    from cosim.transport.session import open_session
+    from cosim.transport.session import open_session, use_runtime
 
     reply = protocol.pack([1, True, {"y": 0.123456789, "n_steps": 12345}])
 
@@ -153,6 +153,7 @@ def bare_server(endpoint: str, out: Path) -> None:
         stamp("srv_reply_sent")
 
     # the trace has one client: one reply key, declared up front
+    use_runtime()  # the runtimes of `cosim serve`
 
     session = open_session(listen=[endpoint], low_latency=True)
     session.declare_queryable(BARE_KEY, zenoh.handlers.Callback(on_query, indirect=False))

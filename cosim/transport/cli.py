@@ -42,8 +42,11 @@ def register(app: typer.Typer) -> None:
             "master's CPU otherwise waits there for the other (README, transport).")] = None,
     ) -> None:
         """Serve one participant (or several) to a master in another process or on another host."""
+        from cosim.transport.session import use_runtime
+
         if cpu is not None:
             pin_to_cpus(cpu)
+        use_runtime()  # a server's zenoh runtimes (cosim.transport.session), before its first session
         serve_files(participant_yaml, endpoint=endpoint, run=run, once=once)
         exit_without_finalising(0)  # pythonfmu next to zenoh: see cosim.commands
 

@@ -16,16 +16,20 @@ against 69-105 us without (load 11-13 on 2 cores), two concurrent ones 148-163 a
 between a low-latency and a normal session falls back to the normal transport, so a
 server can be low-latency and still serve big payloads to a normal session.
 
-zenoh's runtimes: zenoh runs its work on five tokio runtimes (app, acc, tx, rx, net) with their
-own worker threads, set by zenoh's variable ``ZENOH_RUNTIME`` (RON, read once per process when
-zenoh starts). Handing them all to one (:data:`ONE_RUNTIME`) made every round trip here faster,
-zenoh's bare ones and ours alike, so no ratio of the goal moved (``benchmarks/zenoh_knobs.py``;
-docs/transport.md, "Overhead over zenoh"), and it is NOT our default: a server's step runs in a
-worker thread, and with every runtime on one (one worker or two) a step longer than zenoh's
-lease (10 s) starves the keep-alives and the link is closed under it
-(``test_a_step_longer_than_the_zenoh_lease_keeps_the_link`` fails), and in one process a hung
-participant's callback holds up another's replies. Whoever wants the speed and has short steps
-sets ``ZENOH_RUNTIME`` themselves; a value zenoh cannot read is an error naming the variable.
+zenoh's runtimes (:func:`use_runtime`): zenoh runs its work on five tokio runtimes (app, acc,
+tx, rx, net) with worker threads of their own, and a step hops between them. zenoh reads their
+parameters from its variable ``ZENOH_RUNTIME`` (RON) once per process, when its first session
+opens. ``cosim serve`` sets it to :data:`RUNTIME`: every runtime but tx handed to rx's two
+workers. A step runs in one of them, and the keep-alives stay on tx, so a step longer than
+zenoh's lease (10 s) keeps the link. Tried and refused: tx handed over too (one worker or two:
+as fast, but the link of a 12 s step was closed: ``test_a_step_longer_than_the_zenoh_lease_keeps
+_the_link`` failed in 4 of 5 runs); the same runtimes in a master's process (one worker, or this
+one): a process that is a master and serves participants too, as tests and library users do,
+then sometimes stepped them one after the other (``test_two_remotes_overlap_their_round_trips``
+failed in 1-2 of 5 runs), so a master keeps zenoh's own. Measured by ``benchmarks/zenoh_knobs.py``
+(docs/transport.md, "Overhead over zenoh"). A ``ZENOH_RUNTIME`` the user sets wins;
+``COSIM_ZENOH_RUNTIME=zenoh`` keeps zenoh's own runtimes in ``cosim serve`` too; a value zenoh
+cannot read is an error naming the variable.
 """
 
 from __future__ import annotations
@@ -49,10 +53,11 @@ _CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 1000, "period_increase_
 T = TypeVar("T")
 
 RUNTIME_ENV = "ZENOH_RUNTIME"
-"""zenoh's own variable: its runtimes' parameters in RON, read when zenoh starts them."""
-ONE_RUNTIME = ("(app: (worker_threads: 2), rx: (handover: app), tx: (handover: app), acc: (handover: app), "
-               "net: (handover: app))")
-"""Every zenoh runtime handed to one with two workers: faster, but see the module docstring."""
+"""zenoh's own variable: its runtimes' parameters in RON, read when its first session opens."""
+COSIM_RUNTIME_ENV = "COSIM_ZENOH_RUNTIME"
+"""``zenoh``: ``cosim serve`` gives zenoh no ZENOH_RUNTIME of ours (its own runtimes)."""
+RUNTIME = "(rx: (worker_threads: 2), acc: (handover: rx), net: (handover: rx), app: (handover: rx))"
+"""The zenoh of ``cosim serve``: every runtime but tx (the keep-alives) on rx's two workers."""
 
 
 class TransportError(CosimError):
@@ -107,6 +112,19 @@ def session_config(*, listen: list[str] | None = None, connect: list[str] | None
     return zenoh_call(lambda: zenoh.Config.from_json5(json.dumps(config)), what="building the zenoh config")
 
 
+def use_runtime() -> str | None:
+    """Give this process's zenoh :data:`RUNTIME` (``cosim serve`` calls it before its first session;
+    see the module docstring) unless ``ZENOH_RUNTIME`` is set or ``COSIM_ZENOH_RUNTIME=zenoh``;
+    returns the ``ZENOH_RUNTIME`` in force (None: zenoh's own)."""
+    choice = os.environ.get(COSIM_RUNTIME_ENV, "").strip()
+    if choice not in ("", "zenoh"):
+        raise TransportError(f"{COSIM_RUNTIME_ENV}={choice!r}: leave it unset (our runtimes) or set it to "
+                             f"'zenoh' (zenoh's own); to give your own, set {RUNTIME_ENV}")
+    if choice != "zenoh" and RUNTIME_ENV not in os.environ:
+        os.environ[RUNTIME_ENV] = RUNTIME
+    return os.environ.get(RUNTIME_ENV)
+
+
 def open_session(*, listen: list[str] | None = None, connect: list[str] | None = None,
                  low_latency: bool = False) -> zenoh.Session:
     """Open a zenoh session with :func:`session_config`; a failure names the endpoints."""
@@ -122,7 +140,7 @@ def open_session(*, listen: list[str] | None = None, connect: list[str] | None =
             raise
         raise TransportError(
             f"opening a zenoh session ({where}) failed: zenoh panicked: {exc}; if it names its runtime "
-            f"parameters, check {RUNTIME_ENV}={os.environ.get(RUNTIME_ENV)!r} (RON, e.g. {ONE_RUNTIME}) "
+            f"parameters, check {RUNTIME_ENV}={os.environ.get(RUNTIME_ENV)!r} (RON, e.g. {RUNTIME}) "
             f"or unset it") from None
 
 

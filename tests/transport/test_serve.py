@@ -128,6 +128,7 @@ def test_a_late_reply_to_a_timed_out_step_is_not_taken_for_the_next(tmp_path, se
     remote = RemoteParticipant.at("lag", endpoint, run_id="late", timeout_s=1.0)
     remote.setup(0.0, {})
     served.proc.send_signal(signal.SIGSTOP)
+    _wait_stopped(served.proc.pid)  # kill() returns before the stop lands: a fast server could answer
     try:
         with pytest.raises(ParticipantError, match="within timeout_s=1 s"):
             remote.step(0.0, 0.1)
@@ -138,6 +139,20 @@ def test_a_late_reply_to_a_timed_out_step_is_not_taken_for_the_next(tmp_path, se
     remote.step(0.2, 0.1)
     assert remote.get_outputs()["n_steps"] == 3
     remote.terminate()
+
+
+def _wait_stopped(pid: int, timeout_s: float = 10.0) -> None:
+    """Until every thread of ``pid`` is stopped (state T in /proc/PID/task/*/stat)."""
+    from pathlib import Path
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        states = [(task / "stat").read_text().rsplit(")", 1)[1].split()[0]
+                  for task in Path(f"/proc/{pid}/task").iterdir()]
+        if all(state == "T" for state in states):
+            return
+        time.sleep(0.001)
+    raise AssertionError(f"process {pid} did not stop within {timeout_s} s")
 
 
 def _serve_fails(*args: str) -> subprocess.CompletedProcess:
