@@ -258,6 +258,16 @@ def start_bare_server(endpoint: str, cpu: int | None = None) -> subprocess.Popen
     return _wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True), "bare: ready")
 
 
+def start_work_server(endpoint: str) -> subprocess.Popen:
+    """A bare server that answers a publication after zenoh_knobs.WORK_US of its CPU (the CPU our
+    server's step spends beyond its reply's put), in another process: zenoh plus a step's work."""
+    import zenoh_knobs
+
+    cmd = [*SERVER_PREFIX, sys.executable, str(REPO / "benchmarks" / "zenoh_knobs.py"), "--session-server",
+           endpoint, "--work-us", str(zenoh_knobs.WORK_US)]
+    return _wait_ready(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True), "bare: ready")
+
+
 def bare_server(endpoint: str) -> None:
     """Answers a get and a publication with a reply of a step reply's size: zenoh and nothing else,
     on the low-latency transport our servers use and in zenoh's network thread (no hop to a Python
@@ -591,6 +601,8 @@ def main() -> None:
         pinned = {cpu: free_endpoint() for cpu in pinned_cpus()}  # bare servers on one CPU each
         procs = [start_bare_server(endpoint) for endpoint in endpoints]
         procs += [start_bare_server(endpoint, cpu) for cpu, endpoint in pinned.items()]
+        work_eps = [free_endpoint(), free_endpoint()]  # bare servers that spend a step's CPU first
+        procs += [start_work_server(endpoint) for endpoint in work_eps]
         stack.callback(stop, procs)
         bare = {}
         bare_cases = [("rt", endpoints[:1], "get"), ("rt2", endpoints, "get"),
@@ -600,6 +612,7 @@ def main() -> None:
         if pinned:  # the reference is the fastest get: pinned or not
             bare_cases += [(f"rt_pin{k}", [ep], "get") for k, ep in enumerate(pinned.values())]
             bare_cases += [("fan2_pin", list(pinned.values()), "fanout")]
+        bare_cases += [("work1", work_eps[:1], "fanout"), ("work2", work_eps, "fanout")]
         for case, eps, kind in bare_cases:
             bare[case], close = bare_loop(eps, kind)
             stack.callback(close)
@@ -638,7 +651,8 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
               "zenoh2_oneproc": "(iii) 2 FMUs, ONE server process",
               "zenoh1_pin0": "(iii) 1 FMU, server on CPU 0", "zenoh1_pin1": "(iii) 1 FMU, server on CPU 1",
               "zenoh2_pin": "(iii) 2 FMUs, servers on 2 CPUs", "rt_pin0": "(iv) bare get, server on CPU 0",
-              "rt_pin1": "(iv) bare get, server on CPU 1", "fan2_pin": "(iv) bare fan-out, 2 CPUs"}
+              "rt_pin1": "(iv) bare get, server on CPU 1", "fan2_pin": "(iv) bare fan-out, 2 CPUs",
+              "work1": "(iv) bare put/put + a step's CPU", "work2": "(iv) bare fan-out + a step's CPU"}
     for case, label in labels.items():
         if case not in results[kinds[0]]:
             continue
@@ -682,7 +696,11 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
                             ("floor2", "rt", "the two-remote floor over one bare get"),
                             ("zenoh2", "floor2", "2 remotes (2 processes) over their floor"),
                             ("zenoh2_oneproc", "rt", "2 remotes in ONE server process over the bare get"),
-                            ("zenoh2_oneproc", "zenoh2", "2 remotes in one process over in two")):
+                            ("zenoh2_oneproc", "zenoh2", "2 remotes in one process over in two"),
+                            ("work1", "rt", "bare put/put + a step's CPU over the bare get"),
+                            ("work2", "rt", "bare fan-out + a step's CPU over the bare get"),
+                            ("zenoh1", "work1", "1 remote over bare + a step's CPU"),
+                            ("zenoh2", "work2", "2 remotes over bare fan-out + a step's CPU")):
         print(f"  {what:<54}{c[case] / c[ref]:6.2f}x {m[case] / m[ref]:6.2f}x {q[case] / q[ref]:6.2f}x")
     floor = min(("fan2", "fan2_1ch", "fan2_get"), key=lambda case: m[case])
     print(f"  the two-remote floor: one request to two bare server processes, no framework, the fastest of "
@@ -727,6 +745,10 @@ def report(results: dict[str, dict[str, Figure]], slow: dict[str, Figure], args:
           f"zenoh2_oneproc_us={c['zenoh2_oneproc']:.1f} "
           f"zenoh2_oneproc_ratio={c['zenoh2_oneproc'] / c['rt']:.2f} "
           f"zenoh2_oneproc_ratio_med={m['zenoh2_oneproc'] / m['rt']:.2f} "
+          f"zenoh_work1_us={c['work1']:.1f} zenoh_work2_us={c['work2']:.1f} "
+          f"zenoh_work2_ratio_med={m['work2'] / m['rt']:.2f} "
+          f"zenoh1_over_work1_med={m['zenoh1'] / m['work1']:.2f} "
+          f"zenoh2_over_work2_med={m['zenoh2'] / m['work2']:.2f} "
           f"py_fmpy_us={p['fmpy']:.2f} py_inproc_us={p['inproc']:.2f} py_zenoh1_us={p['zenoh1']:.1f} "
           f"py_zenoh2_us={p['zenoh2']:.1f} slow2_jacobi_us={slow['jacobi'][0]:.0f} "
           f"slow2_gs_us={slow['gauss-seidel'][0]:.0f} load={max(load):.1f}"

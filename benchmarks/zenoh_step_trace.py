@@ -457,7 +457,9 @@ if __name__ == "__main__":
         bare_server(sys.argv[2], Path(sys.argv[3]))
     else:
         from cosim.transport.cli import serve_file
+        from cosim.transport.session import use_runtime
 
         patch_server()
+        use_runtime()  # as `cosim serve` does
         serve_file(Path(sys.argv[1]), endpoint=sys.argv[2])
         dump(Path(sys.argv[3]))
