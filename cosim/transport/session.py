@@ -23,7 +23,7 @@ opens. ``cosim serve`` sets it to :data:`RUNTIME`: every runtime but tx handed t
 workers. A step runs in one of them, and the keep-alives stay on tx, so a step longer than
 zenoh's lease (10 s) keeps the link. Tried and refused: tx handed over too (one worker or two:
 as fast, but the link of a 12 s step was closed: ``test_a_step_longer_than_the_zenoh_lease_keeps
-_the_link`` failed in 4 of 5 runs); the same runtimes in a master's process (one worker, or this
+_the_link`` failed in 7 of 11 runs); the same runtimes in a master's process (one worker, or this
 one): a process that is a master and serves participants too, as tests and library users do,
 then sometimes stepped them one after the other (``test_two_remotes_overlap_their_round_trips``
 failed in 1-2 of 5 runs), so a master keeps zenoh's own. Measured by ``benchmarks/zenoh_knobs.py``
