@@ -11,12 +11,16 @@ from cosim.errors import ParticipantError
 from cosim.participant import Variable
 from cosim.transport import protocol
 from cosim.transport.session import (
+    COSIM_RUNTIME_ENV,
+    RUNTIME,
+    RUNTIME_ENV,
     TransportError,
     check_endpoint,
     check_key_chunk,
     is_loopback,
     key,
     session_config,
+    use_runtime,
 )
 
 
@@ -76,3 +80,21 @@ def test_key_expressions_and_their_chunks():
     for bad in ("a/b", "*", "", "x$"):
         with pytest.raises(TransportError, match="key expression"):
             check_key_chunk(bad, "run id")
+
+
+def test_use_runtime_sets_ours_keeps_the_users_and_zenohs_on_request(monkeypatch):
+    """Only os.environ is touched here: zenoh reads it at a process's first session (test_serve checks
+    a served process's threads)."""
+    monkeypatch.delenv(RUNTIME_ENV, raising=False)
+    monkeypatch.delenv(COSIM_RUNTIME_ENV, raising=False)
+    assert use_runtime() == RUNTIME
+    assert RUNTIME.startswith("(rx: (worker_threads: 2)") and "tx:" not in RUNTIME  # keep-alives apart
+    monkeypatch.setenv(RUNTIME_ENV, "(rx: (worker_threads: 1))")
+    assert use_runtime() == "(rx: (worker_threads: 1))"  # the user's own wins
+    monkeypatch.delenv(RUNTIME_ENV)
+    monkeypatch.setenv(COSIM_RUNTIME_ENV, "zenoh")
+    assert use_runtime() is None
+    assert RUNTIME_ENV not in __import__("os").environ
+    monkeypatch.setenv(COSIM_RUNTIME_ENV, "fast")
+    with pytest.raises(TransportError, match="COSIM_ZENOH_RUNTIME='fast': leave it unset"):
+        use_runtime()

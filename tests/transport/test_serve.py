@@ -203,6 +203,34 @@ def test_serve_runs_on_the_cpu_it_is_given_and_refuses_one_it_may_not_use(tmp_pa
     assert "--cpu" in bad.stderr and "'999' is not a list of CPUs this process may use" in bad.stderr
 
 
+def test_serve_runs_zenoh_on_our_runtimes_unless_told_otherwise(tmp_path, serve, endpoint, monkeypatch):
+    """`cosim serve` hands zenoh's runtimes but tx to rx's two workers (cosim.transport.session.RUNTIME):
+    a linked server has threads rx-0, rx-1 and tx-0 and none of app, acc or net; with
+    COSIM_ZENOH_RUNTIME=zenoh it has zenoh's own (acc and net among them)."""
+    from pathlib import Path
+
+    from transport.served import loopback_endpoint
+
+    def threads(served) -> set[str]:
+        remote = RemoteParticipant.at("lag", served.endpoint, run_id="rt", timeout_s=20.0)
+        try:
+            remote.setup(0.0, {})
+            remote.step(0.0, 0.1)
+            assert remote.get_outputs()["n_steps"] == 1
+            tasks = Path(f"/proc/{served.proc.pid}/task")
+            return {(tid / "comm").read_text().strip() for tid in tasks.iterdir()}
+        finally:
+            remote.terminate()
+
+    monkeypatch.delenv("ZENOH_RUNTIME", raising=False)
+    ours = threads(serve(lag_python_yaml(tmp_path), endpoint))
+    assert {"rx-0", "rx-1", "tx-0"} <= ours
+    assert not any(t.split("-")[0] in ("app", "acc", "net") for t in ours)
+    monkeypatch.setenv("COSIM_ZENOH_RUNTIME", "zenoh")
+    theirs = threads(serve(lag_python_yaml(tmp_path, "lag"), loopback_endpoint()))
+    assert {"acc-0", "net-0"} <= theirs
+
+
 def test_serve_with_a_zenoh_runtime_zenoh_cannot_read_names_the_variable(tmp_path, endpoint, monkeypatch):
     monkeypatch.setenv("ZENOH_RUNTIME", "(rx: (worker_threads: 1), bogus: ())")  # read by the child's zenoh
     proc = _serve_fails(*serve_command(lag_python_yaml(tmp_path), endpoint)[3:])
