@@ -87,12 +87,13 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm,
         # contact is computed, so that the head of the next contact's dependency chain enters
         # the out-of-order window while this contact's tail still waits on its square roots
         # (one copy of the loads, in the loop: the first pass only loads, so every slot's d^2
-        # is the same instructions and rounds as before). Also taking slot k + 1's sqrt and
-        # 1/d ahead: 5k bed 0.98-0.99x this, 50k 1.05-1.07x (PERFORMANCE.md, session 6).
+        # is the same instructions and rounds as before). The next slot's sqrt and 1/d are
+        # taken ahead too: 5k bed 0.955-0.97x HEAD's step, the loads alone 0.97-0.99x; 50k
+        # 1.00x and 1.03x (PERFORMANCE.md, session 6)
         jn = np.uint32(0)
-        dxn = dyn = dzn = rjn = d2n = 0.0
+        dxn = dyn = dzn = rjn = d2n = distn = invn = 0.0
         for k1 in range(nk + 1):
-            j, dx, dy, dz, rj, d2 = jn, dxn, dyn, dzn, rjn, d2n
+            j, dx, dy, dz, rj, d2, dist, inv = jn, dxn, dyn, dzn, rjn, d2n, distn, invn
             if k1 < nk:
                 jn = np.uint32(nbr[i, np.uint32(k1)])
                 dxn = xi - x[jn, 0]
@@ -100,6 +101,8 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm,
                 dzn = zi - x[jn, 2]
                 rjn = radius[jn]
                 d2n = dxn * dxn + dyn * dyn + dzn * dzn
+                distn = math.sqrt(d2n)
+                invn = 1.0 / distn
             if k1 == 0:
                 continue
             k0 = k1 - 1
@@ -115,8 +118,6 @@ def pair_chunk(c, x, v, omega, radius, mass, mtype, flags, nbr, cnt, ht, hr, tm,
                 continue
             if k0 < 63:
                 now |= 1 << k0
-            dist = math.sqrt(d2)
-            inv = 1.0 / dist
             nx, ny, nz = dx * inv, dy * inv, dz * inv
             # velocity of i relative to j at the contact point: v_i - v_j - (r_i w_i + r_j w_j) x n
             wjx, wjy, wjz = omega[j, 0], omega[j, 1], omega[j, 2]
