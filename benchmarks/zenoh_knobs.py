@@ -11,18 +11,22 @@ step by step:
   fan2      one publication to two bare server processes, a reply channel each (the floor of two)
   fan2_1p   the same to two sessions of ONE bare server process (what the third process costs)
   ps_work   a bare publication answered by a publication after WORK_US of the server's CPU (a
-            step's work: the FMU and our decoding and packing) -- ours with zenoh's part bare
+            step's work: the FMU and our decoding and packing): zenoh plus what the step itself costs
   fan2_work the bare fan-out to two server processes, each spending WORK_US before it replies
   zenoh1    our master, one FMU served by `cosim serve` in another process
   zenoh2    our master, two FMUs served in two processes, coupled both ways (one fan-out step)
 
-A setting is a name, an environment (``ZENOH_RUNTIME``, ``COSIM_ZENOH_SPIN_US``) and a CPU
+A setting is a name, an environment (``ZENOH_RUNTIME``, ``COSIM_ZENOH_SPIN_US``; ``default``:
+zenoh's own runtimes everywhere, ``ours``: what cosim does, ``cosim.transport.session.RUNTIME`` in
+`cosim serve` and the bare servers, zenoh's own in the master), a nice level and a CPU
 placement (``--cpu`` of the master, and of the servers: the bare ones and ours alike). Prints,
 per setting and case, the median over rounds of each round's mean (us), the 10th percentile of
-single steps, and the ratios of the goal (zenoh1 / rt, zenoh2 / rt, zenoh2 / fan2); ends with
+single steps, the ratios of the goal (over rt) and of ours over the floors (fan2, *_work); ends with
 ``BENCH``. Settings are given by name (``--settings``; ``--list`` shows them).
 
-    .venv/bin/python benchmarks/zenoh_knobs.py [--rounds 15] [--steps 200] [--settings default,one_thread]
+    .venv/bin/python benchmarks/zenoh_knobs.py [--rounds 15] [--steps 200] [--settings default,ours] [--list]
+
+Findings, with the figures: docs/transport.md, "Overhead over zenoh: what the floor is".
 """
 
 from __future__ import annotations
@@ -233,7 +237,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--rounds", type=int, default=15)
     parser.add_argument("--steps", type=int, default=200, help="single steps per case and round")
-    parser.add_argument("--settings", default="default,one_thread,rx_one,net_on_rx,spin30")
+    parser.add_argument("--settings", default="default,ours,one_thread,tx_apart,spin30,pin_servers")
     parser.add_argument("--list", action="store_true", help="list the settings and exit")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--session-server", nargs="+", help=argparse.SUPPRESS)

@@ -109,6 +109,7 @@ def test_a_silent_server_times_out_with_the_participant_named(tmp_path, serve, e
     remote = RemoteParticipant.at("lag", endpoint, run_id="stop", timeout_s=1.5)
     remote.setup(0.0, {})
     served.proc.send_signal(signal.SIGSTOP)
+    _wait_stopped(served.proc.pid)
     try:
         with pytest.raises(ParticipantError) as info:
             remote.step(0.0, 0.1)
