@@ -16,10 +16,12 @@ printed as the barriers' gaps (load imbalance) and wake-up latencies; it also ru
 team's threads not pinned. When the lammps wheel's executables are there, LAMMPS also runs as
 subprocesses: one rank (in this process LAMMPS ran 10-40 % slower after our runs, so the better
 of the two is the one-core peer), 2 MPI ranks and 2 OpenMP threads (-sf omp): the best two-core
-figure is the peer of our 2-thread figure (lammps_2core_psps, ratio_lammps_2core).
+figure is the peer of our 2-thread figure (lammps_2core_psps, ratio_lammps_2core). At the end the
+timing probe's pinned/unpinned choice is checked against longer alternating runs of both modes
+(--probe-trials, default 3: probe_right of probe_trials).
 
     .venv/bin/python benchmarks/dem_throughput.py [--steps 2000] [--repeats 3] [--no-50k]
-        [--burners K] [--no-lammps-2core]
+        [--burners K] [--no-lammps-2core] [--probe-trials K]
 """
 
 from __future__ import annotations
@@ -106,7 +108,7 @@ def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: in
     sim.team_pin = pin
     if full:
         sim._materials = materials(True)
-    sim.step(70)  # compile, warm up and time serial against parallel, pinned against not (the probe)
+    sim.step(200)  # compile, warm up and time serial against parallel, pinned against not (the probe)
     builds = int(sim.ctl[driver.C_NBUILD])
     if trace:
         sim.team_trace = np.zeros((sim.nchunks, steps, driver.TRACE_WIDTH), dtype=np.int64)
@@ -169,6 +171,35 @@ def start_burners(k: int, nice: int = 0) -> list[subprocess.Popen]:
     shared team, on purpose (19: the team's niced background runs)."""
     return [subprocess.Popen([sys.executable, "-c", f"import os; os.nice({nice})\nwhile True: pass"])
             for _ in range(k)]
+
+
+def probe_trials(path: Path, trials: int, steps: int = 300) -> dict:
+    """How often the timing probe (Simulation.team_pin=None, 2 threads) picks the faster team mode:
+    per trial a fresh simulation probes (step(200): 3 turns of 20 steps per mode), then the team
+    runs pinned and not pinned in alternation (3 x ``steps`` each, medians); the probe is right
+    when its choice is the faster of the two, or within 5 % (the probe's own margin)."""
+    right, picks = 0, []
+    for _ in range(trials):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DemWarning)
+            sim = dem.Simulation.load(path, threads=2)
+        sim.parallel, sim.team_pin = True, None
+        sim.step(200)
+        choice = sim._auto_pin
+        rate: dict[bool, list[float]] = {True: [], False: []}
+        for r in range(6):
+            pin = r % 2 == 0
+            sim.team_pin = pin
+            t0 = time.perf_counter()
+            sim.step(steps)
+            rate[pin].append((time.perf_counter() - t0) / steps)
+        med = {p: float(np.median(v)) for p, v in rate.items()}
+        ok = med[choice] <= 1.05 * min(med.values())
+        right += ok
+        us = f"{1e6 * med[True]:.0f} / {1e6 * med[False]:.0f} us"
+        picks.append(f"{'pinned' if choice else 'unpinned'} ({us}{'' if ok else ', wrong'})")
+    print(f"probe trials (5k, 2 threads; pick (pinned / unpinned step, medians)): {'; '.join(picks)}")
+    return {"probe_right": right, "probe_trials": trials}
 
 
 def lammps_setup(settle: int):
@@ -248,6 +279,8 @@ def main() -> None:
     ap.add_argument("--burners", type=int, default=0,
                     help="busy-loop processes during the rounds (a loaded machine)")
     ap.add_argument("--burner-nice", type=int, default=0, help="the burners' niceness (0: normal priority)")
+    ap.add_argument("--probe-trials", type=int, default=3,
+                    help="also check the timing probe's pinned/unpinned choice this many times (~6 s each)")
     args = ap.parse_args()
     numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
     load = os.getloadavg()[0]
@@ -351,6 +384,7 @@ def main() -> None:
         print(f"LAMMPS on two cores ({how}): best {lam2:.3e} particle-steps/s wall; ours (5k, 2 threads) / "
               f"LAMMPS's best two-core = {psps5 / lam2:.2f}")
     one = best["5k_1t"]
+    pt = probe_trials(bed5, args.probe_trials) if args.probe_trials else {"probe_right": 0, "probe_trials": 0}
     lam_cpu = max(best.get(k, {"psps_cpu": 0.0})["psps_cpu"] for k in ("lammps", "lammps_cli"))
     print(f"load average during the rounds: {', '.join(f'{x:.1f}' for x in loads)} (2 cores)")
     print(f"BENCH psps_5k={psps5:.4g} psps_5k_full={psps5f:.4g} psps_50k={psps50:.4g} lammps_psps={lam:.4g} "
@@ -368,6 +402,7 @@ def main() -> None:
           f"team_gap_us={tb['b1_gap_us'] + tb['b2_gap_us'] if tb else 0:.3g} "
           f"team_wake_us={tb['b1_wake_us'] + tb['b2_wake_us'] if tb else 0:.3g} "
           f"team_sleeps={tb['sleeps'] if tb else 0:.3g} "
+          f"probe_right={pt['probe_right']} probe_trials={pt['probe_trials']} "
           f"burners={args.burners} burner_nice={args.burner_nice} load={max(loads):.1f}")
 
 
