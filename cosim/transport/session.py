@@ -26,10 +26,13 @@ as fast, but the link of a 12 s step was closed: ``test_a_step_longer_than_the_z
 _the_link`` failed in 7 of 11 runs); the same runtimes in a master's process (one worker, or this
 one): a process that is a master and serves participants too, as tests and library users do,
 then sometimes stepped them one after the other (``test_two_remotes_overlap_their_round_trips``
-failed in 1-2 of 5 runs), so a master keeps zenoh's own. Measured by ``benchmarks/zenoh_knobs.py``
-(docs/transport.md, "Overhead over zenoh"). A ``ZENOH_RUNTIME`` the user sets wins;
-``COSIM_ZENOH_RUNTIME=zenoh`` keeps zenoh's own runtimes in ``cosim serve`` too; a value zenoh
-cannot read is an error naming the variable.
+failed in 2 of 3 runs with this one), so a master keeps zenoh's own. Measured by
+``benchmarks/zenoh_knobs.py`` (settings taking turns, medians; docs/transport.md, "Overhead over
+zenoh"): against zenoh's own runtimes our two-remote step 243-332 against 305-423 us, the one-remote
+step 114-158 against 106-176, the bare get 124-135 against 133-184 (three runs, load 2.7-5): the
+bare references gain as much, so the goal's ratios stay where they were. A ``ZENOH_RUNTIME``
+the user sets wins; ``COSIM_ZENOH_RUNTIME=zenoh`` keeps zenoh's own runtimes in ``cosim serve``
+too; a value zenoh cannot read is an error naming the variable.
 """
 
 from __future__ import annotations
