@@ -108,7 +108,8 @@ def timed(path: Path, full: bool, steps: int, parallel: bool | None, threads: in
     sim.team_pin = pin
     if full:
         sim._materials = materials(True)
-    sim.step(200)  # compile, warm up and time serial against parallel, pinned against not (the probe)
+    sim.step(200)  # compile, warm up and time serial against parallel, pinned against not (the probe's
+    # turns: 3 x (1 + 9-15) steps per mode in the first half of this call)
     builds = int(sim.ctl[driver.C_NBUILD])
     if trace:
         sim.team_trace = np.zeros((sim.nchunks, steps, driver.TRACE_WIDTH), dtype=np.int64)
@@ -175,7 +176,7 @@ def start_burners(k: int, nice: int = 0) -> list[subprocess.Popen]:
 
 def probe_trials(path: Path, trials: int, steps: int = 300) -> dict:
     """How often the timing probe (Simulation.team_pin=None, 2 threads) picks the faster team mode:
-    per trial a fresh simulation probes (step(200): 3 turns of 20 steps per mode), then the team
+    per trial a fresh simulation probes (step(200): 3 turns of 1 + 15 steps per mode), then the team
     runs pinned and not pinned in alternation (3 x ``steps`` each, medians); the probe is right
     when its choice is the faster of the two, or within 5 % (the probe's own margin)."""
     right, picks = 0, []

@@ -24,7 +24,7 @@ from dem.geometry.plane import Plane
 from dem.interaction import Interaction
 from dem.kernels import clumps, driver, forces, integrate, neighbours, sync
 from dem.materials import Materials
-from dem.probe import PROBE_EVERY_S, PROBE_STEPS, probe
+from dem.probe import PROBE_EVERY_S, probe
 from dem.sorting import sort_particles
 from dem.state import FROZEN, ParticleState
 from dem.timestep import check_timestep
@@ -381,7 +381,7 @@ class Simulation:
         done = 0
         if (self.parallel is None and self.n >= PARALLEL_MIN or self.parallel and self.team_pin is None) \
                 and n >= 9 and time.monotonic() - self._probed_at > PROBE_EVERY_S:
-            done = self._probe(min(PROBE_STEPS, n // 3), advance)
+            done = self._probe(n, advance)
         advance(n - done)
 
     def _python_steps(self, n: int) -> None:
@@ -446,9 +446,10 @@ class Simulation:
                 self.steps_done += 1
                 done += 1
 
-    def _probe(self, k: int, advance) -> int:
-        """Time the kernels' modes and keep the fastest (dem/probe.py); returns the steps done."""
-        return probe(self, k, advance, _KERNELS)
+    def _probe(self, n: int, advance) -> int:
+        """Time the kernels' modes in a call of n steps, keep the fastest (dem/probe.py); returns the
+        steps done."""
+        return probe(self, n, advance, _KERNELS)
 
     def _advance(self, n: int, clump_set=None) -> None:
         """n steps of the compiled loop (no Python hooks but, optionally, a compiled ClumpSet)."""
