@@ -18,6 +18,15 @@ _ACCEPTS = {  # variable type -> Python types a value for it may have
 _NUMERIC = ("Real", "Integer")
 
 
+def _misfit(name: str, var: Variable, value: object) -> str:
+    """Why ``value`` cannot be set on ``name``, and the fix."""
+    if not var.shape:
+        return f"'{name}' is {var.type}; {value!r} is not"
+    given = f"{len(value)} values" if isinstance(value, list) else repr(value)
+    return (f"'{name}' is an array of {var.size} {var.type} (shape {list(var.shape)}); {given} is not: "
+            f"set it with a list of {var.size}")
+
+
 def value_fits(var: Variable, value: object) -> bool:
     """Whether a scenario value can be given to a variable of this type (no bool for numbers);
     an array variable takes a list of exactly its size."""
@@ -91,7 +100,8 @@ class _Checker:
 
     def _array_connection(self, i: int, src_name: str, src: Variable, dst_name: str, dst: Variable,
                           scaled: bool) -> None:
-        """An array connects only to an array of the same size and type, unscaled."""
+        """An array connects only to an array of the same size and type; a gain and offset act on
+        each value."""
         def what(var: Variable) -> str:
             return f"an array of {var.size} {var.type} (shape {list(var.shape)})" if var.shape else \
                 f"a scalar {var.type}"
@@ -105,9 +115,9 @@ class _Checker:
         elif src.type != dst.type and not (src.type == "Integer" and dst.type == "Real"):
             self.add(("connections", i), f"type mismatch: '{src_name}' is {what(src)} but '{dst_name}' "
                      f"is {what(dst)}; connect arrays of the same type")
-        elif scaled:
-            self.add(("connections", i, "gain"), f"gain/offset are not supported on array connections "
-                     f"('{src_name}' -> '{dst_name}'); remove them")
+        elif scaled and (src.type not in _NUMERIC or dst.type != "Real"):
+            self.add(("connections", i, "gain"), f"gain/offset need a Real target and a numeric source "
+                     f"('{src_name}' is {what(src)}, '{dst_name}' is {what(dst)}); remove them")
 
     def start_values(self) -> set[str]:
         given = set()
@@ -138,12 +148,8 @@ class _Checker:
             var = self.lookup(("events", i, "variable"), event.variable, ("input", "output", "parameter"))
             if var is None:
                 continue
-            if var.shape:
-                self.add(("events", i, "variable"), f"'{event.variable}' is an array (shape "
-                         f"{list(var.shape)}); events act on scalar variables only")
-                continue
             if event.action == "set" and not value_fits(var, event.value):
-                self.add(("events", i, "value"), f"'{event.variable}' is {var.type}; {event.value!r} is not")
+                self.add(("events", i, "value"), _misfit(event.variable, var, event.value))
             if event.action == "bias" and var.type not in _NUMERIC:
                 self.add(("events", i, "action"), f"cannot bias '{event.variable}' of type {var.type}; "
                                                   "use set")

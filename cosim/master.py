@@ -51,7 +51,9 @@ class _Modifier:
 
     def apply(self, value: Value) -> Value:
         value = self.override if self.override is not None else value
-        return value + self.bias if self.bias else value
+        if not self.bias:
+            return value
+        return [v + self.bias for v in value] if isinstance(value, list) else value + self.bias
 
 
 @dataclass
@@ -357,7 +359,7 @@ class Cosimulation:
     def _inputs_for(self, name: str, slot: _Slot) -> dict[str, Value]:
         values = {dv: src[sv] for dv, src, sv in slot.plain}
         for dv, src, sv, gain, offset in slot.scaled:
-            values[dv] = gain * src[sv] + offset
+            values[dv] = _scale(src[sv], gain, offset)
         mods = self._in_mods[name]
         if mods:
             for dv, mod in mods.items():
@@ -607,7 +609,7 @@ def _fanout_group(slots: Mapping[str, _Slot]) -> StepFanout | None:
 def _scale(value: Value, gain: float, offset: float) -> Value:
     if gain == 1.0 and offset == 0.0:
         return value
-    return gain * value + offset
+    return [gain * v + offset for v in value] if isinstance(value, list) else gain * value + offset
 
 
 def _progress(total: int, enabled: bool) -> tqdm:

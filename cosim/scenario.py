@@ -106,14 +106,18 @@ class Event(_Model):
     )
     variable: str = Field(..., pattern=r"^[^.]+\..+$", description="`participant.variable` to act on.")
     action: Literal["set", "bias", "reset"] = Field(..., description="set, bias or reset (OSP semantics).")
-    value: Scalar | None = Field(None, description="The value to set or the bias to add; none for reset.")
+    value: VariableValue | None = Field(
+        None,
+        description="The value to set (an array: a list of all its values) or the bias to add (one number, "
+        "added to every value of an array); none for reset.",
+    )
 
     @model_validator(mode="after")
     def _value_present(self) -> Event:
         if self.action != "reset" and self.value is None:
             raise ValueError(f"action '{self.action}' needs a value")
-        if self.action == "bias" and isinstance(self.value, (bool, str)):
-            raise ValueError("a bias must be a number")
+        if self.action == "bias" and isinstance(self.value, (bool, str, list)):
+            raise ValueError("a bias must be a number (one: an array's bias is added to each of its values)")
         return self
 
 

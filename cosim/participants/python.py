@@ -2,7 +2,8 @@
 
 ``source`` names an attribute, either ``package.module:attr`` (imported) or
 ``path/to/file.py:attr`` (loaded from the file, relative to the scenario). If the spec's
-options declare ``inputs`` and ``outputs`` (name -> start value), the attribute is a plain
+options declare ``inputs`` and ``outputs`` (name -> start value; a list declares an array of
+that many values), the attribute is a plain
 callable ``f(t, inputs) -> outputs`` and is wrapped in ``FunctionParticipant``; otherwise
 it is called with the remaining options as keywords and must return a ``Participant``.
 """
@@ -55,6 +56,14 @@ def resolve_attr(source: str, base_dir: Path) -> Any:
     return getattr(module, attr)
 
 
+def _declared(name: str, causality: str, start: Value) -> Variable:
+    """A variable declared by its start value: a list declares an array of that many values."""
+    if isinstance(start, list):
+        kind = _KIND.get(type(start[0]), "Real") if start else "Real"
+        return Variable(name, causality, kind, start=list(start), shape=(len(start),))  # type: ignore[arg-type]
+    return Variable(name, causality, _KIND.get(type(start), "Real"), start=start)  # type: ignore[arg-type]
+
+
 class FunctionParticipant(Participant):
     """A plain ``f(t, inputs) -> outputs`` as a participant (glue and tests).
 
@@ -75,7 +84,7 @@ class FunctionParticipant(Participant):
         self._outputs: dict[str, Value] = {}
 
     def variables(self) -> list[Variable]:
-        return [Variable(n, causality, _KIND.get(type(v), "Real"), start=v)
+        return [_declared(n, causality, v)
                 for causality, values in self._start.items() for n, v in values.items()]
 
     def setup(self, start_time: float, parameters: Mapping[str, Value]) -> None:

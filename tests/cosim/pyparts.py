@@ -74,3 +74,13 @@ class NeedsInput(Participant):
 def exploding_factory(**options):
     """A factory whose own code fails."""
     raise RuntimeError(f"cannot open {options.get('port', 'the port')}")
+
+
+def ramp3(t, inputs):
+    """a = [t, 2 t, 3 t] (an array output)."""
+    return {"a": [t, 2.0 * t, 3.0 * t]}
+
+
+def echo_array(t, inputs):
+    """y = the array input u, as it was used in the step."""
+    return {"y": list(inputs["u"])}
