@@ -84,8 +84,10 @@ SETTINGS: dict[str, dict] = {
     "one_thread_pin": {"runtime": ONE_THREAD, "server_cpus": [0, 1]},
 }
 CASES = ("rt", "ps", "fan2", "fan2_1p", "ps_work", "fan2_work", "zenoh1", "zenoh2")
-WORK_US = 25.0  # us of CPU: our server's step beyond its reply's put (the FMU's set/doStep/get and
-# our decoding and packing: 20-28 us, zenoh_step_trace.py's thread CPU; in-process, warm, 10-24 us)
+WORK_US = float(os.environ.get("ZENOH_KNOBS_WORK_US", "25"))
+"""us of CPU: our server's step beyond its reply's put (the FMU's set/doStep/get and our decoding
+and packing: 20-28 us, zenoh_step_trace.py's thread CPU; in-process, warm, 10-24 us). Set
+ZENOH_KNOBS_WORK_US=6 for the floor with only fmpy's own set/doStep/get of the compiled FMU."""
 
 
 def setting_env(setting: dict, side: str = "runtime") -> dict[str, str]:
