@@ -11,7 +11,8 @@ procedure as a sequence of DEM steps with events between them, on the scene's ca
     lifting cylinder  lift at lift_speed until the rim is lift_clearance above the bed, stop the
                       cylinder, settle in 0.05 s chunks until the fastest particle is below
                       0.01 m/s (at most settle_time), measure ``dem.measure.static_angle``
-                      (or ``static_angle_surface``: the config's ``measure``);
+                      (or ``static_angle_outline`` / ``static_angle_surface``: the config's
+                      ``measure``);
     rotating drum     turn for spin_up_time, then take a ``dem.measure.dynamic_angle`` (or
                       ``dynamic_angle_surface``) snapshot every snapshot_interval; the angle is
                       the mean of the snapshots that found a surface.
@@ -244,7 +245,7 @@ class LiftingCylinderAdapter(_ProcedureAdapter):
     config_class = "dem.scenes.lifting_cylinder.LiftingCylinderConfig"
     config_fields = (("container_diameter", "diameter_m"), ("fill_height", "fill_height_m"),
                      ("lift_speed", "lift_speed_m_s"), ("settle_time", "settle_s"), ("dem_dt", "dt_s"))
-    measures = ("sides", "surface")
+    measures = ("sides", "outline", "surface")
 
     @classmethod
     def _config_extra(cls, params: dict[str, Any]) -> dict[str, Any]:
@@ -304,12 +305,16 @@ class LiftingCylinderAdapter(_ProcedureAdapter):
         """As LiftingCylinder.evaluate_detail: (deg, fitted) by the config's measure; for a bed too
         flat to fit, its overall slope."""
         from dem.errors import DemError
-        from dem.measure import static_angle, static_angle_surface
+        from dem.measure import static_angle, static_angle_outline, static_angle_surface
 
         x, r, c = self.sim.state.x, self.sim.state.radius, self.cfg
         try:
-            fit = (static_angle_surface(x, r, 0.0, (0.0, 0.0)) if c.measure == "surface" else
-                   static_angle(x, r, floor_z=0.0, center_xy=(0.0, 0.0), directions=c.directions))
+            if c.measure == "surface":
+                fit = static_angle_surface(x, r, 0.0, (0.0, 0.0))
+            elif c.measure == "outline":
+                fit = static_angle_outline(x, r, 0.0, c.directions)
+            else:
+                fit = static_angle(x, r, floor_z=0.0, center_xy=(0.0, 0.0), directions=c.directions)
             return fit.angle_deg, True
         except DemError:  # no heap to fit (the bed ran out flat): its overall slope, as the scene does
             spread = float(np.percentile(np.hypot(x[:, 0], x[:, 1]), 95))

@@ -160,6 +160,9 @@ def test_parameters_map_onto_the_scene_configs_and_bad_ones_are_named() -> None:
     assert LiftingCylinderAdapter.config(defaults) == LiftingCylinderConfig()  # 0 = the scene's own
     live = LiftingCylinderAdapter.config({**defaults, "scene_preset": "live", "material": "wet_sand"})
     assert live == live_static("wet_sand")
+    live = LiftingCylinderAdapter.config({**defaults, "scene_preset": "live",
+                                          "material": "plastic_granulate"})
+    assert live == live_static("plastic_granulate") and live.measure == "outline"  # session 6's reading
     tuned = LiftingCylinderAdapter.config({**defaults, "lift_speed": 0.02, "aor_measure": "surface",
                                            "fill_seed": 3, "dem_dt": 4e-5})
     assert (tuned.lift_speed_m_s, tuned.measure, tuned.seed, tuned.dt_s) == (0.02, "surface", 3, 4e-5)
@@ -187,7 +190,7 @@ def test_two_heaps_are_averaged_as_the_scene_does_and_a_state_crosses_the_heap_b
     from fmu.dem_scenes_calibration import LiftingCylinderAdapter, calibration_defaults, open_dem_scene
 
     params = {**default_values(), **calibration_defaults(), **runner.STATIC, "aor_heaps": 2,
-              "material_cof": 0.5, "cache_dir": str(cache)}
+              "aor_measure": "outline", "material_cof": 0.5, "cache_dir": str(cache)}
     scene = open_dem_scene(params)
     blob, heaps_at_save = None, 0
     while scene.phase < 2:
@@ -202,9 +205,35 @@ def test_two_heaps_are_averaged_as_the_scene_does_and_a_state_crosses_the_heap_b
         scene.advance(0.1, 0)
     assert scene.outputs() == done
     cylinder = LiftingCylinder(PROXY, LiftingCylinderAdapter.config(params), cache)
-    assert cylinder.cfg.heaps == 2
+    assert (cylinder.cfg.heaps, cylinder.cfg.measure) == (2, "outline")
     expected = cylinder.evaluate({"cof": 0.5, "cor": 0.3, "corf": 0.1, "cohesion_j_m3": 0.0})
     assert math.degrees(done["aor_static"]) == pytest.approx(expected, abs=1e-9)
+
+
+@pytest.mark.parametrize("measure", ["sides", "outline", "surface"])
+def test_the_adapter_reads_a_cone_of_known_slope_by_each_measure(measure: str) -> None:
+    """The FMU's lifting cylinder dispatches to the dem.measure reading its config names: each
+    reads a synthetic 30 deg cone of 2 mm particles within 1 deg (the live preset reads 'outline')."""
+    from types import SimpleNamespace
+
+    from dem.measure import static_angle, static_angle_outline, static_angle_surface
+    from dem.scenes.lifting_cylinder import LiftingCylinderConfig
+    from fmu.dem_scenes_calibration import LiftingCylinderAdapter
+
+    rng, r_p, base = np.random.default_rng(1), 2e-3, 0.06
+    slope = math.tan(math.radians(30.0))
+    q = rng.uniform([-base, -base, 0.0], [base, base, base * slope], (60000, 3))
+    cone_r = (base * slope - q[:, 2]) / slope  # the cone's radius at each height
+    inside = np.hypot(q[:, 0], q[:, 1]) + r_p / math.sin(math.radians(30.0)) <= cone_r
+    x = q[inside][:15000] + [0.0, 0.0, r_p]
+    fake = SimpleNamespace(sim=SimpleNamespace(state=SimpleNamespace(x=x, radius=np.full(len(x), r_p))),
+                           cfg=LiftingCylinderConfig(measure=measure, directions=16))
+    deg, fitted = LiftingCylinderAdapter._measure(fake)  # type: ignore[arg-type]
+    assert fitted and abs(deg - 30.0) < 1.0, (measure, deg)
+    readings = {"sides": lambda: static_angle(x, r_p, floor_z=0.0, center_xy=(0.0, 0.0), directions=16),
+                "outline": lambda: static_angle_outline(x, r_p, 0.0, 16),
+                "surface": lambda: static_angle_surface(x, r_p, 0.0, (0.0, 0.0))}
+    assert deg == readings[measure]().angle_deg  # the reading named, not another one
 
 
 def test_cosim_run_measures_the_static_angle_through_the_dem_fmu(runs: dict[str, Any], cache: Path,
