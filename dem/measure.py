@@ -45,6 +45,18 @@ def _check_positions(x: np.ndarray, what: str) -> np.ndarray:
     return x
 
 
+def _heap(x: np.ndarray, radius: np.ndarray | float, min_neighbours: int, what: str,
+          least: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The particles of the heap or bed (those touching ``min_neighbours`` others) and their
+    radii; fewer than ``least`` is an error naming ``what``."""
+    x = _check_positions(x, what)
+    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
+    ok = connected(x, r, min_neighbours)
+    if ok.sum() < least:
+        raise DemError(f"{what}: only {int(ok.sum())} of {len(x)} particles touch others; no heap")
+    return x[ok], r[ok]
+
+
 def connected(x: np.ndarray, radius: np.ndarray | float, min_neighbours: int = 2,
               gap_factor: float = 1.25) -> np.ndarray:
     """Mask of particles with at least ``min_neighbours`` others whose centres lie within
@@ -95,12 +107,7 @@ def static_angle(x: np.ndarray, radius: np.ndarray | float, floor_z: float | Non
     """
     if directions < 1:
         raise DemError(f"static_angle: directions={directions}; need at least 1 side")
-    x = _check_positions(x, "static_angle")
-    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
-    ok = connected(x, r, min_neighbours)
-    if ok.sum() < 10:
-        raise DemError(f"static_angle: only {int(ok.sum())} of {len(x)} particles touch others; no heap")
-    x, r = x[ok], r[ok]
+    x, r = _heap(x, radius, min_neighbours, "static_angle", least=10)
     z0 = float(np.min(x[:, 2] - r)) if floor_z is None else float(floor_z)
     h = x[:, 2] - z0
     top = float(np.max(h))
@@ -160,13 +167,7 @@ def static_angle_outline(x: np.ndarray, radius: np.ndarray | float, floor_z: flo
     """
     if directions < 1:
         raise DemError(f"static_angle_outline: directions={directions}; need at least 1 side")
-    x = _check_positions(x, "static_angle_outline")
-    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
-    ok = connected(x, r, min_neighbours)
-    if ok.sum() < 10:
-        raise DemError(f"static_angle_outline: only {int(ok.sum())} of {len(x)} particles touch others; "
-                       "no heap")
-    x, r = x[ok], r[ok]
+    x, r = _heap(x, radius, min_neighbours, "static_angle_outline", least=10)
     z = x[:, 2] - float(floor_z)
     top = float(np.max(z + r))
     dm = 2.0 * float(np.mean(r))
@@ -240,10 +241,7 @@ def dynamic_angle(x: np.ndarray, radius: np.ndarray | float, center: tuple[float
     from the bottom up, not the highest particle (a cohesive material coats the drum's upper
     wall; those particles are the highest in their bins but not the bed's surface).
     """
-    x = _check_positions(x, "dynamic_angle")
-    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
-    ok = connected(x, r, min_neighbours)
-    x, r = x[ok], r[ok]
+    x, r = _heap(x, radius, min_neighbours, "dynamic_angle")
     dm = 2.0 * float(np.mean(r))
     slab = 3.0 * dm if face_slab_m is None else float(face_slab_m)
     bw = 2.0 * dm if bin_m is None else float(bin_m)
@@ -312,13 +310,7 @@ def static_angle_surface(x: np.ndarray, radius: np.ndarray | float, floor_z: flo
     left standing by a cohesive material reads about 90 deg), gives the slope. ``sides_deg``: the
     four quadrants (+x, -x, +y, -y) fitted separately, for diagnostics.
     """
-    x = _check_positions(x, "static_angle_surface")
-    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
-    ok = connected(x, r, min_neighbours)
-    if ok.sum() < 10:
-        raise DemError(f"static_angle_surface: only {int(ok.sum())} of {len(x)} particles touch others; "
-                       "no heap")
-    x, r = x[ok], r[ok]
+    x, r = _heap(x, radius, min_neighbours, "static_angle_surface", least=10)
     d = 2.0 * float(np.mean(r))
     cell = d if cell_m is None else float(cell_m)
     top = x[:, 2] + r - float(floor_z)
@@ -353,10 +345,7 @@ def dynamic_angle_surface(x: np.ndarray, radius: np.ndarray | float, center: tup
     of the bed's width, fitted by one robust line z(x). ``sides_deg``: the two halves of the drum
     (towards each end face) fitted separately. ``bed_only``: as in ``dynamic_angle``.
     """
-    x = _check_positions(x, "dynamic_angle_surface")
-    r = np.broadcast_to(np.asarray(radius, dtype=float), (len(x),))
-    ok = connected(x, r, min_neighbours)
-    x, r = x[ok], r[ok]
+    x, r = _heap(x, radius, min_neighbours, "dynamic_angle_surface")
     d = 2.0 * float(np.mean(r))
     cell = d if cell_m is None else float(cell_m)
     inside = np.abs(x[:, 1] - center[1]) <= 0.5 * length_m
