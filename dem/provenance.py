@@ -12,9 +12,11 @@ from collections.abc import Iterable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ENGINE_SOURCES = ("dem/simulation.py", "dem/state.py", "dem/io.py", "dem/materials.py", "dem/geometry",
-                  "dem/contact", "dem/kernels")
-"""The files and folders (relative to the checkout) whose code steps a simulation."""
+ENGINE_SOURCES = ("dem/__init__.py", "dem/errors.py", "dem/simulation.py", "dem/state.py", "dem/io.py",
+                  "dem/materials.py", "dem/insertion.py", "dem/interaction.py", "dem/timestep.py",
+                  "dem/probe.py", "dem/sorting.py", "dem/geometry", "dem/contact", "dem/kernels")
+"""The files and folders (relative to the checkout) whose code steps, fills or sorts a simulation:
+at least every module ``import dem.simulation`` loads (tests/dem/test_provenance.py)."""
 
 
 def source_digest(paths: Iterable[str], root: Path = ROOT) -> str:
