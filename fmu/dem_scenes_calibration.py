@@ -302,23 +302,10 @@ class LiftingCylinderAdapter(_ProcedureAdapter):
         return None
 
     def _measure(self) -> tuple[float, bool]:
-        """As LiftingCylinder.evaluate_detail: (deg, fitted) by the config's measure; for a bed too
-        flat to fit, its overall slope."""
-        from dem.errors import DemError
-        from dem.measure import static_angle, static_angle_outline, static_angle_surface
+        """(deg, fitted) by the config's measure, the scene's own reading (lifting_cylinder.read_heap)."""
+        from dem.scenes.lifting_cylinder import read_heap
 
-        x, r, c = self.sim.state.x, self.sim.state.radius, self.cfg
-        try:
-            if c.measure == "surface":
-                fit = static_angle_surface(x, r, 0.0, (0.0, 0.0))
-            elif c.measure == "outline":
-                fit = static_angle_outline(x, r, 0.0, c.directions)
-            else:
-                fit = static_angle(x, r, floor_z=0.0, center_xy=(0.0, 0.0), directions=c.directions)
-            return fit.angle_deg, True
-        except DemError:  # no heap to fit (the bed ran out flat): its overall slope, as the scene does
-            spread = float(np.percentile(np.hypot(x[:, 0], x[:, 1]), 95))
-            return max(math.degrees(math.atan2(float(np.max(x[:, 2] - r)), max(spread, 1e-9))), 0.1), False
+        return read_heap(self.cfg.measure, self.sim.state.x, self.sim.state.radius, self.cfg.directions)
 
 
 class RotatingDrumAdapter(_ProcedureAdapter):

@@ -200,10 +200,7 @@ class LiftingCylinder:
         sim = self.run(params)
         x, r = sim.state.x.copy(), sim.state.radius.copy()
         self.last_heap = (x, r)  # the settled heap (m), for diagnostics
-        out = {"sides": _measured(lambda: static_angle(x, r, floor_z=0.0, center_xy=(0.0, 0.0),
-                                                       directions=self.cfg.directions), x, r),
-               "outline": _measured(lambda: static_angle_outline(x, r, 0.0, self.cfg.directions), x, r),
-               "surface": _measured(lambda: static_angle_surface(x, r, 0.0, (0.0, 0.0)), x, r)}
+        out = {m: read_heap(m, x, r, self.cfg.directions)[0] for m in MEASURES}
         outside = float(np.mean(np.hypot(x[:, 0], x[:, 1]) > 0.5 * self.cfg.diameter_m))
         if outside < STOOD_FRACTION:
             # the bed stood as a column (cohesion): its flat top is no slope; its wall is, as the
@@ -225,14 +222,18 @@ class LiftingCylinder:
         return sim
 
 
-def _measured(fit, x: np.ndarray, r: np.ndarray) -> float:
-    """The fitted angle, or for a bed too flat to fit its overall slope (height over spread)."""
+def read_heap(measure: str, x: np.ndarray, r: np.ndarray, directions: int) -> tuple[float, bool]:
+    """(deg, fitted): the heap's static angle by reading ``measure`` (one of MEASURES), or for a
+    bed too flat to fit its overall slope (height over spread) and False."""
+    readings = {"sides": lambda: static_angle(x, r, floor_z=0.0, center_xy=(0.0, 0.0), directions=directions),
+                "outline": lambda: static_angle_outline(x, r, 0.0, directions),
+                "surface": lambda: static_angle_surface(x, r, 0.0, (0.0, 0.0))}
     try:
-        return fit().angle_deg
+        return readings[measure]().angle_deg, True
     except DemError:
         spread = float(np.percentile(np.hypot(x[:, 0], x[:, 1]), 95))
         slope = math.degrees(math.atan2(float(np.max(x[:, 2] - r)), max(spread, 1e-9)))
-        return max(slope, 0.1)  # 0 is reserved for 'left the grid' (eq. 5.8)
+        return max(slope, 0.1), False  # 0 is reserved for 'left the grid' (eq. 5.8)
 
 
 def _rebuilt_with(sim: Simulation, keep: np.ndarray, scene: LiftingCylinder) -> Simulation:
